@@ -1,0 +1,69 @@
+//! Raw command-line arguments (clap). Each command turns them into validated settings once.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "opde",
+    version,
+    about = "Revolution and reflection uncertainty for rotationally symmetric parts in 3D point clouds",
+    long_about = "opde estimates, for a rotationally symmetric part seen in a colourless point cloud, the \
+probability of each revolution (rotation about its axis) and reflection (which end is which) given an \
+initial pose, and decides whether the pose is certain enough to act on. All lengths are millimetres; \
+camera frames follow OpenCV (x right, y down, z forward)."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Onboard a part: find its symmetry axis, radius and keypoints and write an object spec.
+    Object(ObjectArgs),
+    /// Describe a point cloud, depth image or mesh file: counts, normals, bounds, units check.
+    Info(InfoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ObjectArgs {
+    /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part (builtin:shaft).
+    pub mesh: String,
+    /// Symmetry axis: auto (principal axis of the surface inertia, or a BOP models_info.json
+    /// continuous symmetry beside an obj_NNNNNN.ply), x, y, z, or a direction X,Y,Z in the
+    /// mesh's frame.
+    #[arg(long, default_value = "auto")]
+    pub axis: String,
+    /// Number of farthest-point-sampled keypoints.
+    #[arg(long, default_value_t = 32)]
+    pub keypoints: usize,
+    /// Millimetres per mesh unit (1000 for a mesh in metres).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f32,
+    /// Name stored in the spec (default: the file's stem).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Write the object spec here (JSON).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the spec as JSON on stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// A cloud (.ply, .pcd, .npy), a 16-bit depth image (.png) or a mesh (.stl, .obj, .ply with faces).
+    pub file: PathBuf,
+    /// Camera intrinsics for a depth image: BOP {cam_K, depth_scale} or {camera_mat, image_size}.
+    #[arg(long)]
+    pub intrinsics: Option<PathBuf>,
+    /// Millimetres per depth unit (overrides the intrinsics file; BOP default 1.0; the Zivid PNG 0.1).
+    #[arg(long)]
+    pub depth_scale: Option<f32>,
+    /// Print JSON instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}

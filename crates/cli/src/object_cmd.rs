@@ -1,0 +1,209 @@
+//! `opde object`: onboard a part from its mesh.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use nalgebra::Vector3;
+use opde_data::bop::read_models_info;
+use opde_data::{AxisSource, ObjectSpec, read_mesh};
+use opde_geom::TriMesh;
+use opde_geom::mesh::AxisChoice;
+
+use crate::args::ObjectArgs;
+use crate::builtin::{builtin_mesh, default_name};
+
+/// A surface that moves less than this under revolution (or flip) counts as symmetric (mm).
+const SYMMETRIC_BELOW_MM: f32 = 0.5;
+
+/// Validated settings of `opde object`.
+struct Settings {
+    source: String,
+    mesh: TriMesh,
+    axis: AxisChoice,
+    axis_source: AxisSource,
+    keypoints: usize,
+    name: String,
+    out: Option<PathBuf>,
+    json: bool,
+}
+
+fn parse_axis(text: &str) -> Result<Option<Vector3<f32>>> {
+    Ok(match text.to_ascii_lowercase().as_str() {
+        "auto" => None,
+        "x" => Some(Vector3::x()),
+        "y" => Some(Vector3::y()),
+        "z" => Some(Vector3::z()),
+        other => {
+            let parts: Vec<f32> = other
+                .split(',')
+                .map(|s| s.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("--axis {text:?}: expected auto, x, y, z or X,Y,Z"))?;
+            let [x, y, z] = parts[..] else {
+                bail!("--axis {text:?}: a direction needs three numbers X,Y,Z");
+            };
+            let v = Vector3::new(x, y, z);
+            if !(v.norm() > 1e-6 && v.iter().all(|c| c.is_finite())) {
+                bail!("--axis {text:?}: the direction must be non-zero and finite");
+            }
+            Some(v)
+        }
+    })
+}
+
+/// The axis of a BOP `symmetries_continuous` entry for `models/obj_NNNNNN.ply`, when one exists.
+fn bop_axis(path: &Path) -> Result<Option<Vector3<f32>>> {
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    let Some(id) = stem
+        .strip_prefix("obj_")
+        .and_then(|n| n.parse::<u32>().ok())
+    else {
+        return Ok(None);
+    };
+    let info_path = path.with_file_name("models_info.json");
+    if !info_path.exists() {
+        return Ok(None);
+    }
+    let info = read_models_info(&info_path)?;
+    Ok(info.get(&id).and_then(|m| m.continuous_axis()))
+}
+
+impl Settings {
+    fn from_args(a: ObjectArgs) -> Result<Self> {
+        if a.keypoints == 0 {
+            bail!("--keypoints must be at least 1");
+        }
+        if !(a.scale.is_finite() && a.scale > 0.0) {
+            bail!(
+                "--scale must be a positive number of mm per mesh unit, got {}",
+                a.scale
+            );
+        }
+        let (mesh, bop) = match builtin_mesh(&a.mesh)? {
+            Some(m) => (m, None),
+            None => {
+                let path = Path::new(&a.mesh);
+                let mesh = if a.scale == 1.0 {
+                    read_mesh(path)?
+                } else {
+                    let m = opde_data::read_mesh_unchecked(path)?.scaled(a.scale);
+                    m.validate()
+                        .with_context(|| format!("{} scaled by {}", path.display(), a.scale))?;
+                    m
+                };
+                (mesh, bop_axis(path)?)
+            }
+        };
+        let (axis, axis_source) = match (parse_axis(&a.axis)?, bop) {
+            (Some(d), _) => (AxisChoice::Direction(d), AxisSource::Given),
+            (None, Some(d)) => (AxisChoice::Direction(d), AxisSource::Bop),
+            (None, None) => (AxisChoice::Auto, AxisSource::Auto),
+        };
+        Ok(Self {
+            name: a.name.unwrap_or_else(|| default_name(&a.mesh)),
+            source: a.mesh,
+            mesh,
+            axis,
+            axis_source,
+            keypoints: a.keypoints,
+            out: a.out,
+            json: a.json,
+        })
+    }
+}
+
+pub fn run(args: ObjectArgs) -> Result<()> {
+    let s = Settings::from_args(args)?;
+    let spec = ObjectSpec::from_mesh(
+        &s.mesh,
+        &s.name,
+        &s.source,
+        s.axis,
+        s.axis_source,
+        s.keypoints,
+    )
+    .with_context(|| format!("cannot onboard {}", s.source))?;
+    if let Some(out) = &s.out {
+        spec.write(out)?;
+    }
+    if s.json {
+        println!("{}", serde_json::to_string_pretty(&spec)?);
+    } else {
+        print_summary(&spec, s.out.as_deref());
+    }
+    Ok(())
+}
+
+fn print_summary(spec: &ObjectSpec, out: Option<&Path>) {
+    let frame = spec.frame();
+    let axis = frame.axis_obj();
+    let origin = frame.origin_obj();
+    let how = match spec.axis_source {
+        AxisSource::Auto => "principal axis of the surface inertia",
+        AxisSource::Given => "given with --axis",
+        AxisSource::Bop => "BOP models_info.json continuous symmetry",
+    };
+    let nearest = (0..3)
+        .max_by(|&a, &b| axis[a].abs().total_cmp(&axis[b].abs()))
+        .unwrap_or(2);
+    let off_deg = axis[nearest].abs().min(1.0).acos().to_degrees();
+    let r = &spec.residuals;
+    let [lo, hi] = spec.axis_extent_mm;
+    println!(
+        "object     {} ({}, {} triangles, sha256 {}…)",
+        spec.name,
+        spec.mesh.source,
+        spec.mesh.triangles,
+        &spec.mesh.sha256[..12]
+    );
+    println!(
+        "axis       ({:.4}, {:.4}, {:.4}) through ({:.2}, {:.2}, {:.2}) mm [{how}], {off_deg:.2}° from the mesh's {} axis",
+        axis.x,
+        axis.y,
+        axis.z,
+        origin.x,
+        origin.y,
+        origin.z,
+        ["x", "y", "z"][nearest]
+    );
+    println!(
+        "size       {:.2} mm along the axis ({lo:.2} to {hi:.2}), {:.2} mm from it at most; radius {:.2} mm",
+        hi - lo,
+        spec.axis_radius_mm,
+        spec.radius_mm
+    );
+    println!(
+        "keypoints  {} (farthest point sampling of the surface)",
+        spec.keypoints_obj.len()
+    );
+    println!(
+        "residuals  revolution {:.3} mm max ({:.3} rms), flip {:.3} mm max ({:.3} rms)",
+        r.revolution_max_mm, r.revolution_rms_mm, r.reflection_max_mm, r.reflection_rms_mm
+    );
+    if r.revolution_max_mm < SYMMETRIC_BELOW_MM {
+        println!(
+            "           revolution-symmetric surface: rotation about the axis changes it by {:.2} mm",
+            r.revolution_max_mm
+        );
+    } else {
+        println!(
+            "           not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm (a cue, or an n-fold part)",
+            r.revolution_max_mm
+        );
+    }
+    if r.reflection_max_mm < SYMMETRIC_BELOW_MM {
+        println!(
+            "           reflection-symmetric surface: the flip changes it by only {:.2} mm, so shape alone cannot tell the ends apart",
+            r.reflection_max_mm
+        );
+    } else {
+        println!(
+            "           the ends differ: the flip changes the surface by up to {:.2} mm",
+            r.reflection_max_mm
+        );
+    }
+    match out {
+        Some(p) => println!("saved      {}", p.display()),
+        None => println!("(not saved; pass --out object.json to write the spec)"),
+    }
+}

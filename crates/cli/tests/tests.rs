@@ -1,0 +1,204 @@
+//! End-to-end tests of the `opde` binary, run as a user would.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn opde(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_opde"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn fixture(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/tests/fixtures")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+fn shared_data(rel: &str) -> Option<PathBuf> {
+    let root = std::env::var_os("OPDE_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    let p = root.join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        println!("skipped: {} is absent", p.display());
+        None
+    }
+}
+
+/// Each bad input fails with exit code 1 and exactly one line on stderr naming the file.
+fn assert_one_line_error(o: &Output, must_contain: &[&str]) {
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "stdout: {}\nstderr: {}",
+        stdout(o),
+        stderr(o)
+    );
+    let err = stderr(o);
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "one line expected:\n{err}"
+    );
+    assert!(err.starts_with("error: "), "{err}");
+    for m in must_contain {
+        assert!(err.contains(m), "{err:?} lacks {m:?}");
+    }
+}
+
+#[test]
+fn object_builtin_shaft_summary() {
+    let o = opde(&["object", "builtin:shaft"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("revolution-symmetric surface"), "{out}");
+    assert!(out.contains("the ends differ"), "{out}");
+    assert!(out.contains("radius 16.62 mm"), "{out}");
+}
+
+#[test]
+fn object_json_and_out_agree() {
+    let dir = std::env::temp_dir().join(format!("opde-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("writable");
+    let out = dir.join("shaft.json");
+    let o = opde(&[
+        "object",
+        "builtin:shaft",
+        "--json",
+        "--keypoints",
+        "8",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
+    let saved: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&out).expect("saved")).expect("JSON");
+    assert_eq!(printed, saved);
+    assert_eq!(printed["keypoints_obj"].as_array().map(Vec::len), Some(8));
+    assert_eq!(printed["units"], "mm");
+    assert_eq!(printed["axis_source"], "auto");
+}
+
+#[test]
+fn object_with_given_axis_and_scale() {
+    let o = opde(&[
+        "object",
+        &fixture("metres.stl"),
+        "--scale",
+        "1000",
+        "--axis",
+        "1,1,1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(v["axis_source"], "given");
+    let m = &v["obj_from_sym"];
+    let z = [
+        m[0][2].as_f64().expect("n"),
+        m[1][2].as_f64().expect("n"),
+        m[2][2].as_f64().expect("n"),
+    ];
+    let s = 1.0 / 3f64.sqrt();
+    assert!(z.iter().all(|c| (c.abs() - s).abs() < 1e-4), "{z:?}");
+}
+
+#[test]
+fn bad_inputs_fail_in_one_line() {
+    assert_one_line_error(
+        &opde(&["info", &fixture("truncated.ply")]),
+        &["truncated.ply", "ends early"],
+    );
+    assert_one_line_error(
+        &opde(&["info", &fixture("lying_count.pcd")]),
+        &["lying_count.pcd", "promises 100 points"],
+    );
+    assert_one_line_error(
+        &opde(&["info", &fixture("nan_cloud.ply")]),
+        &["nan_cloud.ply", "NaN"],
+    );
+    assert_one_line_error(
+        &opde(&["object", &fixture("empty.stl")]),
+        &["empty.stl", "no triangles"],
+    );
+    assert_one_line_error(
+        &opde(&["object", &fixture("metres.stl")]),
+        &["metres.stl", "metres", "1000"],
+    );
+    assert_one_line_error(&opde(&["object", "builtin:nope"]), &["builtin:shaft"]);
+    assert_one_line_error(
+        &opde(&["object", "builtin:shaft", "--axis", "1,2"]),
+        &["--axis"],
+    );
+    assert_one_line_error(
+        &opde(&["info", "/nonexistent.pcd"]),
+        &["/nonexistent.pcd", "cannot read"],
+    );
+}
+
+#[test]
+fn info_warns_when_data_look_like_metres() {
+    let o = opde(&["info", &fixture("metres.stl"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(v["kind"], "mesh");
+    assert!(
+        v["warnings"][0]
+            .as_str()
+            .expect("a warning")
+            .contains("metres"),
+        "{v}"
+    );
+}
+
+#[test]
+fn info_on_the_real_pcd_and_depth_image() {
+    let Some(pcd) = shared_data("keymatchnet-scene/point_cloud.pcd") else {
+        return;
+    };
+    let o = opde(&["info", pcd.to_str().expect("utf-8"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(v["points"], 29173);
+    assert_eq!(v["unit_normals"], true);
+    assert_eq!(v["warnings"].as_array().map(Vec::len), Some(0));
+
+    let (Some(png), Some(cam)) = (
+        shared_data("zivid-bin-wrs14/depth.png"),
+        shared_data("zivid-bin-wrs14/camera_and_bin.json"),
+    ) else {
+        return;
+    };
+    let (png, cam) = (png.to_str().expect("utf-8"), cam.to_str().expect("utf-8"));
+    let o = opde(&[
+        "info",
+        png,
+        "--intrinsics",
+        cam,
+        "--depth-scale",
+        "0.1",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(v["organised"], serde_json::json!([1944, 1200]));
+    let zmin = v["bounds"]["min_mm"][2].as_f64().expect("number");
+    assert!((390.0..400.0).contains(&zmin), "{zmin}");
+    // Without intrinsics the depth image is refused with the fix in the message.
+    assert_one_line_error(&opde(&["info", png]), &["--intrinsics"]);
+}

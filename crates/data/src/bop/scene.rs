@@ -1,0 +1,144 @@
+//! One BOP scene folder: cameras, ground-truth poses and their visibility statistics.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use opde_geom::Pose;
+use opde_geom::pose::{pose_from_rt, pose_to_rt};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result, read_json, write_json};
+use crate::intrinsics::Intrinsics;
+
+/// One image's camera (`scene_camera.json` entry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneCamera {
+    #[serde(rename = "cam_K")]
+    pub cam_k: [f32; 9],
+    /// mm per depth unit.
+    pub depth_scale: f32,
+    #[serde(rename = "cam_R_w2c", default, skip_serializing_if = "Option::is_none")]
+    pub cam_r_w2c: Option<[f32; 9]>,
+    #[serde(rename = "cam_t_w2c", default, skip_serializing_if = "Option::is_none")]
+    pub cam_t_w2c: Option<[f32; 3]>,
+}
+
+impl SceneCamera {
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics::from_cam_k(&self.cam_k)
+    }
+}
+
+/// One ground-truth instance (`scene_gt.json` entry); rotation row-major, translation in mm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GtInstance {
+    #[serde(rename = "cam_R_m2c")]
+    pub cam_r_m2c: [f32; 9],
+    #[serde(rename = "cam_t_m2c")]
+    pub cam_t_m2c: [f32; 3],
+    pub obj_id: u32,
+}
+
+impl GtInstance {
+    pub fn new(cam_from_obj: &Pose, obj_id: u32) -> Self {
+        let (cam_r_m2c, cam_t_m2c) = pose_to_rt(cam_from_obj);
+        Self {
+            cam_r_m2c,
+            cam_t_m2c,
+            obj_id,
+        }
+    }
+
+    pub fn cam_from_obj(&self) -> Pose {
+        pose_from_rt(&self.cam_r_m2c, &self.cam_t_m2c)
+    }
+}
+
+/// Visibility statistics of one instance (`scene_gt_info.json` entry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GtInfo {
+    pub bbox_obj: [i32; 4],
+    pub bbox_visib: [i32; 4],
+    pub px_count_all: u64,
+    pub px_count_valid: u64,
+    pub px_count_visib: u64,
+    pub visib_fract: f32,
+}
+
+/// A scene folder's three JSON files (`scene_gt_info.json` may be absent).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BopScene {
+    pub cameras: BTreeMap<u32, SceneCamera>,
+    pub gt: BTreeMap<u32, Vec<GtInstance>>,
+    pub gt_info: Option<BTreeMap<u32, Vec<GtInfo>>>,
+}
+
+fn files(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    (
+        dir.join("scene_camera.json"),
+        dir.join("scene_gt.json"),
+        dir.join("scene_gt_info.json"),
+    )
+}
+
+impl BopScene {
+    /// Reads a scene folder. `scene_camera.json` is required; `scene_gt.json` is required too
+    /// unless `require_gt` is false (a scene to predict on has no ground truth).
+    pub fn read(dir: &Path, require_gt: bool) -> Result<Self> {
+        let (cam, gt, info) = files(dir);
+        let cameras: BTreeMap<u32, SceneCamera> = read_json(&cam)?;
+        let gt: BTreeMap<u32, Vec<GtInstance>> = if require_gt || gt.exists() {
+            read_json(&gt)?
+        } else {
+            BTreeMap::new()
+        };
+        let gt_info: Option<BTreeMap<u32, Vec<GtInfo>>> = if info.exists() {
+            Some(read_json(&info)?)
+        } else {
+            None
+        };
+        if let Some(info_map) = &gt_info {
+            for (image, instances) in &gt {
+                let n = info_map.get(image).map_or(0, Vec::len);
+                if n != instances.len() {
+                    return Err(DataError::invalid(
+                        &info,
+                        format!(
+                            "image {image} has {} instances in scene_gt.json but {n} here",
+                            instances.len()
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(Self {
+            cameras,
+            gt,
+            gt_info,
+        })
+    }
+
+    /// Writes the scene's JSON files into `dir` (created when missing).
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| DataError::io(dir, "create the scene folder", e))?;
+        let (cam, gt, info) = files(dir);
+        write_json(&cam, &self.cameras)?;
+        write_json(&gt, &self.gt)?;
+        if let Some(i) = &self.gt_info {
+            write_json(&info, i)?;
+        }
+        Ok(())
+    }
+
+    /// The camera of one image, or an error naming the image and the ids that exist.
+    pub fn camera(&self, dir: &Path, image_id: u32) -> Result<&SceneCamera> {
+        self.cameras.get(&image_id).ok_or_else(|| {
+            let ids: Vec<String> = self.cameras.keys().take(10).map(u32::to_string).collect();
+            DataError::invalid(
+                dir.join("scene_camera.json"),
+                format!("no image {image_id}; images here: {}", ids.join(", ")),
+            )
+        })
+    }
+}

@@ -1,0 +1,99 @@
+//! Reading any supported point-cloud file by its extension: PLY, PCD, NPY, or a depth PNG with
+//! intrinsics. Non-finite points are dropped (and counted); a cloud with none left is an error.
+
+use std::path::Path;
+
+use opde_geom::PointCloud;
+
+use crate::depth::{DepthImage, depth_to_cloud, read_depth_png};
+use crate::error::{DataError, DataErrorKind, Result};
+use crate::intrinsics::CameraFile;
+use crate::mesh_io::extension;
+use crate::{npy, pcd, ply};
+
+pub const CLOUD_EXTENSIONS: &str = ".ply, .pcd, .npy, .png (depth, with intrinsics)";
+
+/// Extra inputs a depth image needs.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DepthOptions {
+    pub camera: Option<CameraFile>,
+    /// mm per depth unit; overrides the camera file's; BOP's default is 1.0.
+    pub depth_scale: Option<f32>,
+}
+
+/// A cloud as read, with what was learnt on the way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedCloud {
+    pub cloud: PointCloud,
+    /// Points dropped because a coordinate (or normal) was NaN or infinite, or a depth was 0.
+    pub dropped: usize,
+    /// (width, height) for depth images.
+    pub organised: Option<(u32, u32)>,
+}
+
+pub fn read_cloud(path: &Path, depth: &DepthOptions) -> Result<LoadedCloud> {
+    let (raw, organised) = match extension(path).as_str() {
+        "ply" => (ply::read_ply(path)?.cloud, None),
+        "pcd" => (pcd::read_pcd(path)?, None),
+        "npy" => (npy::read_npy(path)?, None),
+        "png" => {
+            let image = read_depth_png(path)?;
+            let size = (image.width, image.height);
+            (depth_image_cloud(path, &image, depth)?, Some(size))
+        }
+        other => {
+            return Err(DataError::new(
+                path,
+                DataErrorKind::UnknownExtension {
+                    extension: other.to_string(),
+                    expected: CLOUD_EXTENSIONS,
+                },
+            ));
+        }
+    };
+    LoadedCloud::from_raw(path, raw, organised)
+}
+
+impl LoadedCloud {
+    /// Drops non-finite points of a cloud read from `path`; an all-invalid cloud is an error.
+    /// `organised` is the image size of a depth image, whose invalid pixels count as dropped.
+    pub fn from_raw(path: &Path, raw: PointCloud, organised: Option<(u32, u32)>) -> Result<Self> {
+        let total = match organised {
+            Some((w, h)) => (w * h) as usize,
+            None => raw.len(),
+        };
+        let (cloud, _) = raw.into_finite().map_err(|e| match e {
+            opde_geom::GeomError::NoFinitePoints { .. } => {
+                DataError::geometry(path, opde_geom::GeomError::NoFinitePoints { total })
+            }
+            other => DataError::geometry(path, other),
+        })?;
+        Ok(Self {
+            dropped: total - cloud.len(),
+            cloud,
+            organised,
+        })
+    }
+}
+
+fn depth_image_cloud(path: &Path, image: &DepthImage, opts: &DepthOptions) -> Result<PointCloud> {
+    let camera = opts.camera.ok_or_else(|| {
+        DataError::invalid(
+            path,
+            "a depth image needs intrinsics: pass --intrinsics FILE.json (cam_K or camera_mat)",
+        )
+    })?;
+    if let Some((w, h)) = camera.image_size
+        && (w, h) != (image.width, image.height)
+    {
+        return Err(DataError::invalid(
+            path,
+            format!(
+                "the image is {}×{} but the intrinsics are for {w}×{h}",
+                image.width, image.height
+            ),
+        ));
+    }
+    let scale = opts.depth_scale.or(camera.depth_scale).unwrap_or(1.0);
+    Ok(depth_to_cloud(image, &camera.intrinsics, scale).to_cloud())
+}

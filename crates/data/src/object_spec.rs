@@ -1,0 +1,166 @@
+//! `ObjectSpec`: everything opde knows about a part, saved as JSON (`object.json`) and checked
+//! on load. A model stores the spec it was trained for, so it can never silently serve another part.
+
+use std::path::Path;
+
+use nalgebra::Point3;
+use opde_geom::mesh::{AxisChoice, SymmetryResiduals, analyse_mesh};
+use opde_geom::pose::{pose_from_matrix, pose_to_matrix};
+use opde_geom::{GeomError, SymmetryFrame, TriMesh};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::error::{DataError, Result, read_json, write_json};
+
+pub const OBJECT_FORMAT: &str = "opde-object/1";
+pub const DEFAULT_KEYPOINTS: usize = 32;
+/// Seed of the surface samples behind keypoints and residuals (fixed: a spec is reproducible).
+const ANALYSIS_SEED: u64 = 0x6f70_6465;
+
+/// Where the symmetry axis came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisSource {
+    /// Principal axis of the surface inertia.
+    Auto,
+    /// Given by the user.
+    Given,
+    /// A BOP `symmetries_continuous` axis.
+    Bop,
+}
+
+/// The mesh a spec was made from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshRef {
+    /// A file path, or `builtin:NAME`.
+    pub source: String,
+    /// SHA-256 of the triangle corners as little-endian f32, in triangle order.
+    pub sha256: String,
+    pub vertices: usize,
+    pub triangles: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectSpec {
+    pub format: String,
+    pub name: String,
+    pub units: String,
+    pub mesh: MeshRef,
+    /// Row-major 4×4; z is the revolution axis, the origin the middle of the part on it.
+    pub obj_from_sym: [[f32; 4]; 4],
+    pub axis_source: AxisSource,
+    /// Largest distance of the mesh from the symmetry-frame origin (mm).
+    pub radius_mm: f32,
+    /// Extent along the axis in the symmetry frame, [min z, max z] (mm).
+    pub axis_extent_mm: [f32; 2],
+    /// Largest distance of the mesh from the axis (mm).
+    pub axis_radius_mm: f32,
+    /// Object-frame bounds of the mesh, [[min x, y, z], [max x, y, z]] (mm).
+    pub bounds_mm: [[f32; 3]; 2],
+    pub residuals: SymmetryResiduals,
+    /// Farthest-point-sampled keypoints, object frame (mm).
+    pub keypoints_obj: Vec<[f32; 3]>,
+}
+
+/// SHA-256 of a mesh's triangle corners (independent of file format and vertex sharing).
+pub fn mesh_sha256(mesh: &TriMesh) -> String {
+    let mut h = Sha256::new();
+    for t in 0..mesh.triangles.len() {
+        for p in mesh.corners(t) {
+            for c in [p.x, p.y, p.z] {
+                h.update(c.to_le_bytes());
+            }
+        }
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl ObjectSpec {
+    /// Analyses a mesh (mm) and builds its spec.
+    pub fn from_mesh(
+        mesh: &TriMesh,
+        name: &str,
+        source: &str,
+        axis: AxisChoice,
+        axis_source: AxisSource,
+        keypoints: usize,
+    ) -> Result<Self, GeomError> {
+        let a = analyse_mesh(mesh, axis, keypoints, ANALYSIS_SEED)?;
+        let b = mesh.bounds().ok_or(GeomError::EmptyMesh)?;
+        Ok(Self {
+            format: OBJECT_FORMAT.to_string(),
+            name: name.to_string(),
+            units: "mm".to_string(),
+            mesh: MeshRef {
+                source: source.to_string(),
+                sha256: mesh_sha256(mesh),
+                vertices: mesh.vertices.len(),
+                triangles: mesh.triangles.len(),
+            },
+            obj_from_sym: pose_to_matrix(&a.frame.obj_from_sym()),
+            axis_source,
+            radius_mm: a.radius_mm,
+            axis_extent_mm: [a.axis_extent_mm.0, a.axis_extent_mm.1],
+            axis_radius_mm: a.axis_radius_mm,
+            bounds_mm: [b.min.into(), b.max.into()],
+            residuals: a.residuals,
+            keypoints_obj: a.keypoints_obj.iter().map(|p| [p.x, p.y, p.z]).collect(),
+        })
+    }
+
+    /// The symmetry frame (checked on load, so this cannot fail for a loaded spec).
+    pub fn frame(&self) -> SymmetryFrame {
+        SymmetryFrame::from_obj_from_sym(pose_from_matrix(&self.obj_from_sym).unwrap_or_default())
+    }
+
+    pub fn keypoints(&self) -> Vec<Point3<f32>> {
+        self.keypoints_obj
+            .iter()
+            .map(|k| Point3::from(*k))
+            .collect()
+    }
+
+    pub fn read(path: &Path) -> Result<Self> {
+        let spec: Self = read_json(path)?;
+        spec.check().map_err(|m| DataError::invalid(path, m))?;
+        Ok(spec)
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        write_json(path, self)
+    }
+
+    /// What must hold for a spec to be usable.
+    fn check(&self) -> Result<(), String> {
+        if self.format != OBJECT_FORMAT {
+            return Err(format!(
+                "format is {:?}; this opde reads {OBJECT_FORMAT:?}",
+                self.format
+            ));
+        }
+        if self.units != "mm" {
+            return Err(format!(
+                "units are {:?}; opde works in \"mm\" (re-create the spec from a mesh in mm)",
+                self.units
+            ));
+        }
+        if pose_from_matrix(&self.obj_from_sym).is_none() {
+            return Err(
+                "obj_from_sym is not a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+                    .into(),
+            );
+        }
+        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0) {
+            return Err(format!(
+                "radius_mm must be positive, got {}",
+                self.radius_mm
+            ));
+        }
+        if self.keypoints_obj.is_empty()
+            || self.keypoints_obj.iter().flatten().any(|v| !v.is_finite())
+        {
+            return Err("keypoints_obj must be a non-empty list of finite [x, y, z]".into());
+        }
+        Ok(())
+    }
+}

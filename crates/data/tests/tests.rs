@@ -1,0 +1,9 @@
+//! Integration tests of opde-data: one binary, one module per concern.
+
+mod bad_input;
+mod bop;
+mod common;
+mod depth;
+mod object_spec;
+mod real_data;
+mod round_trips;

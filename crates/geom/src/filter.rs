@@ -1,0 +1,114 @@
+//! Cloud filters: voxel down-sampling, sphere crop, resampling to exactly N points, normalisation.
+
+use std::collections::HashMap;
+
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::{GeomError, PointCloud};
+
+/// Replaces the points in each cubic voxel of side `voxel_mm` by their mean (normals averaged
+/// and re-normalised). Output order follows the first point of each voxel, so it is deterministic.
+pub fn voxel_downsample(cloud: &PointCloud, voxel_mm: f32) -> Result<PointCloud, GeomError> {
+    if !(voxel_mm.is_finite() && voxel_mm > 0.0) {
+        return Err(GeomError::NotPositive {
+            what: "the voxel size",
+            value: voxel_mm,
+        });
+    }
+    let mut slot_of: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut sums: Vec<(Vector3<f64>, Vector3<f64>, u32)> = Vec::new();
+    for (i, p) in cloud.points.iter().enumerate() {
+        let key = [0, 1, 2].map(|a| (p[a] / voxel_mm).floor() as i64);
+        let slot = *slot_of.entry(key).or_insert_with(|| {
+            sums.push((Vector3::zeros(), Vector3::zeros(), 0));
+            sums.len() - 1
+        });
+        let s = &mut sums[slot];
+        s.0 += p.coords.cast::<f64>();
+        if let Some(n) = &cloud.normals {
+            s.1 += n[i].cast::<f64>();
+        }
+        s.2 += 1;
+    }
+    let points = sums
+        .iter()
+        .map(|(p, _, c)| Point3::from((p / *c as f64).cast::<f32>()))
+        .collect();
+    let normals = cloud.normals.as_ref().map(|_| {
+        sums.iter()
+            .map(|(_, n, _)| {
+                n.try_normalize(0.0)
+                    .unwrap_or_else(Vector3::z)
+                    .cast::<f32>()
+            })
+            .collect()
+    });
+    Ok(PointCloud { points, normals })
+}
+
+/// Indices of the points within `radius_mm` of `centre` (inclusive), in cloud order.
+pub fn crop_sphere_indices(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: f32) -> Vec<usize> {
+    let r2 = radius_mm * radius_mm;
+    cloud
+        .points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (*p - centre).norm_squared() <= r2)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// The points within `radius_mm` of `centre`.
+pub fn crop_sphere(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: f32) -> PointCloud {
+    cloud.select(&crop_sphere_indices(cloud, centre, radius_mm))
+}
+
+/// Exactly `n` indices into `0..available`, seeded: a random subset without repetition when
+/// there are enough points, otherwise every index once plus random repeats.
+pub fn resample_indices(available: usize, n: usize, seed: u64) -> Result<Vec<usize>, GeomError> {
+    if available == 0 {
+        return Err(GeomError::EmptyCloud);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut idx: Vec<usize> = (0..available).collect();
+    if available >= n {
+        // Partial Fisher–Yates: the first n entries become a uniform random subset.
+        for i in 0..n {
+            let j = rng.random_range(i..available);
+            idx.swap(i, j);
+        }
+        idx.truncate(n);
+    } else {
+        idx.extend((available..n).map(|_| rng.random_range(0..available)));
+    }
+    Ok(idx)
+}
+
+/// The cloud resampled to exactly `n` points (see [`resample_indices`]).
+pub fn resample(cloud: &PointCloud, n: usize, seed: u64) -> Result<PointCloud, GeomError> {
+    Ok(cloud.select(&resample_indices(cloud.len(), n, seed)?))
+}
+
+/// Centres the points on `centre` and divides by `radius_mm`; normals are unchanged.
+pub fn normalise(
+    cloud: &PointCloud,
+    centre: &Point3<f32>,
+    radius_mm: f32,
+) -> Result<PointCloud, GeomError> {
+    if !(radius_mm.is_finite() && radius_mm > 0.0) {
+        return Err(GeomError::NotPositive {
+            what: "the normalisation radius",
+            value: radius_mm,
+        });
+    }
+    Ok(PointCloud {
+        points: cloud
+            .points
+            .iter()
+            .map(|p| Point3::from((p - centre) / radius_mm))
+            .collect(),
+        normals: cloud.normals.clone(),
+    })
+}

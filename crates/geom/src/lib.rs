@@ -1,0 +1,30 @@
+//! opde's geometry core: poses and frames, the symmetry frame and candidate grid, point clouds,
+//! nearest neighbours, normals, filters, farthest point sampling and triangle meshes. No I/O.
+//!
+//! Units are millimetres, `f32`; frames follow OpenCV (x right, y down, z forward).
+
+mod cloud;
+mod error;
+mod filter;
+mod fps;
+mod grid;
+mod knn;
+pub mod mesh;
+mod normals;
+pub mod pose;
+mod symmetry;
+
+pub use cloud::{Bounds, PointCloud};
+pub use error::GeomError;
+pub use filter::{
+    crop_sphere, crop_sphere_indices, normalise, resample, resample_indices, voxel_downsample,
+};
+pub use fps::farthest_point_sampling;
+pub use grid::{Bin, CandidateGrid};
+pub use knn::{KdIndex, Neighbour};
+pub use mesh::TriMesh;
+pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals};
+pub use pose::Pose;
+pub use symmetry::SymmetryFrame;
+
+pub use nalgebra;

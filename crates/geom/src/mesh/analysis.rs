@@ -1,0 +1,233 @@
+//! Object onboarding: the symmetry frame of a mesh (principal axis of the surface inertia,
+//! origin at the middle of the extent along it), the object radius, FPS keypoints, and residuals
+//! that say how revolution- and reflection-symmetric the surface is.
+
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::{MeshDistance, TriMesh, sample_surface};
+use crate::{GeomError, SymmetryFrame, farthest_point_sampling};
+
+/// Revolution angles (degrees) tried for the revolution residual: spread over the circle and
+/// chosen off the common n-fold angles so that a part with a single cue cannot hide it.
+const RESIDUAL_ANGLES_DEG: [f32; 6] = [29.0, 73.0, 131.0, 180.0, 227.0, 307.0];
+/// Surface samples used for the residuals.
+const RESIDUAL_SAMPLES: usize = 3000;
+/// Surface samples from which keypoints are drawn.
+const KEYPOINT_POOL: usize = 5000;
+
+/// How the symmetry axis is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AxisChoice {
+    /// The principal axis of the surface inertia that makes the surface most revolution-symmetric.
+    Auto,
+    /// This direction (object frame), through the surface centroid.
+    Direction(Vector3<f32>),
+}
+
+/// How much the surface changes (mm, root mean square and maximum of the distance of moved
+/// surface samples back to the surface) under a rotation about the axis and under the flip.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SymmetryResiduals {
+    pub revolution_rms_mm: f32,
+    pub revolution_max_mm: f32,
+    pub reflection_rms_mm: f32,
+    pub reflection_max_mm: f32,
+}
+
+/// Everything `opde object` learns from a mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshAnalysis {
+    pub frame: SymmetryFrame,
+    /// Largest distance of the mesh from the symmetry-frame origin (mm).
+    pub radius_mm: f32,
+    /// Extent along the axis, symmetry frame: (min z, max z), mm; symmetric about 0.
+    pub axis_extent_mm: (f32, f32),
+    /// Largest distance of the mesh from the axis (mm).
+    pub axis_radius_mm: f32,
+    pub residuals: SymmetryResiduals,
+    /// Farthest-point-sampled surface keypoints, object frame (mm).
+    pub keypoints_obj: Vec<Point3<f32>>,
+}
+
+/// Analyses a validated mesh. `seed` fixes the surface samples, so results are reproducible.
+pub fn analyse_mesh(
+    mesh: &TriMesh,
+    axis: AxisChoice,
+    keypoints: usize,
+    seed: u64,
+) -> Result<MeshAnalysis, GeomError> {
+    mesh.validate()?;
+    let distance = MeshDistance::new(mesh);
+    let samples = sample_surface(mesh, RESIDUAL_SAMPLES, seed)?.points;
+    let (centroid, covariance) = surface_moments(mesh);
+
+    let candidates: Vec<Vector3<f32>> = match axis {
+        AxisChoice::Direction(d) => {
+            if !(d.iter().all(|c| c.is_finite()) && d.norm() > 1e-9) {
+                return Err(GeomError::BadAxis {
+                    axis: [d.x, d.y, d.z],
+                });
+            }
+            vec![d.normalize()]
+        }
+        AxisChoice::Auto => principal_axes_by_isolation(&covariance),
+    };
+    let mut best: Option<(SymmetryFrame, SymmetryResiduals)> = None;
+    for dir in candidates {
+        let frame = frame_on_axis(mesh, &samples, centroid, dir)?;
+        let residuals = symmetry_residuals(&samples, &distance, &frame);
+        // Prefer the earlier (more isolated) axis unless another is clearly more symmetric.
+        let better = best
+            .as_ref()
+            .is_none_or(|(_, b)| residuals.revolution_rms_mm < 0.8 * b.revolution_rms_mm);
+        if better {
+            best = Some((frame, residuals));
+        }
+    }
+    let (frame, residuals) = best.expect("at least one axis candidate");
+
+    let sym_from_obj = frame.sym_from_obj();
+    let in_sym: Vec<Point3<f32>> = mesh.vertices.iter().map(|v| sym_from_obj * v).collect();
+    let radius_mm = in_sym.iter().map(|p| p.coords.norm()).fold(0.0, f32::max);
+    let axis_radius_mm = in_sym
+        .iter()
+        .map(|p| p.xy().coords.norm())
+        .fold(0.0, f32::max);
+    let (lo, hi) = in_sym
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.z), hi.max(p.z))
+        });
+
+    let pool = sample_surface(mesh, KEYPOINT_POOL.max(keypoints), seed ^ 0x6b65_7970)?.points;
+    let keypoints_obj = farthest_point_sampling(&pool, keypoints)?
+        .into_iter()
+        .map(|i| pool[i])
+        .collect();
+
+    Ok(MeshAnalysis {
+        frame,
+        radius_mm,
+        axis_extent_mm: (lo, hi),
+        axis_radius_mm,
+        residuals,
+        keypoints_obj,
+    })
+}
+
+/// Residuals of `samples` (object frame, on the surface) under revolution and flip of `frame`.
+pub fn symmetry_residuals(
+    samples: &[Point3<f32>],
+    distance: &MeshDistance,
+    frame: &SymmetryFrame,
+) -> SymmetryResiduals {
+    let stats = |moved: &mut dyn Iterator<Item = Point3<f32>>| {
+        let (mut sum2, mut max, mut n) = (0.0f64, 0.0f32, 0usize);
+        for p in moved {
+            let d = distance.distance(&p);
+            sum2 += (d as f64) * (d as f64);
+            max = max.max(d);
+            n += 1;
+        }
+        (((sum2 / n.max(1) as f64).sqrt()) as f32, max)
+    };
+    let revolutions: Vec<_> = RESIDUAL_ANGLES_DEG
+        .iter()
+        .map(|&a| frame.revolve_obj(a))
+        .collect();
+    let (revolution_rms_mm, revolution_max_mm) = stats(
+        &mut revolutions
+            .iter()
+            .flat_map(|t| samples.iter().map(move |p| t * p)),
+    );
+    let flip = frame.flip_obj();
+    let (reflection_rms_mm, reflection_max_mm) = stats(&mut samples.iter().map(|p| flip * p));
+    SymmetryResiduals {
+        revolution_rms_mm,
+        revolution_max_mm,
+        reflection_rms_mm,
+        reflection_max_mm,
+    }
+}
+
+/// Area-weighted centroid and covariance of the surface, exact per triangle:
+/// `∫_T x xᵀ dA = A/12 · (Σ vₖvₖᵀ + s sᵀ)` with `s = Σ vₖ` (the standard triangle second moment).
+fn surface_moments(mesh: &TriMesh) -> (Point3<f32>, Matrix3<f64>) {
+    let mut area = 0.0f64;
+    let mut first = Vector3::<f64>::zeros();
+    let mut second = Matrix3::<f64>::zeros();
+    for t in 0..mesh.triangles.len() {
+        let a = mesh.triangle_area(t) as f64;
+        let v = mesh.corners(t).map(|p| p.coords.cast::<f64>());
+        let s = v[0] + v[1] + v[2];
+        area += a;
+        first += s * (a / 3.0);
+        second += (v[0] * v[0].transpose()
+            + v[1] * v[1].transpose()
+            + v[2] * v[2].transpose()
+            + s * s.transpose())
+            * (a / 12.0);
+    }
+    let c = first / area;
+    let cov = second / area - c * c.transpose();
+    (Point3::from(c.cast::<f32>()), cov)
+}
+
+/// The three principal axes, the most isolated eigenvalue first: for a part of revolution two
+/// eigenvalues are equal and the axis is the third (the largest for a shaft, the smallest for a
+/// disc).
+fn principal_axes_by_isolation(cov: &Matrix3<f64>) -> Vec<Vector3<f32>> {
+    let eig = SymmetricEigen::new(*cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let l = order.map(|i| eig.eigenvalues[i]);
+    let isolation = [l[1] - l[0], (l[1] - l[0]).min(l[2] - l[1]), l[2] - l[1]];
+    let mut ranked = [0usize, 1, 2];
+    ranked.sort_by(|&a, &b| isolation[b].total_cmp(&isolation[a]));
+    ranked
+        .iter()
+        .map(|&r| {
+            eig.eigenvectors
+                .column(order[r])
+                .into_owned()
+                .cast::<f32>()
+                .normalize()
+        })
+        .collect()
+}
+
+/// The symmetry frame with z along `dir` through `centroid`, the origin moved to the middle of
+/// the extent, and the sign of z fixed by the surface's skew along the axis (so it does not depend
+/// on the eigen solver), falling back to the largest component being positive.
+fn frame_on_axis(
+    mesh: &TriMesh,
+    samples: &[Point3<f32>],
+    centroid: Point3<f32>,
+    dir: Vector3<f32>,
+) -> Result<SymmetryFrame, GeomError> {
+    let mut z = dir.normalize();
+    let (lo, hi) = mesh
+        .vertices
+        .iter()
+        .map(|v| (v - centroid).dot(&z))
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t), hi.max(t))
+        });
+    let origin = centroid + z * (0.5 * (lo + hi));
+    let half = 0.5 * (hi - lo);
+    let skew = samples
+        .iter()
+        .map(|p| ((p - origin).dot(&z) / half.max(1e-6)).powi(3) as f64)
+        .sum::<f64>()
+        / samples.len().max(1) as f64;
+    let flip = if skew.abs() > 1e-3 {
+        skew < 0.0
+    } else {
+        z[z.iamax()] < 0.0
+    };
+    if flip {
+        z = -z;
+    }
+    SymmetryFrame::from_axis(origin, z)
+}

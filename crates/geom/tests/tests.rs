@@ -1,0 +1,10 @@
+//! Integration tests of opde-geom: one binary, one module per concern.
+
+mod common;
+mod filters;
+mod fps;
+mod grid;
+mod knn;
+mod mesh;
+mod normals;
+mod pose;
