@@ -2,14 +2,20 @@
 
 use std::num::NonZeroUsize;
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::leaf_strategies::VecOfArenas;
+use kiddo::{Eytzinger, KdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
 use crate::GeomError;
 
+/// kiddo's immutable layout with 16-point leaves: 23,040 queries into 4,096 points take 4.5 ms
+/// here against 5.4 ms with the default 32 (measured with criterion, see docs/performance.md).
+type Tree = KdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, 3, LEAF>, 3, LEAF>;
+const LEAF: usize = 16;
+
 /// A k-d tree over points in mm; items are the points' indices.
 pub struct KdIndex {
-    tree: ImmutableKdTree<f32, 3>,
+    tree: Tree,
     len: usize,
 }
 
@@ -32,7 +38,7 @@ impl KdIndex {
             });
         }
         let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::new_from_slice(&coords).map_err(|_| GeomError::EmptyCloud)?;
+        let tree = Tree::new_from_slice(&coords).map_err(|_| GeomError::EmptyCloud)?;
         Ok(Self {
             tree,
             len: points.len(),

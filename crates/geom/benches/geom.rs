@@ -1,0 +1,60 @@
+//! Geometry benchmarks: the nearest-neighbour work of one inference (720 candidates × 32
+//! keypoints into a 4,096-point crop) and kNN-30 normal estimation.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use opde_geom::nalgebra::Point3;
+use opde_geom::{KdIndex, estimate_normals};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+
+/// `n` points on a wavy surface patch about 500 mm in front of the camera, like a depth crop.
+fn surface(n: usize, seed: u64) -> Vec<Point3<f32>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let side = (n as f32).sqrt() * 0.5; // ~0.5 mm spacing
+    (0..n)
+        .map(|_| {
+            let (x, y) = (rng.random_range(-side..side), rng.random_range(-side..side));
+            Point3::new(x, y, 500.0 + 5.0 * (x * 0.1).sin() * (y * 0.07).cos())
+        })
+        .collect()
+}
+
+fn nn_queries(c: &mut Criterion) {
+    let points = surface(4096, 1);
+    let index = KdIndex::new(&points).expect("valid");
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let queries: Vec<Point3<f32>> = (0..720 * 32)
+        .map(|_| {
+            let jitter: [f32; 3] = rng.random();
+            points[rng.random_range(0..points.len())]
+                + opde_geom::nalgebra::Vector3::from(jitter.map(|v| v - 0.5))
+        })
+        .collect();
+    c.bench_function("nn_23040_queries_into_4096", |b| {
+        b.iter(|| {
+            let mut sum = 0usize;
+            for q in &queries {
+                sum += index.nearest(q).index;
+            }
+            black_box(sum)
+        })
+    });
+}
+
+fn normals(c: &mut Criterion) {
+    let small = surface(4096, 3);
+    c.bench_function("normals_knn30_4096", |b| {
+        b.iter(|| black_box(estimate_normals(&small, 30, Point3::origin())))
+    });
+    let large = surface(300_000, 4);
+    let mut g = c.benchmark_group("large");
+    g.sample_size(10);
+    g.bench_function("normals_knn30_300k", |b| {
+        b.iter(|| black_box(estimate_normals(&large, 30, Point3::origin())))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, nn_queries, normals);
+criterion_main!(benches);
