@@ -34,7 +34,7 @@ fn shared_data(rel: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        println!("skipped: {} is absent", p.display());
+        skip_note(&p);
         None
     }
 }
@@ -201,4 +201,15 @@ fn info_on_the_real_pcd_and_depth_image() {
     assert!((390.0..400.0).contains(&zmin), "{zmin}");
     // Without intrinsics the depth image is refused with the fix in the message.
     assert_one_line_error(&opde(&["info", png]), &["--intrinsics"]);
+}
+
+/// Says why a test skipped. Written to the stderr handle directly: the test harness captures
+/// `println!`, and a skip should be visible in the normal test output.
+fn skip_note(missing: &Path) {
+    use std::io::Write as _;
+    let _ = writeln!(
+        std::io::stderr(),
+        "skipped: {} is absent (the real test data live in ../shared/data beside the repository; set OPDE_SHARED_DATA)",
+        missing.display()
+    );
 }

@@ -39,3 +39,14 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// Says why a test skipped. Written to the stderr handle directly: the test harness captures
+/// `println!`, and a skip should be visible in the normal test output.
+fn skip_note(missing: &Path) {
+    use std::io::Write as _;
+    let _ = writeln!(
+        std::io::stderr(),
+        "skipped: {} is absent (the real test data live in ../shared/data beside the repository; set OPDE_SHARED_DATA)",
+        missing.display()
+    );
+}
