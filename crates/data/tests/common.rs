@@ -32,10 +32,7 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
     if path.exists() {
         Some(path)
     } else {
-        println!(
-            "skipped: {} is absent (the shared test data live beside the repository)",
-            path.display()
-        );
+        skip_note(&path);
         None
     }
 }
