@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector3;
-use opde_data::bop::read_models_info;
+use opde_data::bop::continuous_axis_beside;
 use opde_data::{AxisSource, ObjectSpec, read_mesh};
 use opde_geom::TriMesh;
 use opde_geom::mesh::AxisChoice;
@@ -51,23 +51,6 @@ fn parse_axis(text: &str) -> Result<Option<Vector3<f32>>> {
     })
 }
 
-/// The axis of a BOP `symmetries_continuous` entry for `models/obj_NNNNNN.ply`, when one exists.
-fn bop_axis(path: &Path) -> Result<Option<Vector3<f32>>> {
-    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-    let Some(id) = stem
-        .strip_prefix("obj_")
-        .and_then(|n| n.parse::<u32>().ok())
-    else {
-        return Ok(None);
-    };
-    let info_path = path.with_file_name("models_info.json");
-    if !info_path.exists() {
-        return Ok(None);
-    }
-    let info = read_models_info(&info_path)?;
-    Ok(info.get(&id).and_then(|m| m.continuous_axis()))
-}
-
 impl Settings {
     fn from_args(a: ObjectArgs) -> Result<Self> {
         if a.keypoints == 0 {
@@ -91,7 +74,7 @@ impl Settings {
                         .with_context(|| format!("{} scaled by {}", path.display(), a.scale))?;
                     m
                 };
-                (mesh, bop_axis(path)?)
+                (mesh, continuous_axis_beside(path)?)
             }
         };
         let (axis, axis_source) = match (parse_axis(&a.axis)?, bop) {

@@ -213,3 +213,49 @@ fn skip_note(missing: &Path) {
         missing.display()
     );
 }
+
+#[test]
+fn object_takes_the_axis_of_a_bop_continuous_symmetry() {
+    let dir = std::env::temp_dir().join(format!("opde-cli-bop-{}", std::process::id()));
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).expect("writable");
+    // A shaft along z whose models_info.json declares the x axis: not the true axis, so the
+    // result shows which one was used (the declared one wins over auto-detection).
+    let mesh = opde_geom::mesh::revolve_profile(
+        &[
+            (0.0, 0.0),
+            (5.0, 0.0),
+            (5.0, 3.0),
+            (3.0, 3.0),
+            (3.0, 30.0),
+            (0.0, 30.0),
+        ],
+        32,
+    );
+    opde_data::ply::write_ply_mesh(&models.join("obj_000007.ply"), &mesh).expect("writes");
+    let mut info = opde_data::bop::ModelInfo::from_mesh(&mesh);
+    info.symmetries_continuous
+        .push(opde_data::bop::ContinuousSymmetry {
+            axis: [1.0, 0.0, 0.0],
+            offset: [0.0, 0.0, 0.0],
+        });
+    opde_data::bop::write_models_info(
+        &models.join("models_info.json"),
+        &[(7u32, info)].into_iter().collect(),
+    )
+    .expect("writes");
+    let o = opde(&[
+        "object",
+        models.join("obj_000007.ply").to_str().expect("utf-8"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    assert_eq!(v["axis_source"], "bop");
+    // The symmetry frame's z axis (third column of obj_from_sym) is the declared x axis.
+    assert!(
+        (v["obj_from_sym"][0][2].as_f64().expect("number").abs() - 1.0).abs() < 1e-6,
+        "{}",
+        v["obj_from_sym"]
+    );
+}

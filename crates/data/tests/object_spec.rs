@@ -58,3 +58,19 @@ fn spec_in_other_units_or_with_a_broken_frame_is_rejected() {
     let e = ObjectSpec::read(&dir.join("f.json")).expect_err("not rigid");
     assert!(e.to_string().contains("obj_from_sym"), "{e}");
 }
+
+/// Golden: the spec of a fixed mesh (its hash, first keypoint and residuals) does not drift.
+#[test]
+fn spec_golden() {
+    let s = spec();
+    assert_eq!(&s.mesh.sha256[..16], GOLDEN_SHA_PREFIX);
+    let k = s.keypoints_obj[0];
+    assert!(
+        k.iter()
+            .zip(GOLDEN_FIRST_KEYPOINT)
+            .all(|(a, b)| (a - b).abs() < 1e-4),
+        "{k:?}"
+    );
+}
+const GOLDEN_SHA_PREFIX: &str = "57b1e2b2935fd09d";
+const GOLDEN_FIRST_KEYPOINT: [f32; 3] = [-2.921_290_2, -0.600_014_15, 29.999_998];

@@ -99,3 +99,19 @@ fn voxel_averages_normals() {
     let n = down.normals.expect("kept")[0];
     assert!((n - Vector3::new(1.0, 1.0, 0.0).normalize()).norm() < 1e-6);
 }
+
+/// Golden: the seeded stream behind every crop resampling. A change here changes every
+/// dataset and training run made with the same seed.
+#[test]
+fn resample_golden() {
+    assert_eq!(
+        resample_indices(10, 5, 42).expect("non-empty"),
+        GOLDEN_SUBSET
+    );
+    assert_eq!(
+        resample_indices(3, 8, 11).expect("non-empty"),
+        GOLDEN_REPEAT
+    );
+}
+const GOLDEN_SUBSET: [usize; 5] = [2, 7, 3, 9, 8];
+const GOLDEN_REPEAT: [usize; 8] = [0, 1, 2, 0, 1, 2, 0, 1];

@@ -6,7 +6,8 @@ mod models_info;
 mod scene;
 
 pub use models_info::{
-    ContinuousSymmetry, ModelInfo, ModelsInfo, read_models_info, write_models_info,
+    ContinuousSymmetry, ModelInfo, ModelsInfo, continuous_axis_beside, read_models_info,
+    write_models_info,
 };
 pub use scene::{BopScene, GtInfo, GtInstance, SceneCamera};
 

@@ -80,3 +80,26 @@ impl ModelInfo {
         }
     }
 }
+
+/// For a BOP model file `…/models/obj_NNNNNN.ply`, the continuous-symmetry axis that the
+/// `models_info.json` beside it gives for object NNNNNN; `None` when the name is not a BOP model
+/// name, the file is absent, or the object has no continuous symmetry.
+pub fn continuous_axis_beside(model_path: &Path) -> Result<Option<Vector3<f32>>> {
+    let stem = model_path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("");
+    let Some(id) = stem
+        .strip_prefix("obj_")
+        .and_then(|n| n.parse::<u32>().ok())
+    else {
+        return Ok(None);
+    };
+    let info_path = model_path.with_file_name("models_info.json");
+    if !info_path.exists() {
+        return Ok(None);
+    }
+    Ok(read_models_info(&info_path)?
+        .get(&id)
+        .and_then(ModelInfo::continuous_axis))
+}
