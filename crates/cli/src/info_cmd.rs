@@ -210,7 +210,7 @@ fn print_report(r: &Report) {
                 file.display()
             );
             println!(
-                "surface    {area_mm2:.1} mm², {}",
+                "surface    {area_mm2:.4} mm², {}",
                 if *watertight {
                     "watertight"
                 } else {

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use nalgebra::Vector3;
 use opde_data::bop::continuous_axis_beside;
-use opde_data::{AxisSource, ObjectSpec, read_mesh};
-use opde_geom::TriMesh;
+use opde_data::{AxisSource, DataErrorKind, ObjectSpec, read_mesh};
 use opde_geom::mesh::AxisChoice;
+use opde_geom::{GeomError, TriMesh};
 
 use crate::args::ObjectArgs;
 use crate::builtin::{builtin_mesh, default_name};
@@ -67,7 +67,12 @@ impl Settings {
             None => {
                 let path = Path::new(&a.mesh);
                 let mesh = if a.scale == 1.0 {
-                    read_mesh(path)?
+                    read_mesh(path).map_err(|e| match e.kind {
+                        DataErrorKind::Geometry(GeomError::MeshLooksLikeMetres { .. }) => {
+                            anyhow::anyhow!("{e}; here: --scale 1000")
+                        }
+                        _ => e.into(),
+                    })?
                 } else {
                     let m = opde_data::read_mesh_unchecked(path)?.scaled(a.scale);
                     m.validate()
