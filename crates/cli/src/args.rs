@@ -25,11 +25,14 @@ pub enum Command {
     Object(ObjectArgs),
     /// Describe a point cloud, depth image or mesh file: counts, normals, bounds, units check.
     Info(InfoArgs),
+    /// Generate a synthetic BOP dataset: parts dropped into a bin, seen by a simulated depth camera.
+    Synth(SynthArgs),
 }
 
 #[derive(Debug, Args)]
 pub struct ObjectArgs {
-    /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part (builtin:shaft).
+    /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part: builtin:object-1 (screw-like),
+    /// builtin:object-2 (cylinder with one square recess), builtin:shaft.
     pub mesh: String,
     /// Symmetry axis: auto (principal axis of the surface inertia, or a BOP models_info.json
     /// continuous symmetry beside an obj_NNNNNN.ply), x, y, z, or a direction X,Y,Z in the
@@ -51,6 +54,9 @@ pub struct ObjectArgs {
     /// Print the spec as JSON on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Also write the mesh (in mm) to this file: .stl or .ply.
+    #[arg(long)]
+    pub export: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -66,4 +72,45 @@ pub struct InfoArgs {
     /// Print JSON instead of the summary.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// The part: builtin:object-1, builtin:object-2, builtin:shaft, or a mesh file in mm.
+    #[arg(long, default_value = "builtin:object-2")]
+    pub object: String,
+    /// Number of scenes (one bin drop and one depth image each).
+    #[arg(long, default_value_t = 20)]
+    pub scenes: u32,
+    /// Output folder (must not hold a dataset yet).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed: the same seed gives byte-identical output.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Camera preset: zivid (1944 × 1200, the real bin data's intrinsics) or small (640 × 480).
+    #[arg(long, default_value = "zivid")]
+    pub camera: String,
+    /// Copies per scene: N or LO..HI (inclusive).
+    #[arg(long, default_value = "5..30")]
+    pub instances: String,
+    /// Distractor blocks per scene (rendered, not annotated): N or LO..HI.
+    #[arg(long, default_value = "0")]
+    pub distractors: String,
+    /// Noise of the test split: default (Zivid-like) or none. Train scenes are written without
+    /// noise (the trainer adds it on the fly) unless --train-noise default.
+    #[arg(long, default_value = "default")]
+    pub noise: String,
+    /// Noise of the train split: none or default.
+    #[arg(long, default_value = "none")]
+    pub train_noise: String,
+    /// Share of scenes (the last ones) that go to test/.
+    #[arg(long, default_value_t = 0.1)]
+    pub test_fraction: f32,
+    /// Bin interior W×D×H in mm.
+    #[arg(long, default_value = "200x150x80")]
+    pub bin: String,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }

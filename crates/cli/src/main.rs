@@ -4,6 +4,7 @@ mod args;
 mod builtin;
 mod info_cmd;
 mod object_cmd;
+mod synth_cmd;
 
 use std::process::ExitCode;
 
@@ -14,6 +15,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         args::Command::Object(a) => object_cmd::run(a),
         args::Command::Info(a) => info_cmd::run(a),
+        args::Command::Synth(a) => synth_cmd::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -25,6 +25,7 @@ struct Settings {
     name: String,
     out: Option<PathBuf>,
     json: bool,
+    export: Option<PathBuf>,
 }
 
 fn parse_axis(text: &str) -> Result<Option<Vector3<f32>>> {
@@ -96,6 +97,7 @@ impl Settings {
             keypoints: a.keypoints,
             out: a.out,
             json: a.json,
+            export: a.export,
         })
     }
 }
@@ -114,15 +116,25 @@ pub fn run(args: ObjectArgs) -> Result<()> {
     if let Some(out) = &s.out {
         spec.write(out)?;
     }
+    if let Some(path) = &s.export {
+        match opde_data::mesh_io::extension(path).as_str() {
+            "stl" => opde_data::stl::write_stl(path, &s.mesh)?,
+            "ply" => opde_data::ply::write_ply_mesh(path, &s.mesh)?,
+            other => bail!(
+                "--export {}: cannot write .{other}; use .stl or .ply",
+                path.display()
+            ),
+        }
+    }
     if s.json {
         println!("{}", serde_json::to_string_pretty(&spec)?);
     } else {
-        print_summary(&spec, s.out.as_deref());
+        print_summary(&spec, s.out.as_deref(), s.export.as_deref());
     }
     Ok(())
 }
 
-fn print_summary(spec: &ObjectSpec, out: Option<&Path>) {
+fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
     let frame = spec.frame();
     let axis = frame.axis_obj();
     let origin = frame.origin_obj();
@@ -193,5 +205,8 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>) {
     match out {
         Some(p) => println!("saved      {}", p.display()),
         None => println!("(not saved; pass --out object.json to write the spec)"),
+    }
+    if let Some(p) = export {
+        println!("mesh       {}", p.display());
     }
 }

@@ -72,5 +72,5 @@ fn spec_golden() {
         "{k:?}"
     );
 }
-const GOLDEN_SHA_PREFIX: &str = "57b1e2b2935fd09d";
+const GOLDEN_SHA_PREFIX: &str = "ad67a26346a8b53b";
 const GOLDEN_FIRST_KEYPOINT: [f32; 3] = [-2.921_290_2, -0.600_014_15, 29.999_998];

@@ -212,3 +212,23 @@ fn bad_meshes_give_typed_errors() {
         Err(GeomError::EmptyMesh)
     ));
 }
+
+/// Regression: revolving a profile that starts or ends on the axis put `-0.0` and `0.0`
+/// coordinates on the axis, which welding kept apart, so the caps were open.
+#[test]
+fn revolve_profile_on_axis_is_watertight_after_welding() {
+    let m = stepped_shaft().welded();
+    let mut uses = std::collections::HashMap::<(u32, u32), u32>::new();
+    for t in &m.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    assert!(uses.values().all(|&n| n == 2));
+    let neg_zero = TriMesh::new(
+        vec![Point3::new(-0.0, 0.0, 0.0), Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)],
+        vec![[0, 2, 1]],
+    );
+    assert_eq!(neg_zero.welded().vertices.len(), 2);
+}

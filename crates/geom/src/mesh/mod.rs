@@ -120,7 +120,8 @@ impl TriMesh {
             .vertices
             .iter()
             .map(|v| {
-                let key = [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+                // `+ 0.0` maps −0.0 to 0.0, which compare equal but differ in bits.
+                let key = [v.x + 0.0, v.y + 0.0, v.z + 0.0].map(f32::to_bits);
                 *index_of.entry(key).or_insert_with(|| {
                     vertices.push(*v);
                     (vertices.len() - 1) as u32

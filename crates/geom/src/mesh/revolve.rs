@@ -15,7 +15,13 @@ pub fn revolve_profile(profile: &[(f32, f32)], segments: u32) -> TriMesh {
         let start = vertices.len() as u32;
         for s in 0..seg {
             let phi = s as f32 / seg as f32 * std::f32::consts::TAU;
-            vertices.push(Point3::new(r * phi.cos(), r * phi.sin(), z));
+            // Exact zeros on the axis, so that welding joins the ring into one vertex.
+            let (x, y) = if r == 0.0 {
+                (0.0, 0.0)
+            } else {
+                (r * phi.cos(), r * phi.sin())
+            };
+            vertices.push(Point3::new(x, y, z));
         }
         start
     };

@@ -1,0 +1,330 @@
+//! A whole synthetic BOP dataset: models, train and test scenes, in parallel over scenes.
+//!
+//! Layout (DESIGN.md): `models/obj_NNNNNN.ply`, `models/models_info.json`,
+//! `models/opde_objects.json` (opde's symmetry frames), `train/NNNNNN/`, `test/NNNNNN/`, plus
+//! `camera.json` and `opde_synth.json` (the settings, for provenance). Scene `i` of `N` goes to
+//! `test/` when `i ≥ N − round(N · test_fraction)`. Noise discipline: train scenes are written
+//! with `train_noise` (none by default: the trainer adds noise on the fly), test scenes with
+//! `test_noise` (the fixed, seeded default).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use opde_data::bop::{BopDataset, ContinuousSymmetry, ModelInfo, write_models_info};
+use opde_data::ply::write_ply_mesh;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::SynthError;
+use crate::bin::BinConfig;
+use crate::camera::CameraConfig;
+use crate::noise::NoiseConfig;
+use crate::object::SynthObject;
+use crate::parts::cuboid;
+use crate::physics::PhysicsPart;
+use crate::scene::{SceneRecipe, StageTimes, make_scene};
+use crate::writer::write_scene;
+
+/// Parts whose surface moves less than this under revolution get `symmetries_continuous`.
+const SYMMETRIC_BELOW_MM: f32 = 0.5;
+/// Depth PNGs store 0.1 mm per unit (up to 6.5 m), as the Zivid data.
+pub const DEPTH_SCALE: f32 = 0.1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SynthConfig {
+    /// `builtin:NAME` or a mesh path.
+    pub object: String,
+    pub obj_id: u32,
+    pub scenes: u32,
+    pub seed: u64,
+    pub camera: CameraConfig,
+    pub bin: BinConfig,
+    /// Inclusive range of copies per scene.
+    pub instances: (usize, usize),
+    /// Inclusive range of distractor blocks per scene (rendered, not annotated).
+    pub distractors: (usize, usize),
+    pub train_noise: NoiseConfig,
+    pub test_noise: NoiseConfig,
+    pub test_fraction: f32,
+}
+
+impl SynthConfig {
+    pub fn new(object: &str) -> Self {
+        Self {
+            object: object.to_string(),
+            obj_id: 1,
+            scenes: 10,
+            seed: 7,
+            camera: CameraConfig::zivid(),
+            bin: BinConfig::default(),
+            instances: (5, 30),
+            distractors: (0, 0),
+            train_noise: NoiseConfig::none(),
+            test_noise: NoiseConfig::default(),
+            test_fraction: 0.1,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), SynthError> {
+        if self.scenes == 0 {
+            return Err(SynthError::TooFew {
+                what: "the number of scenes",
+                min: 1,
+                got: 0,
+            });
+        }
+        let (lo, hi) = self.instances;
+        if hi == 0 {
+            return Err(SynthError::TooFew {
+                what: "the number of instances per scene",
+                min: 1,
+                got: 0,
+            });
+        }
+        if lo > hi {
+            return Err(SynthError::BadRange { lo, hi });
+        }
+        if lo == 0 {
+            return Err(SynthError::TooFew {
+                what: "the smallest number of instances per scene",
+                min: 1,
+                got: 0,
+            });
+        }
+        if self.distractors.0 > self.distractors.1 {
+            return Err(SynthError::BadRange {
+                lo: self.distractors.0,
+                hi: self.distractors.1,
+            });
+        }
+        if !(0.0..=1.0).contains(&self.test_fraction) {
+            return Err(SynthError::OutOfRange {
+                what: "the test fraction",
+                range: "0–1",
+                got: self.test_fraction,
+            });
+        }
+        self.bin.validate()
+    }
+
+    pub fn test_scenes(&self) -> u32 {
+        (self.scenes as f32 * self.test_fraction).round() as u32
+    }
+
+    pub fn split_of(&self, scene: u32) -> &'static str {
+        if scene >= self.scenes - self.test_scenes() {
+            "test"
+        } else {
+            "train"
+        }
+    }
+}
+
+/// What happened to one scene (for progress reports).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneReport {
+    pub scene: u32,
+    pub split: &'static str,
+    pub instances: usize,
+    pub visible_half: usize,
+    pub times: StageTimes,
+    /// Drops it took to get the pile at rest.
+    pub drops: u32,
+}
+
+/// The closing summary of a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    pub scenes: u32,
+    pub train_scenes: u32,
+    pub test_scenes: u32,
+    pub instances: usize,
+    /// Instances with visibility ≥ 0.5 (the ones training and evaluation use).
+    pub visible_half: usize,
+    pub wall: Duration,
+    /// Summed over scenes (threads run in parallel, so these can exceed the wall time).
+    pub times: StageTimes,
+    pub warnings: Vec<String>,
+    pub convex_pieces: usize,
+    /// Scenes whose first pile did not settle and was dropped again.
+    pub redropped: u32,
+}
+
+/// The distractor: a 20 × 12 × 8 mm block.
+fn distractor_mesh() -> opde_geom::TriMesh {
+    cuboid(
+        opde_geom::nalgebra::Point3::new(-10.0, -6.0, -4.0),
+        opde_geom::nalgebra::Point3::new(10.0, 6.0, 4.0),
+    )
+}
+
+/// Checks that `out` can be written and holds no dataset yet; creates it.
+fn prepare_output(out: &Path) -> Result<(), SynthError> {
+    if out.join("models").exists() || out.join("train").exists() || out.join("test").exists() {
+        return Err(SynthError::OutputNotEmpty(out.to_path_buf()));
+    }
+    std::fs::create_dir_all(out.join("models")).map_err(|source| SynthError::Unwritable {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let probe = out.join(".opde-write-test");
+    std::fs::write(&probe, b"").map_err(|source| SynthError::Unwritable {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+fn write_models(out: &Path, cfg: &SynthConfig, object: &SynthObject) -> Result<(), SynthError> {
+    let ds = BopDataset::new(out);
+    write_ply_mesh(&ds.model_path(cfg.obj_id), &object.mesh)?;
+    let mut info = ModelInfo::from_mesh(&object.mesh);
+    if object.spec.residuals.revolution_max_mm < SYMMETRIC_BELOW_MM {
+        let frame = object.spec.frame();
+        info.symmetries_continuous.push(ContinuousSymmetry {
+            axis: frame.axis_obj().into(),
+            offset: frame.origin_obj().coords.into(),
+        });
+    }
+    write_models_info(
+        &ds.models_info_path(),
+        &BTreeMap::from([(cfg.obj_id, info)]),
+    )?;
+    let specs = BTreeMap::from([(cfg.obj_id.to_string(), &object.spec)]);
+    std::fs::write(ds.models_dir().join("opde_objects.json"), pretty(&specs)).map_err(
+        |source| SynthError::Unwritable {
+            path: ds.models_dir(),
+            source,
+        },
+    )?;
+    let camera = serde_json::json!({
+        "cam_K": cfg.camera.intrinsics.cam_k(),
+        "depth_scale": DEPTH_SCALE,
+        "width": cfg.camera.width,
+        "height": cfg.camera.height,
+    });
+    std::fs::write(out.join("camera.json"), pretty(&camera)).map_err(|source| {
+        SynthError::Unwritable {
+            path: out.to_path_buf(),
+            source,
+        }
+    })?;
+    std::fs::write(out.join("opde_synth.json"), pretty(cfg)).map_err(|source| {
+        SynthError::Unwritable {
+            path: out.to_path_buf(),
+            source,
+        }
+    })?;
+    Ok(())
+}
+
+/// Pretty JSON with a trailing newline.
+fn pretty<T: Serialize>(value: &T) -> String {
+    let mut s = serde_json::to_string_pretty(value).expect("plain data serialises");
+    s.push('\n');
+    s
+}
+
+/// Generates the dataset into `out`. `progress` is called once per finished scene, from the
+/// worker threads.
+pub fn generate(
+    cfg: &SynthConfig,
+    out: &Path,
+    progress: &(dyn Fn(&SceneReport) + Sync),
+) -> Result<Summary, SynthError> {
+    cfg.validate()?;
+    let start = Instant::now();
+    let object = SynthObject::load(&cfg.object, cfg.obj_id)?;
+    cfg.bin.check_fits(object.diameter_mm())?;
+    let mut warnings = Vec::new();
+    if !object.watertight {
+        warnings.push(format!(
+            "{} is not watertight: rendering and physics still work, but visibility counts near open edges may be off",
+            cfg.object
+        ));
+    }
+    prepare_output(out)?;
+    write_models(out, cfg, &object)?;
+
+    let distractor_mesh = distractor_mesh();
+    let distractor_physics = PhysicsPart::new(&distractor_mesh);
+    let with_distractors = cfg.distractors.1 > 0;
+    let ds = BopDataset::new(out);
+    let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.scenes)
+        .into_par_iter()
+        .map(|scene| {
+            let split = cfg.split_of(scene);
+            let recipe = SceneRecipe {
+                object: &object,
+                distractor: with_distractors.then_some((&distractor_mesh, &distractor_physics)),
+                instances: cfg.instances,
+                distractors: cfg.distractors,
+                bin: &cfg.bin,
+                camera: &cfg.camera,
+                noise: if split == "test" {
+                    &cfg.test_noise
+                } else {
+                    &cfg.train_noise
+                },
+                depth_scale: DEPTH_SCALE,
+            };
+            // One independent stream per scene: the output does not depend on thread order.
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+            rng.set_stream(scene as u64);
+            let mut s = make_scene(&recipe, scene, &mut rng)?;
+            let t = Instant::now();
+            write_scene(
+                &ds.scene_dir(split, scene),
+                &s,
+                &cfg.camera,
+                DEPTH_SCALE,
+                cfg.obj_id,
+            )?;
+            s.times.write = t.elapsed();
+            let report = SceneReport {
+                scene,
+                split,
+                instances: s.instances.len(),
+                visible_half: s
+                    .instances
+                    .iter()
+                    .filter(|i| i.visib_fract() >= 0.5)
+                    .count(),
+                times: s.times,
+                drops: s.drops,
+            };
+            progress(&report);
+            Ok(report)
+        })
+        .collect();
+    let mut summary = Summary {
+        scenes: cfg.scenes,
+        train_scenes: cfg.scenes - cfg.test_scenes(),
+        test_scenes: cfg.test_scenes(),
+        instances: 0,
+        visible_half: 0,
+        wall: Duration::ZERO,
+        times: StageTimes::default(),
+        warnings,
+        convex_pieces: object.physics.pieces(),
+        redropped: 0,
+    };
+    for r in results {
+        let r = r?;
+        summary.instances += r.instances;
+        summary.visible_half += r.visible_half;
+        summary.times += r.times;
+        summary.redropped += u32::from(r.drops > 1);
+    }
+    summary.wall = start.elapsed();
+    Ok(summary)
+}
+
+/// The scene folder of scene `id` in a dataset made with `cfg`.
+pub fn scene_dir(out: &Path, cfg: &SynthConfig, id: u32) -> PathBuf {
+    BopDataset::new(out).scene_dir(cfg.split_of(id), id)
+}

@@ -1,0 +1,262 @@
+//! Sensor noise on depth images, after the paper's ArrowPose-style augmentation. Each effect has
+//! a probability and a size; sizes in pixels scale with the image (given for a 1944 × 1200 image).
+//! The same functions serve the generator (test splits) and the trainer (noise on the fly).
+
+use opde_data::depth::DepthImage;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::gaussian;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NoiseConfig {
+    /// Gaussian depth noise: probability and σ (mm).
+    pub gaussian_p: f32,
+    pub gaussian_sigma_mm: f32,
+    /// Drop-out along depth discontinuities (a Canny-like edge test on the depth): probability,
+    /// the depth step (mm) that makes an edge, and the share of edge pixels dropped.
+    pub edge_p: f32,
+    pub edge_step_mm: f32,
+    pub edge_drop: f32,
+    /// Small holes (radius 1–4 px at full size): probability and how many per megapixel.
+    pub small_holes_p: f32,
+    pub small_holes_per_mpx: f32,
+    /// Large holes (radius 2–8 % of the image height): probability and up to how many.
+    pub large_holes_p: f32,
+    pub large_holes_max: u32,
+    /// 3 × 3 median blur of the valid depths: probability.
+    pub median_p: f32,
+    /// Missing data beyond a random line, up to this share of the image: probability and share.
+    pub half_plane_p: f32,
+    pub half_plane_max_share: f32,
+    /// Depth-scale jitter: probability and σ of the relative scale.
+    pub scale_p: f32,
+    pub scale_sigma: f32,
+}
+
+impl NoiseConfig {
+    /// No noise at all.
+    pub fn none() -> Self {
+        Self {
+            gaussian_p: 0.0,
+            gaussian_sigma_mm: 0.0,
+            edge_p: 0.0,
+            edge_step_mm: 3.0,
+            edge_drop: 0.0,
+            small_holes_p: 0.0,
+            small_holes_per_mpx: 0.0,
+            large_holes_p: 0.0,
+            large_holes_max: 0,
+            median_p: 0.0,
+            half_plane_p: 0.0,
+            half_plane_max_share: 0.0,
+            scale_p: 0.0,
+            scale_sigma: 0.0,
+        }
+    }
+
+    pub fn is_none(&self) -> bool {
+        [
+            self.gaussian_p,
+            self.edge_p,
+            self.small_holes_p,
+            self.large_holes_p,
+            self.median_p,
+            self.half_plane_p,
+            self.scale_p,
+        ]
+        .iter()
+        .all(|&p| p <= 0.0)
+    }
+}
+
+impl Default for NoiseConfig {
+    /// A structured-light sensor like the Zivid: sub-mm noise, edge drop-out, some holes.
+    fn default() -> Self {
+        Self {
+            gaussian_p: 1.0,
+            gaussian_sigma_mm: 0.15,
+            edge_p: 0.8,
+            edge_step_mm: 3.0,
+            edge_drop: 0.5,
+            small_holes_p: 0.7,
+            small_holes_per_mpx: 40.0,
+            large_holes_p: 0.3,
+            large_holes_max: 3,
+            median_p: 0.3,
+            half_plane_p: 0.2,
+            half_plane_max_share: 0.3,
+            scale_p: 0.5,
+            scale_sigma: 0.002,
+        }
+    }
+}
+
+/// Applies noise in place to a depth image in mm (0 = no data), `width × height`, row-major.
+pub fn apply_noise(
+    depth: &mut [f32],
+    width: u32,
+    height: u32,
+    cfg: &NoiseConfig,
+    rng: &mut impl Rng,
+) {
+    let (w, h) = (width as i32, height as i32);
+    let size = height as f32 / 1200.0;
+    if rng.random::<f32>() < cfg.scale_p {
+        let s = 1.0 + gaussian(rng, cfg.scale_sigma);
+        depth.iter_mut().filter(|z| **z > 0.0).for_each(|z| *z *= s);
+    }
+    if rng.random::<f32>() < cfg.edge_p {
+        let edges: Vec<usize> = (0..depth.len())
+            .filter(|&i| {
+                let (x, y) = ((i as i32) % w, (i as i32) / w);
+                let z = depth[i];
+                z > 0.0
+                    && [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|&(dx, dy)| {
+                        let (nx, ny) = (x + dx, y + dy);
+                        nx >= 0 && ny >= 0 && nx < w && ny < h && {
+                            let n = depth[(ny * w + nx) as usize];
+                            n == 0.0 || (n - z).abs() > cfg.edge_step_mm
+                        }
+                    })
+            })
+            .collect();
+        for i in edges {
+            if rng.random::<f32>() < cfg.edge_drop {
+                depth[i] = 0.0;
+            }
+        }
+    }
+    if rng.random::<f32>() < cfg.small_holes_p {
+        let n = (cfg.small_holes_per_mpx * (width * height) as f32 / 1e6).round() as u32;
+        for _ in 0..n {
+            let r = rng.random_range(1.0..4.0) * size;
+            disc(
+                depth,
+                w,
+                h,
+                rng.random_range(0..w),
+                rng.random_range(0..h),
+                r.max(0.7),
+            );
+        }
+    }
+    if rng.random::<f32>() < cfg.large_holes_p && cfg.large_holes_max > 0 {
+        for _ in 0..rng.random_range(1..=cfg.large_holes_max) {
+            let r = rng.random_range(0.02..0.08) * height as f32;
+            disc(
+                depth,
+                w,
+                h,
+                rng.random_range(0..w),
+                rng.random_range(0..h),
+                r,
+            );
+        }
+    }
+    if rng.random::<f32>() < cfg.median_p {
+        median3(depth, w, h);
+    }
+    if rng.random::<f32>() < cfg.half_plane_p && cfg.half_plane_max_share > 0.0 {
+        // A line at a random angle, placed so that at most the given share lies beyond it.
+        let th = rng.random_range(0.0..std::f32::consts::TAU);
+        let (nx, ny) = (th.cos(), th.sin());
+        let proj = |x: f32, y: f32| nx * x + ny * y;
+        let corners = [
+            (0.0, 0.0),
+            (w as f32, 0.0),
+            (0.0, h as f32),
+            (w as f32, h as f32),
+        ];
+        let max = corners
+            .iter()
+            .map(|&(x, y)| proj(x, y))
+            .fold(f32::NEG_INFINITY, f32::max);
+        let min = corners
+            .iter()
+            .map(|&(x, y)| proj(x, y))
+            .fold(f32::INFINITY, f32::min);
+        let cut = max - (max - min) * rng.random_range(0.0..cfg.half_plane_max_share);
+        for y in 0..h {
+            for x in 0..w {
+                if proj(x as f32, y as f32) > cut {
+                    depth[(y * w + x) as usize] = 0.0;
+                }
+            }
+        }
+    }
+    if rng.random::<f32>() < cfg.gaussian_p && cfg.gaussian_sigma_mm > 0.0 {
+        depth
+            .iter_mut()
+            .filter(|z| **z > 0.0)
+            .for_each(|z| *z = (*z + gaussian(rng, cfg.gaussian_sigma_mm)).max(f32::MIN_POSITIVE));
+    }
+}
+
+/// Noise on a 16-bit depth image (`value × depth_scale` = mm), for the trainer.
+pub fn apply_noise_u16(
+    image: &mut DepthImage,
+    depth_scale: f32,
+    cfg: &NoiseConfig,
+    rng: &mut impl Rng,
+) {
+    let mut mm: Vec<f32> = image.data.iter().map(|&d| d as f32 * depth_scale).collect();
+    apply_noise(&mut mm, image.width, image.height, cfg, rng);
+    image.data = quantise(&mm, depth_scale);
+}
+
+/// Depths in mm to 16-bit values (`round(z / depth_scale)`, saturating; 0 stays 0).
+pub fn quantise(depth_mm: &[f32], depth_scale: f32) -> Vec<u16> {
+    depth_mm
+        .iter()
+        .map(|&z| {
+            if z > 0.0 {
+                (z / depth_scale).round().clamp(1.0, u16::MAX as f32) as u16
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+fn disc(depth: &mut [f32], w: i32, h: i32, cx: i32, cy: i32, r: f32) {
+    let ri = r.ceil() as i32;
+    for y in (cy - ri).max(0)..=(cy + ri).min(h - 1) {
+        for x in (cx - ri).max(0)..=(cx + ri).min(w - 1) {
+            let (dx, dy) = ((x - cx) as f32, (y - cy) as f32);
+            if dx * dx + dy * dy <= r * r {
+                depth[(y * w + x) as usize] = 0.0;
+            }
+        }
+    }
+}
+
+/// 3 × 3 median over the valid neighbours of each valid pixel.
+fn median3(depth: &mut [f32], w: i32, h: i32) {
+    let src = depth.to_vec();
+    let mut buf = [0.0f32; 9];
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            if src[i] == 0.0 {
+                continue;
+            }
+            let mut n = 0;
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx >= 0 && ny >= 0 && nx < w && ny < h {
+                        let v = src[(ny * w + nx) as usize];
+                        if v > 0.0 {
+                            buf[n] = v;
+                            n += 1;
+                        }
+                    }
+                }
+            }
+            let s = &mut buf[..n];
+            s.sort_by(f32::total_cmp);
+            depth[i] = s[n / 2];
+        }
+    }
+}
