@@ -124,3 +124,18 @@ fn pcd_binary_compressed_is_decoded() {
     let c = parse_pcd(Path::new("mem.pcd"), &file).expect("decodes");
     assert_eq!(c.points, vec![Point3::new(1.0, 1.0, 1.0); 2]);
 }
+
+/// Regression: an ascii PLY declaring normals but holding no vertex read back without normals.
+#[test]
+fn ascii_ply_with_normals_and_no_vertices_keeps_normals() {
+    let empty = PointCloud {
+        points: vec![],
+        normals: Some(vec![]),
+    };
+    let back = parse_ply(
+        Path::new("e.ply"),
+        &encode_ply(&empty, &[], PlyEncoding::Ascii),
+    )
+    .expect("parses");
+    assert_eq!(back.cloud.normals, Some(vec![]));
+}

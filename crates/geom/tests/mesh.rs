@@ -227,7 +227,11 @@ fn revolve_profile_on_axis_is_watertight_after_welding() {
     }
     assert!(uses.values().all(|&n| n == 2));
     let neg_zero = TriMesh::new(
-        vec![Point3::new(-0.0, 0.0, 0.0), Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)],
+        vec![
+            Point3::new(-0.0, 0.0, 0.0),
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+        ],
         vec![[0, 2, 1]],
     );
     assert_eq!(neg_zero.welded().vertices.len(), 2);
