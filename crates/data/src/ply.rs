@@ -438,6 +438,9 @@ fn read_ascii_body(path: &Path, header: &Header, body: &[u8]) -> Result<PlyConte
         } else {
             None
         };
+        if layout.as_ref().is_some_and(|l| l.normal.is_some()) {
+            b.normals.get_or_insert_with(Vec::new);
+        }
         let list = (element.name == "face")
             .then(|| face_list(element))
             .flatten();
