@@ -251,7 +251,7 @@ pub fn generate(
     write_models(out, cfg, &object)?;
 
     let distractor_mesh = distractor_mesh();
-    let distractor_physics = PhysicsPart::new(&distractor_mesh);
+    let distractor_physics = PhysicsPart::new(&distractor_mesh, opde_geom::nalgebra::Vector3::z());
     let with_distractors = cfg.distractors.1 > 0;
     let ds = BopDataset::new(out);
     let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.scenes)

@@ -59,7 +59,7 @@ impl SynthObject {
             axis_source,
             opde_data::object_spec::DEFAULT_KEYPOINTS,
         )?;
-        let physics = PhysicsPart::new(&mesh);
+        let physics = PhysicsPart::new(&mesh, spec.frame().axis_obj());
         let watertight = is_watertight(&mesh);
         Ok(Self {
             obj_id,

@@ -23,7 +23,15 @@ const MAX_STEPS: usize = 2400;
 const SETTLE_AFTER_STEPS: usize = 240;
 const SETTLE_LINEAR_DAMPING: f32 = 5.0;
 const SETTLE_ANGULAR_DAMPING: f32 = 20.0;
+/// In the settling phase a part sleeps (is frozen) once its farthest point has moved slower
+/// than this (mm/s) for `SLEEP_AFTER_S`.
 const SLEEP_MM_S: f32 = 20.0;
+const SLEEP_AFTER_S: f32 = 0.2;
+/// A sleeping pile is verified by this many steps (0.5 s) without sleep: it is at rest when no
+/// part moves more than `REST_MOVE_MM` or tilts its axis more than `REST_TILT_DEG`.
+const VERIFY_STEPS: usize = 120;
+pub const REST_MOVE_MM: f32 = 1.0;
+pub const REST_TILT_DEG: f32 = 3.0;
 /// Rapier's length unit (m): the size of a typical part, for its tolerances.
 const LENGTH_UNIT: f32 = 0.01;
 /// Rest (every part asleep) is checked every this many steps (0.25 s).
@@ -38,10 +46,13 @@ pub struct PhysicsPart {
     /// The middle of the mesh's bounding box, model frame (mm).
     middle_mm: Point3<f32>,
     mass_properties: MassProperties,
+    /// Symmetry axis, model frame.
+    axis: Vector,
 }
 
 impl PhysicsPart {
-    pub fn new(mesh: &TriMesh) -> Self {
+    /// `axis_obj` is the part's symmetry axis in its model frame (unit).
+    pub fn new(mesh: &TriMesh, axis_obj: nalgebra::Vector3<f32>) -> Self {
         let vertices: Vec<Vector> = mesh
             .vertices
             .iter()
@@ -53,20 +64,21 @@ impl PhysicsPart {
             .iter()
             .map(|v| v.coords.norm())
             .fold(0.0, f32::max);
-        // A slender part's inertia about its own axis is tiny, and rapier's friction then fails
-        // to stop it spinning about that axis while it lies still. Giving every axis the largest
-        // principal inertia keeps the mass and centre of mass (so the rest poses stay physical)
-        // and lets the pile come to rest.
+        // A slender part's inertia about its own axis is tiny, which makes rapier's contacts
+        // jittery for it. Giving every axis the largest principal inertia keeps the mass and the
+        // centre of mass (so rest poses stay physical) and calms the pile.
         let mp = shape.mass_properties(DENSITY);
         let i = mp.principal_inertia();
         let imax = i.x.max(i.y).max(i.z);
         let mass_properties = MassProperties::new(mp.local_com, mp.mass(), Vector::splat(imax));
         let middle_mm = mesh.bounds().map_or(Point3::origin(), |b| b.centre());
+        let axis = Vector::new(axis_obj.x, axis_obj.y, axis_obj.z).normalize_or_zero();
         Self {
             shape,
             radius_mm,
             middle_mm,
             mass_properties,
+            axis,
         }
     }
 
@@ -90,9 +102,9 @@ pub struct Settled {
     pub kinds: Vec<usize>,
     /// Simulation steps taken.
     pub steps: usize,
-    /// Largest displacement (mm) and turn (degrees) of a part over the last 0.25 s (zero when
-    /// every part slept throughout).
-    pub last_motion: (f32, f32),
+    /// The rest check passed: largest displacement (mm) and axis tilt (degrees) of a part
+    /// while the sleeping pile ran on for 0.5 s without sleep.
+    pub rest_check: (f32, f32),
 }
 
 pub fn to_rapier(p: &Pose) -> Pose3 {
@@ -128,6 +140,94 @@ pub fn bin_colliders(bin: &BinConfig, extra_mm: f32) -> Vec<(Pose3, SharedShape)
         .collect()
 }
 
+/// Spawn spacing: the largest part's bounding-sphere diameter plus 5 % (mm).
+fn spawn_cell(parts: &[&PhysicsPart]) -> f32 {
+    2.0 * parts.iter().map(|p| p.radius_mm).fold(0.0, f32::max) * 1.05
+}
+
+/// A world with gravity along −z and the bin's fixed colliders.
+fn bin_world(bin: &BinConfig, extra_mm: f32) -> PhysicsWorld {
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, -9.81);
+    world.integration_parameters.dt = DT;
+    world.integration_parameters.length_unit = LENGTH_UNIT;
+    // Twice rapier's default: fewer piles need a second drop (6 vs 9 of 16, measured).
+    world.integration_parameters.num_solver_iterations = 8;
+    for (pose, shape) in bin_colliders(bin, extra_mm) {
+        let body = world.insert_body(RigidBodyBuilder::fixed().pose(pose));
+        world.insert_collider(ColliderBuilder::new(shape).friction(0.6), Some(body));
+    }
+    world
+}
+
+fn add_part(
+    world: &mut PhysicsWorld,
+    part: &PhysicsPart,
+    world_from_obj: &Pose,
+) -> RigidBodyHandle {
+    let body = RigidBodyBuilder::dynamic()
+        .pose(to_rapier(world_from_obj))
+        .linear_damping(0.5)
+        .angular_damping(2.0)
+        .ccd_enabled(true)
+        .build();
+    let handle = world.insert_body(body);
+    world.insert_collider(
+        ColliderBuilder::new(part.shape.clone())
+            .mass_properties(part.mass_properties)
+            .friction(0.5)
+            .restitution(0.05),
+        Some(handle),
+    );
+    handle
+}
+
+/// Removes a body's spin about its own symmetry axis. Rapier's contacts cannot hold a slender
+/// round part that lies still from spinning about its axis (its friction has no torsional
+/// part at a line contact), so in the settling phase that spin, which no real resting part has,
+/// is taken out before each step.
+fn stop_spin(body: &mut RigidBody, axis_obj: Vector) {
+    if body.is_sleeping() {
+        return;
+    }
+    let axis = body.rotation() * axis_obj;
+    let w = body.angvel();
+    body.set_angvel(w - axis * w.dot(axis), false);
+}
+
+/// Strong damping for the settling phase, with an eager sleep threshold (`eager_sleep`) or
+/// without any sleeping (to verify that a sleeping pile is really at rest).
+fn settle_mode(body: &mut RigidBody, eager_sleep: bool) {
+    body.set_linear_damping(SETTLE_LINEAR_DAMPING);
+    body.set_angular_damping(SETTLE_ANGULAR_DAMPING);
+    let a = body.activation_mut();
+    a.normalized_linear_threshold = if eager_sleep {
+        SLEEP_MM_S * MM / LENGTH_UNIT
+    } else {
+        -1.0
+    };
+    a.time_until_sleep = SLEEP_AFTER_S;
+    if !eager_sleep {
+        body.wake_up(true);
+    }
+}
+
+/// Largest displacement (mm) and axis tilt (degrees) between two sets of poses.
+pub fn pile_motion(parts: &[&PhysicsPart], kinds: &[usize], a: &[Pose], b: &[Pose]) -> (f32, f32) {
+    a.iter()
+        .zip(b)
+        .zip(kinds)
+        .fold((0.0f32, 0.0f32), |(m, t), ((p, q), &k)| {
+            let ax = parts[k].axis;
+            let axis = nalgebra::Vector3::new(ax.x, ax.y, ax.z);
+            let tilt = (p.rotation * axis).angle(&(q.rotation * axis)).to_degrees();
+            (
+                m.max((p.translation.vector - q.translation.vector).norm()),
+                t.max(tilt),
+            )
+        })
+}
+
 /// Drops `counts[k]` copies of `parts[k]` into the bin from random poses just above it, in
 /// layers of a grid so that no two start overlapping, and simulates until all are at rest.
 pub fn drop_parts(
@@ -137,17 +237,9 @@ pub fn drop_parts(
     scene: u32,
     rng: &mut impl Rng,
 ) -> Result<Settled, SynthError> {
-    let mut world = PhysicsWorld::new();
-    world.gravity = Vector::new(0.0, 0.0, -9.81);
-    world.integration_parameters.dt = DT;
-    world.integration_parameters.length_unit = LENGTH_UNIT;
-
-    let cell = 2.0 * parts.iter().map(|p| p.radius_mm).fold(0.0, f32::max) * 1.05;
+    let cell = spawn_cell(parts);
     let [w, d, h] = bin.inner_mm;
-    for (pose, shape) in bin_colliders(bin, 3.0 * cell) {
-        let body = world.insert_body(RigidBodyBuilder::fixed().pose(pose));
-        world.insert_collider(ColliderBuilder::new(shape).friction(0.6), Some(body));
-    }
+    let mut world = bin_world(bin, 3.0 * cell);
 
     let (nx, ny) = (
         ((w / cell).floor() as usize).max(1),
@@ -171,21 +263,7 @@ pub fn drop_parts(
         let z = h + cell * (layer as f32 + 0.5);
         let q = random_rotation(rng);
         let start = Isometry3::from_parts(Translation3::new(x, y, z), q);
-        let body = RigidBodyBuilder::dynamic()
-            .pose(to_rapier(&start))
-            .linear_damping(0.5)
-            .angular_damping(2.0)
-            .ccd_enabled(true)
-            .build();
-        let handle = world.insert_body(body);
-        world.insert_collider(
-            ColliderBuilder::new(parts[k].shape.clone())
-                .mass_properties(parts[k].mass_properties)
-                .friction(0.5)
-                .restitution(0.05),
-            Some(handle),
-        );
-        handles.push((handle, k));
+        handles.push((add_part(&mut world, parts[k], &start), k));
     }
 
     let poses_now = |world: &PhysicsWorld| -> Vec<Pose> {
@@ -205,22 +283,22 @@ pub fn drop_parts(
     let mut before = poses_now(&world);
     let mut steps = 0;
     let mut last_motion = (f32::INFINITY, f32::INFINITY);
-    let mut asleep = false;
+    let mut final_poses: Option<Vec<Pose>> = None;
+    let mut rest_check = (0.0, 0.0);
     while steps < MAX_STEPS {
+        if steps >= SETTLE_AFTER_STEPS {
+            for (hd, k) in &handles {
+                stop_spin(&mut world.bodies[*hd], parts[*k].axis);
+            }
+        }
         world.step();
         steps += 1;
         if steps == SETTLE_AFTER_STEPS {
-            // Once the pile has formed: rapier has no rolling resistance, and slender parts
-            // lying in contact creep about their axes at ~1 rad/s with tiny amplitude. Strong
-            // damping stands in for rolling resistance, and a sleep threshold of 20 mm/s at the
-            // part's farthest point (sustained for 0.2 s) lets the engine freeze what is still.
+            // Once the pile has formed: rapier has no rolling resistance, so strong damping
+            // stands in for it, and parts that barely move are put to sleep (frozen): slender
+            // parts lying in contact otherwise jitter on at a few mm/s with tiny amplitude.
             for (hd, _) in &handles {
-                let b = &mut world.bodies[*hd];
-                b.set_linear_damping(SETTLE_LINEAR_DAMPING);
-                b.set_angular_damping(SETTLE_ANGULAR_DAMPING);
-                let a = b.activation_mut();
-                a.normalized_linear_threshold = SLEEP_MM_S * MM / LENGTH_UNIT;
-                a.time_until_sleep = 0.2;
+                settle_mode(&mut world.bodies[*hd], true);
             }
         }
         if steps % REST_CHECK_STEPS == 0 {
@@ -231,28 +309,45 @@ pub fn drop_parts(
                 .iter()
                 .all(|(hd, _)| world.bodies[*hd].is_sleeping())
             {
-                asleep = true;
-                break;
+                // Asleep is not yet at rest: a part may have been frozen while slowly tipping.
+                // Wake the pile, let it run without sleeping, and keep it only if nothing moves.
+                let asleep = poses_now(&world);
+                for (hd, _) in &handles {
+                    settle_mode(&mut world.bodies[*hd], false);
+                }
+                for _ in 0..VERIFY_STEPS {
+                    for (hd, k) in &handles {
+                        stop_spin(&mut world.bodies[*hd], parts[*k].axis);
+                    }
+                    world.step();
+                }
+                steps += VERIFY_STEPS;
+                let kinds: Vec<usize> = handles.iter().map(|(_, k)| *k).collect();
+                let (moved, tilt) = pile_motion(parts, &kinds, &asleep, &poses_now(&world));
+                if moved < REST_MOVE_MM && tilt < REST_TILT_DEG {
+                    final_poses = Some(asleep);
+                    rest_check = (moved, tilt);
+                    break;
+                }
+                last_motion = (moved, tilt);
+                for (hd, _) in &handles {
+                    settle_mode(&mut world.bodies[*hd], true);
+                }
             }
         }
     }
-    if !asleep {
-        let moving = handles
-            .iter()
-            .filter(|(hd, _)| !world.bodies[*hd].is_sleeping())
-            .count();
+    let Some(final_poses) = final_poses else {
         return Err(SynthError::Unsettled {
             scene,
             detail: format!(
-                "after {steps} steps {moving} parts are still awake; the last 0.25 s moved one by {:.2} mm / {:.2}°",
+                "after {steps} steps the pile still moves: a part by {:.2} mm or {:.2}°",
                 last_motion.0, last_motion.1
             ),
         });
-    }
+    };
     let mut poses = Vec::new();
     let mut kinds = Vec::new();
-    for (hd, k) in &handles {
-        let pose = from_rapier(world.bodies[*hd].position());
+    for ((_, k), pose) in handles.iter().zip(final_poses) {
         // The middle of the part (its model origin may lie on its surface).
         let c = (pose * parts[*k].middle_mm).coords;
         // Inside the real bin: within its walls and below its rim (plus half a part).
@@ -265,7 +360,7 @@ pub fn drop_parts(
         poses,
         kinds,
         steps,
-        last_motion,
+        rest_check,
     })
 }
 

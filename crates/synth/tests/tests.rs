@@ -1,1 +1,8 @@
+//! Integration tests of opde-synth: one binary, one module per concern.
 
+mod bad_input;
+mod common;
+mod dataset;
+mod parts;
+mod physics;
+mod render;

@@ -1,0 +1,108 @@
+//! Whole datasets: readable by the BOP reader, visibility consistent with the masks, and
+//! byte-identical for the same seed.
+
+use std::path::Path;
+
+use opde_data::ObjectSpec;
+use opde_data::bop::{BopDataset, BopScene, mask_visib_path, read_models_info};
+use opde_synth::generate;
+use opde_synth::writer::{IMAGE_ID, mask_path};
+use sha2::{Digest, Sha256};
+
+use crate::common::{scratch, tiny};
+
+/// SHA-256 over every file's relative path and bytes, in path order.
+fn digest(root: &Path) -> String {
+    fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).expect("readable") {
+            let p = e.expect("entry").path();
+            if p.is_dir() {
+                walk(&p, out)
+            } else {
+                out.push(p)
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(root, &mut files);
+    files.sort();
+    let mut h = Sha256::new();
+    for f in files {
+        h.update(
+            f.strip_prefix(root)
+                .expect("inside")
+                .to_string_lossy()
+                .as_bytes(),
+        );
+        h.update(std::fs::read(&f).expect("readable"));
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn mask_count(path: &Path) -> u64 {
+    let d = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(path).expect("mask exists"),
+    ));
+    let mut r = d.read_info().expect("png");
+    let mut buf = vec![0; r.output_buffer_size().expect("size")];
+    r.next_frame(&mut buf).expect("frame");
+    buf.iter().filter(|&&v| v == 255).count() as u64
+}
+
+#[test]
+fn dataset_reads_back_and_visibility_matches_the_masks() {
+    let out = scratch("readback");
+    let cfg = tiny("builtin:object-2", 3);
+    let summary = generate(&cfg, &out, &|_| {}).expect("generates");
+    assert_eq!((summary.train_scenes, summary.test_scenes), (1, 1));
+    let ds = BopDataset::new(&out);
+    let info = read_models_info(&ds.models_info_path()).expect("models_info");
+    // The recess breaks the symmetry: no continuous symmetry is declared.
+    assert!(info[&1].symmetries_continuous.is_empty());
+    let specs: std::collections::BTreeMap<String, ObjectSpec> = serde_json::from_slice(
+        &std::fs::read(ds.models_dir().join("opde_objects.json")).expect("written"),
+    )
+    .expect("JSON");
+    assert_eq!(specs["1"].name, "object-2");
+    opde_data::ply::read_ply(&ds.model_path(1)).expect("model PLY");
+    let mut instances = 0;
+    for (split, id) in [("train", 0u32), ("test", 1)] {
+        assert_eq!(ds.scene_ids(split).expect("listed"), vec![id]);
+        let dir = ds.scene_dir(split, id);
+        let scene = BopScene::read(&dir, true).expect("BOP reader reads it");
+        let info = &scene.gt_info.as_ref().expect("gt_info")[&IMAGE_ID];
+        let depth = opde_data::depth::read_depth_png(&opde_data::bop::depth_path(&dir, IMAGE_ID))
+            .expect("depth");
+        assert_eq!((depth.width, depth.height), (640, 480));
+        assert_eq!(scene.cameras[&IMAGE_ID].depth_scale, 0.1);
+        for (k, gi) in info.iter().enumerate() {
+            let all = mask_count(&mask_path(&dir, IMAGE_ID, k));
+            let visib = mask_count(&mask_visib_path(&dir, IMAGE_ID, k));
+            assert_eq!(
+                (all, visib),
+                (gi.px_count_all, gi.px_count_visib),
+                "scene {id} instance {k}"
+            );
+            assert!((gi.visib_fract - visib as f32 / all.max(1) as f32).abs() < 1e-6);
+            assert!(gi.px_count_valid <= gi.px_count_all);
+            instances += 1;
+        }
+    }
+    assert_eq!(instances, summary.instances);
+}
+
+/// Golden: the digest of every byte of a tiny dataset. It changes whenever the generator's
+/// output changes (parts, physics, camera, noise, encoders): update it deliberately, with a note.
+const GOLDEN_DIGEST: &str = "afaf7bd45eb4de8b36ddd794503c9610820d7bb89bea3bade1e21104e63b3db0";
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_bytes() {
+    let (a, b, c) = (scratch("det-a"), scratch("det-b"), scratch("det-c"));
+    generate(&tiny("builtin:object-1", 9), &a, &|_| {}).expect("generates");
+    generate(&tiny("builtin:object-1", 9), &b, &|_| {}).expect("generates");
+    generate(&tiny("builtin:object-1", 10), &c, &|_| {}).expect("generates");
+    let (da, db, dc) = (digest(&a), digest(&b), digest(&c));
+    assert_eq!(da, db, "same seed, different bytes");
+    assert_ne!(da, dc, "different seeds, same bytes");
+    assert_eq!(da, GOLDEN_DIGEST, "the generator's output changed");
+}

@@ -1,0 +1,69 @@
+//! The built-in parts: closed, outward, sized like real parts, symmetric apart from their cue.
+
+use opde_geom::mesh::{AxisChoice, analyse_mesh};
+use opde_geom::nalgebra::Vector3;
+use opde_synth::object::is_watertight;
+use opde_synth::parts::{BUILTIN_PARTS, builtin_part};
+
+fn volume(m: &opde_geom::TriMesh) -> f32 {
+    (0..m.triangles.len())
+        .map(|t| {
+            let [a, b, c] = m.corners(t);
+            a.coords.dot(&b.coords.cross(&c.coords)) / 6.0
+        })
+        .sum()
+}
+
+#[test]
+fn builtins_are_closed_outward_and_part_sized() {
+    for (name, _) in BUILTIN_PARTS {
+        let m = builtin_part(name).expect("built in");
+        m.validate().expect("valid");
+        assert!(is_watertight(&m), "{name} is not watertight");
+        assert!(volume(&m) > 0.0, "{name} faces inward");
+        let e = m.bounds().expect("vertices").extent();
+        assert!((10.0..=40.0).contains(&e.max()), "{name} is {e:?} mm");
+    }
+}
+
+#[test]
+fn object_volumes_match_their_drawings() {
+    let pi = std::f32::consts::PI;
+    // object-2: Ø20 × 14 cylinder minus a 5 × 5 × 2.5 recess (64-gon: 99.84 % of the circle).
+    let v2 = volume(&builtin_part("object-2").expect("built in"));
+    let want2 = pi * 100.0 * 14.0 * 0.9984 - 5.0 * 5.0 * 2.5;
+    assert!((v2 / want2 - 1.0).abs() < 0.002, "{v2} vs {want2}");
+    // object-1 carries a 1.2 × 1.2 × 0.8 tack; its volume exceeds the revolved body's by that.
+    let v1 = volume(&builtin_part("object-1").expect("built in"));
+    assert!(v1 > 0.0);
+}
+
+#[test]
+fn cues_break_the_symmetry_and_nothing_else_does() {
+    let z = AxisChoice::Direction(Vector3::z());
+    // object-1: the head makes the flip obvious; the revolution residual comes from the 0.8 mm
+    // tack alone, so its maximum is about the tack's size while the RMS stays tiny.
+    let a1 = analyse_mesh(&builtin_part("object-1").expect("built in"), z, 8, 0)
+        .expect("valid")
+        .residuals;
+    assert!(a1.reflection_max_mm > 1.5, "{a1:?}");
+    assert!(
+        a1.revolution_max_mm > 0.4 && a1.revolution_max_mm < 1.5,
+        "{a1:?}"
+    );
+    assert!(a1.revolution_rms_mm < 0.1, "{a1:?}");
+    // object-2: the recess is the only cue for both revolution and reflection.
+    let a2 = analyse_mesh(&builtin_part("object-2").expect("built in"), z, 8, 0)
+        .expect("valid")
+        .residuals;
+    assert!(
+        a2.revolution_max_mm > 1.5 && a2.revolution_rms_mm < 0.6,
+        "{a2:?}"
+    );
+    assert!(a2.reflection_max_mm > 1.5, "{a2:?}");
+    // The shaft has no cue.
+    let s = analyse_mesh(&builtin_part("shaft").expect("built in"), z, 8, 0)
+        .expect("valid")
+        .residuals;
+    assert!(s.revolution_max_mm < 0.05, "{s:?}");
+}
