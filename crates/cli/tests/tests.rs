@@ -259,3 +259,108 @@ fn object_takes_the_axis_of_a_bop_continuous_symmetry() {
         v["obj_from_sym"]
     );
 }
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("opde-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn synth_writes_a_bop_dataset_and_a_summary() {
+    let out = scratch("synth");
+    let o = opde(&[
+        "synth",
+        "--object",
+        "builtin:object-1",
+        "--scenes",
+        "2",
+        "--instances",
+        "3..4",
+        "--camera",
+        "small",
+        "--test-fraction",
+        "0.5",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(
+        text.contains("2 scenes (1 train, 1 test) of builtin:object-1"),
+        "{text}"
+    );
+    assert!(text.contains("per scene: physics"), "{text}");
+    assert!(out.join("models/obj_000001.ply").exists());
+    assert!(out.join("train/000000/preview/000000.png").exists());
+    let scene =
+        opde_data::bop::BopScene::read(&out.join("test/000001"), true).expect("BOP reads it");
+    let n = scene.gt[&0].len();
+    assert!((1..=4).contains(&n), "{n} instances");
+    // A second run into the same folder refuses to overwrite it.
+    let again = opde(&[
+        "synth",
+        "--scenes",
+        "1",
+        "--camera",
+        "small",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_one_line_error(&again, &["already holds a dataset"]);
+}
+
+#[test]
+fn synth_bad_arguments_fail_in_one_line() {
+    let out = scratch("synth-bad");
+    let o = out.to_str().expect("utf-8");
+    assert_one_line_error(
+        &opde(&["synth", "--instances", "0", "--out", o]),
+        &["instances"],
+    );
+    assert_one_line_error(
+        &opde(&["synth", "--instances", "9..3", "--out", o]),
+        &["9..3"],
+    );
+    assert_one_line_error(
+        &opde(&["synth", "--camera", "kinect", "--out", o]),
+        &["zivid or small"],
+    );
+    assert_one_line_error(
+        &opde(&[
+            "synth", "--bin", "15x15x15", "--camera", "small", "--out", o,
+        ]),
+        &["does not fit", "--bin"],
+    );
+    assert_one_line_error(
+        &opde(&["synth", "--object", "builtin:gear", "--out", o]),
+        &["builtin:object-2"],
+    );
+}
+
+#[test]
+fn object_exports_a_builtin_mesh() {
+    let dir = scratch("export");
+    std::fs::create_dir_all(&dir).expect("writable");
+    let stl = dir.join("part.stl");
+    let o = opde(&[
+        "object",
+        "builtin:object-2",
+        "--export",
+        stl.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mesh = opde_data::read_mesh(&stl).expect("the exported STL reads back");
+    assert_eq!(
+        mesh.triangles.len(),
+        opde_synth::parts::builtin_part("object-2")
+            .expect("built in")
+            .triangles
+            .len()
+    );
+    assert!(
+        stdout(&o).contains("not revolution-symmetric"),
+        "{}",
+        stdout(&o)
+    );
+}
