@@ -18,7 +18,10 @@ fn scene(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("opde-bench-synth-{}", std::process::id()));
     let mut g = c.benchmark_group("synth_scene_20_parts");
     g.sample_size(10);
-    for (name, camera) in [("640x480", CameraConfig::small()), ("1944x1200", CameraConfig::zivid())] {
+    for (name, camera) in [
+        ("640x480", CameraConfig::small()),
+        ("1944x1200", CameraConfig::zivid()),
+    ] {
         let recipe = SceneRecipe {
             object: &object,
             distractor: None,
@@ -33,7 +36,8 @@ fn scene(c: &mut Criterion) {
         g.bench_function(name, |b| {
             b.iter(|| {
                 seed += 1;
-                let s = make_scene(&recipe, 0, &mut ChaCha8Rng::seed_from_u64(seed)).expect("scene");
+                let s =
+                    make_scene(&recipe, 0, &mut ChaCha8Rng::seed_from_u64(seed)).expect("scene");
                 write_scene(&dir, &s, &camera, 0.1, 1).expect("writes");
             })
         });

@@ -3,6 +3,7 @@
 mod bad_input;
 mod common;
 mod dataset;
+mod noise;
 mod parts;
 mod physics;
 mod render;

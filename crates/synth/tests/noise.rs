@@ -1,0 +1,123 @@
+//! Sensor noise: off means untouched, on is seeded, and each effect does what it says.
+
+use opde_data::depth::DepthImage;
+use opde_synth::noise::{NoiseConfig, apply_noise, apply_noise_u16, quantise};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// A 200 × 100 image: a floor at 500 mm with a 20 mm high block on its left half.
+fn image() -> Vec<f32> {
+    (0..200 * 100)
+        .map(|i| if i % 200 < 100 { 480.0 } else { 500.0 })
+        .collect()
+}
+
+#[test]
+fn no_noise_leaves_the_depth_untouched() {
+    let mut d = image();
+    apply_noise(
+        &mut d,
+        200,
+        100,
+        &NoiseConfig::none(),
+        &mut ChaCha8Rng::seed_from_u64(1),
+    );
+    assert_eq!(d, image());
+}
+
+#[test]
+fn default_noise_is_seeded_and_changes_the_depth() {
+    let run = |seed| {
+        let mut d = image();
+        apply_noise(
+            &mut d,
+            200,
+            100,
+            &NoiseConfig::default(),
+            &mut ChaCha8Rng::seed_from_u64(seed),
+        );
+        d
+    };
+    assert_eq!(run(3), run(3));
+    assert_ne!(run(3), run(4));
+    assert_ne!(run(3), image());
+}
+
+#[test]
+fn each_effect_alone() {
+    let only = |f: &dyn Fn(&mut NoiseConfig)| {
+        let mut cfg = NoiseConfig::none();
+        f(&mut cfg);
+        let mut d = image();
+        apply_noise(&mut d, 200, 100, &cfg, &mut ChaCha8Rng::seed_from_u64(5));
+        d
+    };
+    // Gaussian: every pixel moves, by about σ.
+    let g = only(&|c| {
+        c.gaussian_p = 1.0;
+        c.gaussian_sigma_mm = 0.5;
+    });
+    let rms = (g
+        .iter()
+        .zip(image())
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f32>()
+        / g.len() as f32)
+        .sqrt();
+    assert!((rms - 0.5).abs() < 0.05, "rms {rms}");
+    // Edge drop-out: only pixels next to the 20 mm step (columns 99 and 100) lose their depth.
+    let e = only(&|c| {
+        c.edge_p = 1.0;
+        c.edge_drop = 1.0;
+    });
+    let dropped: Vec<usize> = (0..e.len())
+        .filter(|&i| e[i] == 0.0)
+        .map(|i| i % 200)
+        .collect();
+    assert!(
+        !dropped.is_empty()
+            && dropped
+                .iter()
+                .all(|&x| x == 99 || x == 100 || x == 0 || x == 199),
+        "{dropped:?}"
+    );
+    // Half-plane: at most the configured share is missing, and it is one side of a line.
+    let h = only(&|c| {
+        c.half_plane_p = 1.0;
+        c.half_plane_max_share = 0.3;
+    });
+    let missing = h.iter().filter(|&&z| z == 0.0).count() as f32 / h.len() as f32;
+    assert!(missing <= 0.31, "{missing}");
+    // Scale jitter: all depths scale by one factor.
+    let s = only(&|c| {
+        c.scale_p = 1.0;
+        c.scale_sigma = 0.01;
+    });
+    let k = s[0] / 480.0;
+    assert!(s.iter().zip(image()).all(|(a, b)| (a / b - k).abs() < 1e-5));
+    // Holes: some pixels lose their depth, most keep it.
+    let holes = only(&|c| {
+        c.large_holes_p = 1.0;
+        c.large_holes_max = 2;
+    });
+    let gone = holes.iter().filter(|&&z| z == 0.0).count();
+    assert!(gone > 0 && gone < holes.len() / 2, "{gone}");
+}
+
+#[test]
+fn noise_on_a_16_bit_image_for_the_trainer() {
+    let mut img = DepthImage {
+        width: 200,
+        height: 100,
+        data: quantise(&image(), 0.1),
+    };
+    let before = img.data.clone();
+    apply_noise_u16(
+        &mut img,
+        0.1,
+        &NoiseConfig::default(),
+        &mut ChaCha8Rng::seed_from_u64(2),
+    );
+    assert_eq!(img.data.len(), before.len());
+    assert_ne!(img.data, before);
+}
