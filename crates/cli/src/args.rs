@@ -34,7 +34,8 @@ pub struct ObjectArgs {
     /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part: builtin:object-1 (screw-like),
     /// builtin:object-2 (cylinder with one square recess), builtin:shaft.
     pub mesh: String,
-    /// Symmetry axis: auto (principal axis of the surface inertia, or a BOP models_info.json
+    /// Symmetry axis: auto (principal axis of the surface inertia, refined so that rotating the
+    /// surface about it moves it least; or a BOP models_info.json
     /// continuous symmetry beside an obj_NNNNNN.ply), x, y, z, or a direction X,Y,Z in the
     /// mesh's frame.
     #[arg(long, default_value = "auto")]

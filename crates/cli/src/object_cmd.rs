@@ -139,7 +139,9 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
     let axis = frame.axis_obj();
     let origin = frame.origin_obj();
     let how = match spec.axis_source {
-        AxisSource::Auto => "principal axis of the surface inertia",
+        AxisSource::Auto => {
+            "auto: surface inertia axis, refined to move the surface least under revolution"
+        }
         AxisSource::Given => "given with --axis",
         AxisSource::Bop => "BOP models_info.json continuous symmetry",
     };

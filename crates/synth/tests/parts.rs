@@ -67,3 +67,23 @@ fn cues_break_the_symmetry_and_nothing_else_does() {
         .residuals;
     assert!(s.revolution_max_mm < 0.05, "{s:?}");
 }
+
+/// Regression: the cue pulled `opde object builtin:object-2`'s auto axis 3.8° off the part's
+/// axis (the inertia axis alone); the refinement must find the true one.
+#[test]
+fn auto_axis_of_cued_parts_is_their_true_axis() {
+    for name in ["object-1", "object-2"] {
+        let a = analyse_mesh(
+            &builtin_part(name).expect("built in"),
+            AxisChoice::Auto,
+            8,
+            0,
+        )
+        .expect("valid");
+        let axis = a.frame.axis_obj();
+        let off = axis.z.abs().min(1.0).acos().to_degrees();
+        let o = a.frame.origin_obj();
+        assert!(off < 0.1, "{name}: axis {axis:?} is {off}° off z");
+        assert!(o.x.hypot(o.y) < 0.05, "{name}: axis passes {o:?}");
+    }
+}

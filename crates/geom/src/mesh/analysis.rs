@@ -19,7 +19,9 @@ const KEYPOINT_POOL: usize = 5000;
 /// How the symmetry axis is chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AxisChoice {
-    /// The principal axis of the surface inertia that makes the surface most revolution-symmetric.
+    /// The principal axis of the surface inertia that makes the surface most revolution-symmetric,
+    /// then refined (tilt and offset) to minimise the surface's motion under revolution, so that
+    /// a cue does not pull it off the true axis.
     Auto,
     /// This direction (object frame), through the surface centroid.
     Direction(Vector3<f32>),
@@ -85,7 +87,14 @@ pub fn analyse_mesh(
             best = Some((frame, residuals));
         }
     }
-    let (frame, residuals) = best.expect("at least one axis candidate");
+    let (mut frame, mut residuals) = best.expect("at least one axis candidate");
+    if axis == AxisChoice::Auto {
+        // A cue (recess, tack, flat) pulls the inertia axis off the true one; the true axis is
+        // where rotating the surface moves it least.
+        let dir = refine_axis(&samples, &distance, &frame);
+        frame = frame_on_axis(mesh, &samples, dir.0, dir.1)?;
+        residuals = symmetry_residuals(&samples, &distance, &frame);
+    }
 
     let sym_from_obj = frame.sym_from_obj();
     let in_sym: Vec<Point3<f32>> = mesh.vertices.iter().map(|v| sym_from_obj * v).collect();
@@ -114,6 +123,82 @@ pub fn analyse_mesh(
         residuals,
         keypoints_obj,
     })
+}
+
+/// Angles (degrees) of the cheaper objective the axis refinement minimises.
+const REFINE_ANGLES_DEG: [f32; 3] = [73.0, 180.0, 307.0];
+/// Samples used by the refinement's objective.
+const REFINE_SAMPLES: usize = 800;
+
+/// Mean distance of the samples, rotated about the axis `(point, dir)`, back to the surface.
+fn revolution_cost(
+    samples: &[Point3<f32>],
+    distance: &MeshDistance,
+    point: Point3<f32>,
+    dir: Vector3<f32>,
+) -> f64 {
+    let Ok(frame) = SymmetryFrame::from_axis(point, dir) else {
+        return f64::INFINITY;
+    };
+    let mut sum = 0.0f64;
+    for a in REFINE_ANGLES_DEG {
+        let t = frame.revolve_obj(a);
+        sum += samples
+            .iter()
+            .map(|p| distance.distance(&(t * p)) as f64)
+            .sum::<f64>();
+    }
+    sum / (samples.len() * REFINE_ANGLES_DEG.len()) as f64
+}
+
+/// Pattern search over the axis' tilt (two angles) and offset (two lengths, perpendicular to
+/// it) from `start`, minimising [`revolution_cost`]. Steps start at 2° and 0.5 mm and halve down
+/// to 0.005° and 0.001 mm. Returns a point on the refined axis and its direction.
+fn refine_axis(
+    samples: &[Point3<f32>],
+    distance: &MeshDistance,
+    start: &SymmetryFrame,
+) -> (Point3<f32>, Vector3<f32>) {
+    let sub: Vec<Point3<f32>> = samples
+        .iter()
+        .step_by((samples.len() / REFINE_SAMPLES).max(1))
+        .copied()
+        .collect();
+    let obj_from_sym = start.obj_from_sym();
+    // Parameters in the start frame: tilt about x, tilt about y (radians), offset x, y (mm).
+    let axis_of = |p: &[f32; 4]| {
+        let dir_sym = Vector3::new(
+            p[1].sin(),
+            -p[0].sin() * p[1].cos(),
+            p[0].cos() * p[1].cos(),
+        );
+        let point_sym = Point3::new(p[2], p[3], 0.0);
+        (obj_from_sym * point_sym, obj_from_sym.rotation * dir_sym)
+    };
+    let cost = |p: &[f32; 4]| {
+        let (pt, d) = axis_of(p);
+        revolution_cost(&sub, distance, pt, d)
+    };
+    let mut p = [0.0f32; 4];
+    let mut best = cost(&p);
+    let mut step = [2.0f32.to_radians(), 2.0f32.to_radians(), 0.5, 0.5];
+    while step[0] > 0.005f32.to_radians() || step[2] > 0.001 {
+        let mut improved = false;
+        for i in 0..4 {
+            for sign in [1.0, -1.0] {
+                let mut q = p;
+                q[i] += sign * step[i];
+                let c = cost(&q);
+                if c < best {
+                    (best, p, improved) = (c, q, true);
+                }
+            }
+        }
+        if !improved {
+            step.iter_mut().for_each(|s| *s *= 0.5);
+        }
+    }
+    axis_of(&p)
 }
 
 /// Residuals of `samples` (object frame, on the surface) under revolution and flip of `frame`.
@@ -197,15 +282,16 @@ fn principal_axes_by_isolation(cov: &Matrix3<f64>) -> Vec<Vector3<f32>> {
         .collect()
 }
 
-/// The symmetry frame with z along `dir` through `centroid`, the origin moved to the middle of
+/// The symmetry frame with z along `dir` through `point_on_axis`, the origin moved to the middle of
 /// the extent, and the sign of z fixed by the surface's skew along the axis (so it does not depend
 /// on the eigen solver), falling back to the largest component being positive.
 fn frame_on_axis(
     mesh: &TriMesh,
     samples: &[Point3<f32>],
-    centroid: Point3<f32>,
+    point_on_axis: Point3<f32>,
     dir: Vector3<f32>,
 ) -> Result<SymmetryFrame, GeomError> {
+    let centroid = point_on_axis;
     let mut z = dir.normalize();
     let (lo, hi) = mesh
         .vertices
