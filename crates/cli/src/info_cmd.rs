@@ -1,6 +1,5 @@
 //! `opde info`: what a cloud, depth image or mesh file holds, with a units check.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
@@ -66,19 +65,6 @@ fn units_warning(b: &Bounds) -> Option<String> {
     })
 }
 
-/// Each undirected edge used by exactly two triangles.
-fn is_watertight(mesh: &TriMesh) -> bool {
-    let welded = mesh.welded();
-    let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
-    for t in &welded.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    !uses.is_empty() && uses.values().all(|&n| n == 2)
-}
-
 fn mesh_report(file: PathBuf, mesh: &TriMesh) -> Result<Report> {
     let Some(bounds) = mesh.bounds() else {
         bail!("{}: the mesh has no vertices", file.display());
@@ -87,7 +73,7 @@ fn mesh_report(file: PathBuf, mesh: &TriMesh) -> Result<Report> {
     if mesh.triangles.is_empty() {
         warnings.push("the mesh has no triangles".into());
     }
-    let watertight = is_watertight(mesh);
+    let watertight = mesh.is_watertight();
     if !watertight && !mesh.triangles.is_empty() {
         warnings.push(
             "the mesh is not watertight (some edges do not join exactly two triangles)".into(),

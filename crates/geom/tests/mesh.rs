@@ -217,15 +217,10 @@ fn bad_meshes_give_typed_errors() {
 /// coordinates on the axis, which welding kept apart, so the caps were open.
 #[test]
 fn revolve_profile_on_axis_is_watertight_after_welding() {
-    let m = stepped_shaft().welded();
-    let mut uses = std::collections::HashMap::<(u32, u32), u32>::new();
-    for t in &m.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    assert!(uses.values().all(|&n| n == 2));
+    assert!(stepped_shaft().is_watertight());
+    let mut open = stepped_shaft();
+    open.triangles.pop();
+    assert!(!open.is_watertight());
     let neg_zero = TriMesh::new(
         vec![
             Point3::new(-0.0, 0.0, 0.0),

@@ -60,7 +60,7 @@ impl SynthObject {
             opde_data::object_spec::DEFAULT_KEYPOINTS,
         )?;
         let physics = PhysicsPart::new(&mesh, spec.frame().axis_obj());
-        let watertight = is_watertight(&mesh);
+        let watertight = mesh.is_watertight();
         Ok(Self {
             obj_id,
             mesh,
@@ -74,17 +74,4 @@ impl SynthObject {
     pub fn diameter_mm(&self) -> f32 {
         self.mesh.bounds().map_or(0.0, |b| b.diagonal())
     }
-}
-
-/// Each undirected edge used by exactly two triangles (after welding equal vertices).
-pub fn is_watertight(mesh: &TriMesh) -> bool {
-    let welded = mesh.welded();
-    let mut uses = std::collections::HashMap::<(u32, u32), u32>::new();
-    for t in &welded.triangles {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-        }
-    }
-    !uses.is_empty() && uses.values().all(|&n| n == 2)
 }

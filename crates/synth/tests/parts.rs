@@ -2,7 +2,6 @@
 
 use opde_geom::mesh::{AxisChoice, analyse_mesh};
 use opde_geom::nalgebra::Vector3;
-use opde_synth::object::is_watertight;
 use opde_synth::parts::{BUILTIN_PARTS, builtin_part};
 
 fn volume(m: &opde_geom::TriMesh) -> f32 {
@@ -19,7 +18,7 @@ fn builtins_are_closed_outward_and_part_sized() {
     for (name, _) in BUILTIN_PARTS {
         let m = builtin_part(name).expect("built in");
         m.validate().expect("valid");
-        assert!(is_watertight(&m), "{name} is not watertight");
+        assert!(m.is_watertight(), "{name} is not watertight");
         assert!(volume(&m) > 0.0, "{name} faces inward");
         let e = m.bounds().expect("vertices").extent();
         assert!((10.0..=40.0).contains(&e.max()), "{name} is {e:?} mm");

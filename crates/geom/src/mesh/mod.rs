@@ -111,6 +111,20 @@ impl TriMesh {
         }
     }
 
+    /// Whether every edge joins exactly two triangles once equal vertices are welded (a closed
+    /// surface, as rendering and visibility counts assume).
+    pub fn is_watertight(&self) -> bool {
+        let welded = self.welded();
+        let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+        for t in &welded.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        !uses.is_empty() && uses.values().all(|&n| n == 2)
+    }
+
     /// Welds vertices that coincide exactly (STL stores each triangle's corners separately).
     pub fn welded(&self) -> Self {
         let mut index_of: std::collections::HashMap<[u32; 3], u32> =
