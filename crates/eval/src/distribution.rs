@@ -1,0 +1,209 @@
+//! `PoseDistribution`: probabilities over the candidate grid (2 reflections × B revolutions),
+//! with marginals, windows, the most likely pose and circular statistics.
+
+use opde_geom::{Bin, CandidateGrid, Pose, SymmetryFrame};
+use serde::{Deserialize, Serialize};
+
+use crate::EvalError;
+
+/// Probabilities summing to 1 over a `CandidateGrid`, index `r·B + a`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseDistribution {
+    grid: CandidateGrid,
+    probs: Vec<f32>,
+}
+
+/// Circular statistics of one reflection half.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CircularStats {
+    /// Probability mass of the half.
+    pub mass: f32,
+    /// Circular mean revolution (degrees, 0–360) of the half's conditional distribution.
+    pub mean_deg: f32,
+    /// Mean resultant length (0: spread evenly, 1: a single bin).
+    pub resultant: f32,
+    /// Circular standard deviation `sqrt(−2 ln R)` in degrees (infinite for R = 0).
+    pub std_deg: f32,
+}
+
+/// A run of consecutive revolution bins within one reflection half (wrapping at 360°).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Window {
+    pub reflection: u8,
+    /// First revolution bin of the run.
+    pub start: u32,
+    /// Number of bins.
+    pub len: u32,
+    pub mass: f32,
+}
+
+impl Window {
+    /// Whether `bin` lies in the window (same reflection, revolution within the wrapped run).
+    pub fn contains(&self, bin: Bin, revolutions: u32) -> bool {
+        bin.reflection == self.reflection
+            && (bin.revolution + revolutions - self.start) % revolutions < self.len
+    }
+
+    /// The window's centre in degrees.
+    pub fn centre_deg(&self, grid: &CandidateGrid) -> f32 {
+        ((self.start as f32 + (self.len as f32 - 1.0) / 2.0) * grid.step_deg()) % 360.0
+    }
+}
+
+impl PoseDistribution {
+    /// A distribution from probabilities; they must be finite, ≥ 0 and sum to 1 within 1e-3
+    /// (they are then renormalised exactly).
+    pub fn from_probs(grid: CandidateGrid, probs: Vec<f32>) -> Result<Self, EvalError> {
+        check_len(&grid, probs.len())?;
+        if let Some((index, &value)) = probs
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !(p.is_finite() && **p >= 0.0))
+        {
+            return Err(EvalError::BadValue { index, value });
+        }
+        let sum: f64 = probs.iter().map(|&p| p as f64).sum();
+        if (sum - 1.0).abs() > 1e-3 {
+            return Err(EvalError::NotNormalised { sum: sum as f32 });
+        }
+        let probs = probs.iter().map(|&p| (p as f64 / sum) as f32).collect();
+        Ok(Self { grid, probs })
+    }
+
+    /// The softmax of logits over the whole grid.
+    pub fn from_logits(grid: CandidateGrid, logits: &[f32]) -> Result<Self, EvalError> {
+        check_len(&grid, logits.len())?;
+        if let Some((index, &value)) = logits.iter().enumerate().find(|(_, l)| !l.is_finite()) {
+            return Err(EvalError::BadValue { index, value });
+        }
+        let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let exps: Vec<f64> = logits.iter().map(|&l| ((l - max) as f64).exp()).collect();
+        let sum: f64 = exps.iter().sum();
+        Ok(Self {
+            grid,
+            probs: exps.iter().map(|e| (e / sum) as f32).collect(),
+        })
+    }
+
+    pub fn grid(&self) -> &CandidateGrid {
+        &self.grid
+    }
+
+    /// All probabilities, index `r·B + a`.
+    pub fn probs(&self) -> &[f32] {
+        &self.probs
+    }
+
+    pub fn prob(&self, bin: Bin) -> f32 {
+        self.probs[self.grid.index(bin)]
+    }
+
+    /// The probabilities of one reflection half, by revolution bin.
+    pub fn half(&self, reflection: u8) -> &[f32] {
+        let b = self.grid.revolutions() as usize;
+        &self.probs[reflection as usize * b..(reflection as usize + 1) * b]
+    }
+
+    /// Total mass of one reflection half.
+    pub fn reflection_mass(&self, reflection: u8) -> f32 {
+        self.half(reflection).iter().map(|&p| p as f64).sum::<f64>() as f32
+    }
+
+    /// The most probable bin (the first, on ties).
+    pub fn most_likely(&self) -> Bin {
+        let i = self
+            .probs
+            .iter()
+            .enumerate()
+            .fold((0, f32::NEG_INFINITY), |(bi, bp), (i, &p)| {
+                if p > bp { (i, p) } else { (bi, bp) }
+            })
+            .0;
+        self.grid.bin(i).expect("index within grid")
+    }
+
+    /// The most likely pose, `cam_from_obj`.
+    pub fn most_likely_pose(&self, cam_from_obj_init: &Pose, frame: &SymmetryFrame) -> Pose {
+        self.grid
+            .candidate(cam_from_obj_init, frame, self.most_likely())
+    }
+
+    /// Mass of `len` consecutive bins from `start` in one half, wrapping.
+    pub fn window_mass(&self, reflection: u8, start: u32, len: u32) -> f32 {
+        let half = self.half(reflection);
+        let b = half.len() as u32;
+        (0..len.min(b))
+            .map(|k| half[((start + k) % b) as usize] as f64)
+            .sum::<f64>() as f32
+    }
+
+    /// The number of bins a window of `window_deg` degrees spans, `⌈w / step⌉` (at least 1).
+    pub fn window_bins(&self, window_deg: f32) -> u32 {
+        ((window_deg / self.grid.step_deg()).ceil() as u32).clamp(1, self.grid.revolutions())
+    }
+
+    /// The run of `⌈w/step⌉` consecutive bins within one half holding the most mass (DESIGN.md).
+    pub fn best_window(&self, window_deg: f32) -> Window {
+        let len = self.window_bins(window_deg);
+        let mut best = Window {
+            reflection: 0,
+            start: 0,
+            len,
+            mass: f32::NEG_INFINITY,
+        };
+        for r in 0..2u8 {
+            for start in 0..self.grid.revolutions() {
+                let m = self.window_mass(r, start, len);
+                if m > best.mass {
+                    best = Window {
+                        reflection: r,
+                        start,
+                        len,
+                        mass: m,
+                    };
+                }
+            }
+        }
+        best
+    }
+
+    /// Circular statistics of one reflection half.
+    pub fn circular(&self, reflection: u8) -> CircularStats {
+        let half = self.half(reflection);
+        let mass: f64 = half.iter().map(|&p| p as f64).sum();
+        let (mut c, mut s) = (0.0f64, 0.0f64);
+        for (a, &p) in half.iter().enumerate() {
+            let th = (a as f64 * self.grid.step_deg() as f64).to_radians();
+            c += p as f64 * th.cos();
+            s += p as f64 * th.sin();
+        }
+        let (c, s) = if mass > 0.0 {
+            (c / mass, s / mass)
+        } else {
+            (0.0, 0.0)
+        };
+        let r = (c * c + s * s).sqrt().min(1.0);
+        let mean = s.atan2(c).to_degrees().rem_euclid(360.0);
+        let std = if r > 0.0 {
+            (-2.0 * r.ln()).sqrt().to_degrees()
+        } else {
+            f64::INFINITY
+        };
+        CircularStats {
+            mass: mass as f32,
+            mean_deg: mean as f32,
+            resultant: r as f32,
+            std_deg: std as f32,
+        }
+    }
+}
+
+fn check_len(grid: &CandidateGrid, got: usize) -> Result<(), EvalError> {
+    if got != grid.len() {
+        return Err(EvalError::WrongLength {
+            expected: grid.len(),
+            got,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,21 @@
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum EvalError {
+    #[error("a distribution over this grid needs {expected} values, got {got}")]
+    WrongLength { expected: usize, got: usize },
+    #[error(
+        "value {index} is {value}: probabilities and logits must be finite (and probabilities ≥ 0)"
+    )]
+    BadValue { index: usize, value: f32 },
+    #[error("the probabilities sum to {sum}, not 1")]
+    NotNormalised { sum: f32 },
+    #[error("{what} must be within {range}, got {got}")]
+    OutOfRange {
+        what: &'static str,
+        range: &'static str,
+        got: f32,
+    },
+    #[error("n-fold needs n ≥ 1 dividing the {revolutions} revolution bins evenly, got n = {n}")]
+    BadFold { n: u32, revolutions: u32 },
+}

@@ -1,0 +1,13 @@
+//! opde's decisions: the pose distribution over the candidate grid, the task policies
+//! (reflection, pose window, n-fold), and coverage/precision tables. Scores any
+//! `PoseDistribution`, whatever produced it (no dependency on the network).
+
+mod distribution;
+mod error;
+mod metrics;
+mod policy;
+
+pub use distribution::{CircularStats, PoseDistribution, Window};
+pub use error::EvalError;
+pub use metrics::{Evaluation, Row, Tally};
+pub use policy::{Action, DEFAULT_TAU, DEFAULT_WINDOW_DEG, Decision, Outcome, Policy};

@@ -1,0 +1,239 @@
+//! Decision rules (paper § Applying the Pose Distribution): is the pose certain enough to act on?
+
+use opde_geom::Bin;
+use serde::{Deserialize, Serialize};
+
+use crate::EvalError;
+use crate::distribution::{PoseDistribution, Window};
+
+/// Default certainty threshold τ.
+pub const DEFAULT_TAU: f32 = 0.99;
+/// Default window w (degrees) of the pose rule.
+pub const DEFAULT_WINDOW_DEG: f32 = 15.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "rule", rename_all = "kebab-case")]
+pub enum Policy {
+    /// The more probable reflection half holds ≥ τ.
+    Reflection { tau: f32 },
+    /// Some window of `window_deg` within one half holds ≥ τ.
+    Pose { tau: f32, window_deg: f32 },
+    /// The union of `n` windows at `k·360°/n` holds ≥ τ — within one half, or with
+    /// `with_reflection` over both halves at the same offsets (for parts that may be flipped).
+    NFold {
+        n: u32,
+        with_reflection: bool,
+        tau: f32,
+        window_deg: f32,
+    },
+}
+
+/// What a policy concludes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "outcome", rename_all = "kebab-case")]
+pub enum Outcome {
+    Certain(Decision),
+    Uncertain { reason: String, best_mass: f32 },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "decision", rename_all = "kebab-case")]
+pub enum Decision {
+    Reflection {
+        reflection: u8,
+        mass: f32,
+    },
+    Pose {
+        window: Window,
+    },
+    /// The accepted windows (one per fold and, with reflection, per half) and their total mass.
+    NFold {
+        windows: Vec<Window>,
+        mass: f32,
+    },
+}
+
+/// The robot-facing action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Action {
+    Act,
+    Reorient,
+}
+
+impl Outcome {
+    pub fn action(&self) -> Action {
+        match self {
+            Outcome::Certain(_) => Action::Act,
+            Outcome::Uncertain { .. } => Action::Reorient,
+        }
+    }
+
+    pub fn is_certain(&self) -> bool {
+        matches!(self, Outcome::Certain(_))
+    }
+
+    /// Whether a certain outcome is right about the true bin (`None` when uncertain).
+    pub fn is_correct(&self, truth: Bin, revolutions: u32) -> Option<bool> {
+        match self {
+            Outcome::Uncertain { .. } => None,
+            Outcome::Certain(Decision::Reflection { reflection, .. }) => {
+                Some(*reflection == truth.reflection)
+            }
+            Outcome::Certain(Decision::Pose { window }) => {
+                Some(window.contains(truth, revolutions))
+            }
+            Outcome::Certain(Decision::NFold { windows, .. }) => {
+                Some(windows.iter().any(|w| w.contains(truth, revolutions)))
+            }
+        }
+    }
+}
+
+impl Policy {
+    pub fn reflection() -> Self {
+        Policy::Reflection { tau: DEFAULT_TAU }
+    }
+
+    pub fn pose() -> Self {
+        Policy::Pose {
+            tau: DEFAULT_TAU,
+            window_deg: DEFAULT_WINDOW_DEG,
+        }
+    }
+
+    /// A short name for tables: `reflection`, `pose`, `4-fold`, `4-fold+reflection`.
+    pub fn label(&self) -> String {
+        match self {
+            Policy::Reflection { .. } => "reflection".into(),
+            Policy::Pose { .. } => "pose".into(),
+            Policy::NFold {
+                n, with_reflection, ..
+            } => {
+                format!(
+                    "{n}-fold{}",
+                    if *with_reflection { "+reflection" } else { "" }
+                )
+            }
+        }
+    }
+
+    pub fn validate(&self, revolutions: u32) -> Result<(), EvalError> {
+        let (tau, window) = match *self {
+            Policy::Reflection { tau } => (tau, None),
+            Policy::Pose { tau, window_deg } => (tau, Some(window_deg)),
+            Policy::NFold {
+                n, tau, window_deg, ..
+            } => {
+                if n == 0 || !revolutions.is_multiple_of(n) {
+                    return Err(EvalError::BadFold { n, revolutions });
+                }
+                (tau, Some(window_deg))
+            }
+        };
+        if !(tau > 0.0 && tau <= 1.0) {
+            return Err(EvalError::OutOfRange {
+                what: "τ",
+                range: "(0, 1]",
+                got: tau,
+            });
+        }
+        if let Some(w) = window
+            && !(w > 0.0 && w <= 360.0)
+        {
+            return Err(EvalError::OutOfRange {
+                what: "the window",
+                range: "(0, 360] degrees",
+                got: w,
+            });
+        }
+        Ok(())
+    }
+
+    pub fn decide(&self, d: &PoseDistribution) -> Result<Outcome, EvalError> {
+        let revolutions = d.grid().revolutions();
+        self.validate(revolutions)?;
+        Ok(match *self {
+            Policy::Reflection { tau } => {
+                let (m0, m1) = (d.reflection_mass(0), d.reflection_mass(1));
+                let (reflection, mass) = if m1 > m0 { (1, m1) } else { (0, m0) };
+                if mass >= tau {
+                    Outcome::Certain(Decision::Reflection { reflection, mass })
+                } else {
+                    Outcome::Uncertain {
+                        reason: format!(
+                            "reflection {reflection} holds only {:.1} % (τ = {:.1} %)",
+                            mass * 100.0,
+                            tau * 100.0
+                        ),
+                        best_mass: mass,
+                    }
+                }
+            }
+            Policy::Pose { tau, window_deg } => {
+                let w = d.best_window(window_deg);
+                if w.mass >= tau {
+                    Outcome::Certain(Decision::Pose { window: w })
+                } else {
+                    Outcome::Uncertain {
+                        reason: format!(
+                            "the best {window_deg}° window holds only {:.1} % (τ = {:.1} %)",
+                            w.mass * 100.0,
+                            tau * 100.0
+                        ),
+                        best_mass: w.mass,
+                    }
+                }
+            }
+            Policy::NFold {
+                n,
+                with_reflection,
+                tau,
+                window_deg,
+            } => {
+                let len = d.window_bins(window_deg);
+                let period = revolutions / n;
+                let windows_at = |r: u8, s: u32| -> Vec<Window> {
+                    (0..n)
+                        .map(|k| {
+                            let start = (s + k * period) % revolutions;
+                            Window {
+                                reflection: r,
+                                start,
+                                len,
+                                mass: d.window_mass(r, start, len),
+                            }
+                        })
+                        .collect()
+                };
+                let mut best: (f32, Vec<Window>) = (f32::NEG_INFINITY, Vec::new());
+                for s in 0..period {
+                    let candidates: Vec<Vec<Window>> = if with_reflection {
+                        vec![[windows_at(0, s), windows_at(1, s)].concat()]
+                    } else {
+                        vec![windows_at(0, s), windows_at(1, s)]
+                    };
+                    for ws in candidates {
+                        let m = ws.iter().map(|w| w.mass).sum::<f32>();
+                        if m > best.0 {
+                            best = (m, ws);
+                        }
+                    }
+                }
+                let (mass, windows) = best;
+                if mass >= tau {
+                    Outcome::Certain(Decision::NFold { windows, mass })
+                } else {
+                    Outcome::Uncertain {
+                        reason: format!(
+                            "the best {n} windows of {window_deg}° hold only {:.1} % (τ = {:.1} %)",
+                            mass * 100.0,
+                            tau * 100.0
+                        ),
+                        best_mass: mass,
+                    }
+                }
+            }
+        })
+    }
+}
