@@ -5,9 +5,11 @@
 mod distribution;
 mod error;
 mod metrics;
+mod plot;
 mod policy;
 
 pub use distribution::{CircularStats, PoseDistribution, Window};
 pub use error::EvalError;
 pub use metrics::{Evaluation, Row, Tally};
+pub use plot::{PlotError, plot_distribution, title};
 pub use policy::{Action, DEFAULT_TAU, DEFAULT_WINDOW_DEG, Decision, Outcome, Policy};

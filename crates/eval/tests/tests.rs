@@ -1,1 +1,2 @@
+mod plot;
 mod policies;
