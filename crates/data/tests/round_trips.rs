@@ -139,3 +139,18 @@ fn ascii_ply_with_normals_and_no_vertices_keeps_normals() {
     .expect("parses");
     assert_eq!(back.cloud.normals, Some(vec![]));
 }
+
+#[test]
+fn obj_quads_are_triangulated() {
+    let dir = scratch("obj");
+    let path = dir.join("quad.obj");
+    std::fs::write(&path, "# a 10 mm square and a triangle\nv 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nv 0 0 5\nf 1 2 3 4\nf 1/1 2/2 5/3\n").expect("writable");
+    let mesh = opde_data::obj::read_obj(&path).expect("reads");
+    assert_eq!(mesh.vertices.len(), 5);
+    assert_eq!(mesh.triangles.len(), 3);
+    assert!(
+        (mesh.area() - (100.0 + 25.0)).abs() < 1e-4,
+        "area {}",
+        mesh.area()
+    );
+}
