@@ -103,7 +103,8 @@ fn cloud_report(file: PathBuf, loaded: &LoadedCloud) -> Report {
     if unit_normals == Some(false) {
         warnings.push("some normals are not unit length".into());
     }
-    if dropped > 0 {
+    // Pixels without depth are normal in a depth image; NaN points in a cloud file are not.
+    if dropped > 0 && organised.is_none() {
         warnings.push(format!(
             "{dropped} points without valid coordinates were dropped"
         ));
@@ -165,6 +166,7 @@ fn print_report(r: &Report) {
         Report::Cloud {
             file,
             points,
+            dropped_invalid,
             organised,
             has_normals,
             unit_normals,
@@ -172,7 +174,9 @@ fn print_report(r: &Report) {
             warnings,
             ..
         } => {
-            let org = organised.map_or(String::new(), |[w, h]| format!(", organised {w} × {h}"));
+            let org = organised.map_or(String::new(), |[w, h]| {
+                format!(", organised {w} × {h} ({dropped_invalid} pixels without depth)")
+            });
             println!("{}: point cloud, {points} points{org}", file.display());
             let normals = match (has_normals, unit_normals) {
                 (false, _) => "none".to_string(),
