@@ -1,0 +1,101 @@
+//! The model configuration: saved as JSON beside the weights and used to rebuild the model.
+//! Two named configurations: `paper` (the paper's network) and `cpu` (lighter, for this
+//! machine). The input-stage fields are used by [`crate::input`]; the network fields by the
+//! network (issue 4, to come).
+
+use serde::{Deserialize, Serialize};
+
+use crate::ModelError;
+
+/// Which per-point encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EncoderKind {
+    /// The paper's DGCNN (KeyMatchNet layout, k = 20, GroupNorm(32), LeakyReLU(0.2)).
+    Dgcnn,
+    /// A lighter DGCNN on a static xyz graph with fewer channels, for the CPU.
+    StaticDgcnn,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    pub name: String,
+    /// Points in the crop after resampling.
+    pub points: usize,
+    /// The crop is a sphere of `crop_factor × object radius` around the initial centre.
+    pub crop_factor: f32,
+    /// Keypoint offsets `x_i − x_j` (normalised units) are multiplied by this before h_x.
+    pub offset_scale: f32,
+    /// Revolution step of the candidate grid (degrees).
+    pub grid_step_deg: f32,
+    pub encoder: EncoderKind,
+    /// Per-point feature size f.
+    pub features: usize,
+    /// Neighbours of the EdgeConv graphs.
+    pub k: usize,
+    /// Fewest points the crop must hold.
+    pub min_points: usize,
+}
+
+impl ModelConfig {
+    /// The paper's configuration: N = 4096, DGCNN with f = 512.
+    pub fn paper() -> Self {
+        Self {
+            name: "paper".into(),
+            points: 4096,
+            crop_factor: 1.5,
+            offset_scale: 10.0,
+            grid_step_deg: 1.0,
+            encoder: EncoderKind::Dgcnn,
+            features: 512,
+            k: 20,
+            min_points: 32,
+        }
+    }
+
+    /// The CPU configuration: fewer points and a lighter encoder (sizes to be fixed by
+    /// measurement when the network lands).
+    pub fn cpu() -> Self {
+        Self {
+            name: "cpu".into(),
+            points: 1024,
+            encoder: EncoderKind::StaticDgcnn,
+            features: 128,
+            ..Self::paper()
+        }
+    }
+
+    pub fn by_name(name: &str) -> Result<Self, ModelError> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "cpu" => Ok(Self::cpu()),
+            other => Err(ModelError::Config(format!(
+                "unknown config {other:?}: expected cpu or paper"
+            ))),
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: String| Err(ModelError::Config(m));
+        if self.points < self.min_points || self.min_points == 0 {
+            return bad(format!(
+                "points ({}) must be ≥ min_points ({}) ≥ 1",
+                self.points, self.min_points
+            ));
+        }
+        if !(self.crop_factor.is_finite() && self.crop_factor >= 1.0) {
+            return bad(format!(
+                "crop_factor must be ≥ 1 (the crop must hold the whole part), got {}",
+                self.crop_factor
+            ));
+        }
+        if !(self.offset_scale.is_finite() && self.offset_scale > 0.0) {
+            return bad(format!(
+                "offset_scale must be positive, got {}",
+                self.offset_scale
+            ));
+        }
+        opde_geom::CandidateGrid::new(self.grid_step_deg)?;
+        Ok(())
+    }
+}

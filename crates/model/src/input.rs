@@ -1,0 +1,115 @@
+//! The network's input stage, outside autodiff: crop the scene around the initial pose,
+//! resample to exactly N points, normalise, place the keypoints of every candidate pose, and
+//! find each keypoint's nearest crop point (kiddo).
+//!
+//! Frames: `cam` is the camera frame in mm; `norm` is the camera frame centred on the crop
+//! centre (the symmetry-frame origin seen through the initial pose) and divided by the object
+//! radius.
+
+use opde_data::ObjectSpec;
+use opde_geom::nalgebra::{Isometry3, Point3, Vector3};
+use opde_geom::{CandidateGrid, KdIndex, PointCloud, Pose, crop_sphere_indices, resample_indices};
+
+use crate::{ModelConfig, ModelError};
+
+/// Everything the network needs for one initial pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedInput {
+    /// # Shapes: `[N]` points and normals of the crop, `norm` frame.
+    pub points_norm: Vec<Point3<f32>>,
+    pub normals: Vec<Vector3<f32>>,
+    /// # Shapes: `[C · K]`, candidate-major: the crop point nearest to keypoint `k` of
+    /// candidate `c` is `neighbours[c · K + k]`.
+    pub neighbours: Vec<u32>,
+    /// # Shapes: `[C · K]`: `(x_i − x_j) · offset_scale`, keypoint minus its neighbour, `norm`.
+    pub offsets: Vec<Vector3<f32>>,
+    pub candidates: usize,
+    pub keypoints: usize,
+    /// The crop centre in the camera frame (mm) and the object radius (mm).
+    pub centre_cam: Point3<f32>,
+    pub radius_mm: f32,
+    /// Scene points inside the crop before resampling.
+    pub points_in_crop: usize,
+}
+
+/// Keypoint `k` of every candidate `c` in the camera frame (mm), candidate-major `[C · K]`:
+/// `cam_from_obj_init · obj_from_sym · S(r, a) · sym_from_obj · keypoint`.
+pub fn candidate_keypoints(
+    spec: &ObjectSpec,
+    grid: &CandidateGrid,
+    cam_from_obj_init: &Pose,
+) -> Vec<Point3<f32>> {
+    let frame = spec.frame();
+    let keypoints_sym: Vec<Point3<f32>> = spec
+        .keypoints()
+        .iter()
+        .map(|k| frame.sym_from_obj() * k)
+        .collect();
+    let cam_from_sym = cam_from_obj_init * frame.obj_from_sym();
+    let mut out = Vec::with_capacity(grid.len() * keypoints_sym.len());
+    for bin in grid.bins() {
+        let cam_from_sym_candidate =
+            cam_from_sym * Isometry3::from_parts(Default::default(), grid.sym_rotation(bin));
+        out.extend(keypoints_sym.iter().map(|k| cam_from_sym_candidate * k));
+    }
+    out
+}
+
+/// Prepares the input for one initial pose. The cloud must have normals (camera frame, mm).
+pub fn prepare(
+    cloud: &PointCloud,
+    spec: &ObjectSpec,
+    cam_from_obj_init: &Pose,
+    cfg: &ModelConfig,
+    seed: u64,
+) -> Result<PreparedInput, ModelError> {
+    cfg.validate()?;
+    let normals = cloud.normals.as_ref().ok_or(ModelError::NoNormals)?;
+    let grid = CandidateGrid::new(cfg.grid_step_deg)?;
+    let radius_mm = spec.radius_mm;
+    let centre_cam = spec.frame().centre_in(cam_from_obj_init);
+    let crop_mm = cfg.crop_factor * radius_mm;
+    let inside = crop_sphere_indices(cloud, &centre_cam, crop_mm);
+    if inside.is_empty() {
+        return Err(ModelError::EmptyCrop {
+            centre_mm: centre_cam.into(),
+            radius_mm: crop_mm,
+        });
+    }
+    if inside.len() < cfg.min_points {
+        return Err(ModelError::TooFewPoints {
+            found: inside.len(),
+            needed: cfg.min_points,
+            radius_mm: crop_mm,
+        });
+    }
+    let picked = resample_indices(inside.len(), cfg.points, seed)?;
+    let to_norm = |p: &Point3<f32>| Point3::from((p - centre_cam) / radius_mm);
+    let points_norm: Vec<Point3<f32>> = picked
+        .iter()
+        .map(|&i| to_norm(&cloud.points[inside[i]]))
+        .collect();
+    let crop_normals = picked.iter().map(|&i| normals[inside[i]]).collect();
+
+    let index = KdIndex::new(&points_norm)?;
+    let keypoints_cam = candidate_keypoints(spec, &grid, cam_from_obj_init);
+    let mut neighbours = Vec::with_capacity(keypoints_cam.len());
+    let mut offsets = Vec::with_capacity(keypoints_cam.len());
+    for k in &keypoints_cam {
+        let k_norm = to_norm(k);
+        let n = index.nearest(&k_norm);
+        neighbours.push(n.index as u32);
+        offsets.push((k_norm - points_norm[n.index]) * cfg.offset_scale);
+    }
+    Ok(PreparedInput {
+        points_norm,
+        normals: crop_normals,
+        neighbours,
+        offsets,
+        candidates: grid.len(),
+        keypoints: spec.keypoints_obj.len(),
+        centre_cam,
+        radius_mm,
+        points_in_crop: inside.len(),
+    })
+}

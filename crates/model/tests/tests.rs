@@ -1,0 +1,3 @@
+//! Integration tests of opde-model: one binary, one module per concern.
+
+mod input;
