@@ -383,8 +383,3 @@ fn shuffle<T>(v: &mut [T], rng: &mut impl Rng) {
         v.swap(i, j);
     }
 }
-
-/// The centre of a pose, for reports.
-pub fn centre(p: &Pose) -> Point3<f32> {
-    Point3::from(p.translation.vector)
-}
