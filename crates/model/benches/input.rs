@@ -1,12 +1,14 @@
 //! The input stage for one initial pose: crop, resample, normalise, 720 × 32 candidate keypoints
-//! and their nearest crop points, for the `cpu` (N = 1024) and `paper` (N = 4096) configs.
+//! and their nearest crop points; and the network's forward pass over all 720 candidates; for
+//! the `cpu` (N = 1024) and `paper` (N = 4096) configs, on the Flex CPU backend.
 
+use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_data::{AxisSource, ObjectSpec};
 use opde_geom::PointCloud;
 use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use opde_model::{ModelConfig, prepare};
+use opde_model::{InputTensors, ModelConfig, prepare};
 use std::hint::black_box;
 
 fn input(c: &mut Criterion) {
@@ -40,10 +42,21 @@ fn input(c: &mut Criterion) {
         s.normals.iter().map(|n| init.rotation * n).collect(),
     )
     .expect("matching");
+    let device = Device::flex();
     for cfg in [ModelConfig::cpu(), ModelConfig::paper()] {
         c.bench_function(&format!("prepare_input_{}", cfg.name), |b| {
             b.iter(|| black_box(prepare(&cloud, &spec, &init, &cfg, 1).expect("prepares")))
         });
+        // Freshly initialised weights: the cost does not depend on their values.
+        let x = prepare(&cloud, &spec, &init, &cfg, 1).expect("prepares");
+        let net = cfg.init(32, &device).expect("valid");
+        let t = InputTensors::new(&x, &device);
+        let mut g = c.benchmark_group("network");
+        g.sample_size(10);
+        g.bench_function(format!("forward_720_candidates_{}", cfg.name), |b| {
+            b.iter(|| black_box(net.forward(&t).into_data()))
+        });
+        g.finish();
     }
 }
 

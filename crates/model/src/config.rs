@@ -1,7 +1,6 @@
 //! The model configuration: saved as JSON beside the weights and used to rebuild the model.
 //! Two named configurations: `paper` (the paper's network) and `cpu` (lighter, for this
-//! machine). The input-stage fields are used by [`crate::input`]; the network fields by the
-//! network (issue 4, to come).
+//! machine). The input-stage fields are used by [`crate::input`], the rest by the network.
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +34,15 @@ pub struct ModelConfig {
     pub k: usize,
     /// Fewest points the crop must hold.
     pub min_points: usize,
+    /// Ablations (the paper's Table III): drop the spatial term h_x or the feature term h_f.
+    #[serde(default = "yes")]
+    pub use_offsets: bool,
+    #[serde(default = "yes")]
+    pub use_features: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl ModelConfig {
@@ -50,6 +58,8 @@ impl ModelConfig {
             features: 512,
             k: 20,
             min_points: 32,
+            use_offsets: true,
+            use_features: true,
         }
     }
 
@@ -94,6 +104,15 @@ impl ModelConfig {
                 "offset_scale must be positive, got {}",
                 self.offset_scale
             ));
+        }
+        if self.k == 0 || self.k > self.min_points {
+            return bad(format!(
+                "k ({}) must be within 1..=min_points ({})",
+                self.k, self.min_points
+            ));
+        }
+        if self.features == 0 {
+            return bad("features must be positive".into());
         }
         opde_geom::CandidateGrid::new(self.grid_step_deg)?;
         Ok(())

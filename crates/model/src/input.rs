@@ -18,6 +18,9 @@ pub struct PreparedInput {
     /// # Shapes: `[N]` points and normals of the crop, `norm` frame.
     pub points_norm: Vec<Point3<f32>>,
     pub normals: Vec<Vector3<f32>>,
+    /// # Shapes: `[N · k]`: the k nearest crop points of each crop point (itself first), the
+    /// encoder's first graph.
+    pub xyz_graph: Vec<u32>,
     /// # Shapes: `[C · K]`, candidate-major: the crop point nearest to keypoint `k` of
     /// candidate `c` is `neighbours[c · K + k]`.
     pub neighbours: Vec<u32>,
@@ -92,6 +95,15 @@ pub fn prepare(
     let crop_normals = picked.iter().map(|&i| normals[inside[i]]).collect();
 
     let index = KdIndex::new(&points_norm)?;
+    let xyz_graph = points_norm
+        .iter()
+        .flat_map(|p| {
+            index
+                .nearest_k(p, cfg.k)
+                .into_iter()
+                .map(|n| n.index as u32)
+        })
+        .collect();
     let keypoints_cam = candidate_keypoints(spec, &grid, cam_from_obj_init);
     let mut neighbours = Vec::with_capacity(keypoints_cam.len());
     let mut offsets = Vec::with_capacity(keypoints_cam.len());
@@ -104,6 +116,7 @@ pub fn prepare(
     Ok(PreparedInput {
         points_norm,
         normals: crop_normals,
+        xyz_graph,
         neighbours,
         offsets,
         candidates: grid.len(),

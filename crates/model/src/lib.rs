@@ -1,11 +1,13 @@
-//! opde's pose-distribution network. So far: its configuration and its input stage (crop,
-//! resample, normalise, candidate keypoints and their nearest crop points), which runs outside
-//! autodiff. The burn network (encoder, aggregator, head) is the next step of issue 4.
+//! opde's pose-distribution network: its configuration, its input stage (crop, resample,
+//! normalise, candidate keypoints and their nearest crop points, outside autodiff) and the burn
+//! network (DGCNN encoder, keypoint aggregator, head) that scores every candidate.
 
 mod config;
 mod error;
 pub mod input;
+pub mod network;
 
 pub use config::{EncoderKind, ModelConfig};
 pub use error::ModelError;
 pub use input::{PreparedInput, candidate_keypoints, prepare};
+pub use network::{InputTensors, PoseNet};

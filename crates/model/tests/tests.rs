@@ -1,3 +1,4 @@
 //! Integration tests of opde-model: one binary, one module per concern.
 
 mod input;
+mod network;

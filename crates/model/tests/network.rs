@@ -1,0 +1,72 @@
+//! The network's forward pass: shapes, finiteness, determinism, ablations.
+
+use burn::prelude::*;
+use opde_data::{AxisSource, ObjectSpec};
+use opde_geom::PointCloud;
+use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
+use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use opde_model::{InputTensors, ModelConfig, prepare};
+
+fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
+    let mesh = revolve_profile(
+        &[
+            (0.0, 0.0),
+            (5.0, 0.0),
+            (5.0, 3.0),
+            (3.0, 3.0),
+            (3.0, 30.0),
+            (0.0, 30.0),
+        ],
+        48,
+    );
+    let spec = ObjectSpec::from_mesh(
+        &mesh,
+        "shaft",
+        "test",
+        AxisChoice::Auto,
+        AxisSource::Auto,
+        32,
+    )
+    .expect("valid");
+    let init = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 480.0),
+        UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
+    );
+    let s = sample_surface(&mesh, 8000, 1).expect("area");
+    let cloud = PointCloud::with_normals(
+        s.points.iter().map(|p| init * p).collect(),
+        s.normals.iter().map(|n| init.rotation * n).collect(),
+    )
+    .expect("matching");
+    (
+        prepare(&cloud, &spec, &init, cfg, 1).expect("prepares"),
+        spec.keypoints_obj.len(),
+    )
+}
+
+fn to_vec(t: Tensor<1>) -> Vec<f32> {
+    t.into_data().to_vec::<f32>().expect("f32")
+}
+
+#[test]
+fn cpu_network_scores_every_candidate_deterministically() {
+    let cfg = ModelConfig::cpu();
+    let device = Device::flex();
+    let (x, k) = input(&cfg);
+    let net = cfg.init(k, &device).expect("valid config");
+    let t = InputTensors::new(&x, &device);
+    let a = net.forward(&t);
+    assert_eq!(a.dims(), [720]);
+    let a = to_vec(a);
+    assert!(a.iter().all(|v| v.is_finite()));
+    assert!(
+        a.iter().any(|&v| v != a[0]),
+        "all candidates got the same score"
+    );
+    assert_eq!(a, to_vec(net.forward(&t)), "inference is deterministic");
+    // Ablations (same weights): without the spatial or the feature term the scores change.
+    let no_offsets = to_vec(net.clone().ablated(false, true).forward(&t));
+    let no_features = to_vec(net.ablated(true, false).forward(&t));
+    assert_ne!(no_offsets, a);
+    assert_ne!(no_features, a);
+}
