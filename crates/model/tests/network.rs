@@ -45,7 +45,7 @@ fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
 }
 
 fn to_vec(t: Tensor<1>) -> Vec<f32> {
-    t.into_data().to_vec::<f32>().expect("f32")
+    t.into_data().try_to_vec::<f32>().expect("f32")
 }
 
 #[test]
