@@ -21,4 +21,14 @@ pub enum ModelError {
     Geometry(#[from] GeomError),
     #[error("invalid model config: {0}")]
     Config(String),
+    #[error("{path}: {message}")]
+    Checkpoint { path: String, message: String },
+    #[error(
+        "the model was trained for object {model:?} but is used with {given:?} ({what} differ): use the model made for this part, or train one"
+    )]
+    WrongObject {
+        model: String,
+        given: String,
+        what: &'static str,
+    },
 }

@@ -70,3 +70,78 @@ fn cpu_network_scores_every_candidate_deterministically() {
     assert_ne!(no_offsets, a);
     assert_ne!(no_features, a);
 }
+
+#[test]
+fn a_saved_model_loads_bit_identical_and_guards_its_object() {
+    use opde_model::{ModelError, ModelMeta, check_object, load_model, save_model};
+    let cfg = ModelConfig::cpu();
+    let device = Device::flex();
+    let (x, k) = input(&cfg);
+    let net = cfg.init(k, &device).expect("valid config");
+    let t = InputTensors::new(&x, &device);
+    let before = to_vec(net.forward(&t));
+    let mesh = revolve_profile(
+        &[
+            (0.0, 0.0),
+            (5.0, 0.0),
+            (5.0, 3.0),
+            (3.0, 3.0),
+            (3.0, 30.0),
+            (0.0, 30.0),
+        ],
+        48,
+    );
+    let spec = ObjectSpec::from_mesh(
+        &mesh,
+        "shaft",
+        "test",
+        AxisChoice::Auto,
+        AxisSource::Auto,
+        32,
+    )
+    .expect("valid");
+    let meta = ModelMeta {
+        format: opde_model::checkpoint::MODEL_FORMAT.into(),
+        config: cfg.clone(),
+        object: spec.clone(),
+        obj_id: Some(1),
+    };
+    let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
+    save_model(&dir, &net, &meta).expect("saves");
+    let (loaded, back) = load_model(&dir, &device).expect("loads");
+    assert_eq!(back, meta);
+    assert_eq!(
+        to_vec(loaded.forward(&t)),
+        before,
+        "bit-identical after save and load"
+    );
+    check_object(&back, &spec).expect("same object");
+    // Another part: a typed error naming both.
+    let other_mesh = revolve_profile(&[(0.0, 0.0), (6.0, 0.0), (6.0, 20.0), (0.0, 20.0)], 48);
+    let other = ObjectSpec::from_mesh(
+        &other_mesh,
+        "cap",
+        "test",
+        AxisChoice::Auto,
+        AxisSource::Auto,
+        32,
+    )
+    .expect("valid");
+    let e = check_object(&back, &other).expect_err("wrong object");
+    assert!(
+        matches!(e, ModelError::WrongObject { .. }) && e.to_string().contains("cap"),
+        "{e}"
+    );
+    // A config that does not fit the weights.
+    let mut wrong = meta.clone();
+    wrong.config.features = 64;
+    std::fs::write(
+        dir.join("model.json"),
+        serde_json::to_string(&wrong).expect("json"),
+    )
+    .expect("writable");
+    let e = load_model(&dir, &device).expect_err("mismatch");
+    assert!(e.to_string().contains("model.safetensors"), "{e}");
+    // Not a model folder.
+    assert!(load_model(&dir.join("nope"), &device).is_err());
+}

@@ -1,0 +1,118 @@
+//! Model folders: `model.safetensors` (the weights) beside `model.json` (the model config, the
+//! object spec it was trained for and its BOP obj_id), so a model can be rebuilt from the folder
+//! alone and can never serve another part silently.
+
+use std::path::Path;
+
+use burn::prelude::*;
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use opde_data::ObjectSpec;
+use serde::{Deserialize, Serialize};
+
+use crate::network::PoseNet;
+use crate::{ModelConfig, ModelError};
+
+pub const MODEL_FORMAT: &str = "opde-model/1";
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+pub const META_FILE: &str = "model.json";
+
+/// What `model.json` holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    pub format: String,
+    pub config: ModelConfig,
+    pub object: ObjectSpec,
+    #[serde(default)]
+    pub obj_id: Option<u32>,
+}
+
+fn err(path: &Path, message: impl Into<String>) -> ModelError {
+    ModelError::Checkpoint {
+        path: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+/// Writes the weights and the metadata into `dir` (created when missing).
+pub fn save_model(dir: &Path, net: &PoseNet, meta: &ModelMeta) -> Result<(), ModelError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| err(dir, format!("cannot create the model folder: {e}")))?;
+    let weights = dir.join(WEIGHTS_FILE);
+    let mut store = SafetensorsStore::from_file(&weights).overwrite(true);
+    net.save_into(&mut store)
+        .map_err(|e| err(&weights, format!("cannot write the weights: {e}")))?;
+    let json = serde_json::to_string_pretty(meta).map_err(|e| err(dir, e.to_string()))?;
+    let meta_path = dir.join(META_FILE);
+    std::fs::write(&meta_path, json + "\n")
+        .map_err(|e| err(&meta_path, format!("cannot write: {e}")))
+}
+
+/// Reads a model folder: rebuilds the network from `model.json`'s config and loads the weights.
+pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), ModelError> {
+    let meta_path = dir.join(META_FILE);
+    let text = std::fs::read(&meta_path).map_err(|e| {
+        err(
+            &meta_path,
+            format!("cannot read the model metadata: {e} (is this a model folder?)"),
+        )
+    })?;
+    let meta: ModelMeta = serde_json::from_slice(&text)
+        .map_err(|e| err(&meta_path, format!("invalid model metadata: {e}")))?;
+    if meta.format != MODEL_FORMAT {
+        return Err(err(
+            &meta_path,
+            format!(
+                "format is {:?}; this opde reads {MODEL_FORMAT:?}",
+                meta.format
+            ),
+        ));
+    }
+    let mut net = meta.config.init(meta.object.keypoints_obj.len(), device)?;
+    let weights = dir.join(WEIGHTS_FILE);
+    if !weights.exists() {
+        return Err(err(&weights, "the weights file is missing"));
+    }
+    let mut store = SafetensorsStore::from_file(&weights);
+    let result = net
+        .load_from(&mut store)
+        .map_err(|e| err(&weights, format!("cannot read the weights: {e}")))?;
+    if !result.is_success() || !result.missing.is_empty() {
+        return Err(err(
+            &weights,
+            format!(
+                "the weights do not fit the config in {META_FILE} (a different config or a damaged file): {} missing, {} errors",
+                result.missing.len(),
+                result.errors.len()
+            ),
+        ));
+    }
+    Ok((
+        net.ablated(meta.config.use_offsets, meta.config.use_features),
+        meta,
+    ))
+}
+
+/// Checks that `given` is the object the model was trained for (same mesh, keypoints, radius
+/// and symmetry frame).
+pub fn check_object(meta: &ModelMeta, given: &ObjectSpec) -> Result<(), ModelError> {
+    let m = &meta.object;
+    let what = if m.mesh.sha256 != given.mesh.sha256 {
+        Some("meshes")
+    } else if m.keypoints_obj != given.keypoints_obj {
+        Some("keypoints")
+    } else if m.obj_from_sym != given.obj_from_sym {
+        Some("symmetry frames")
+    } else if m.radius_mm != given.radius_mm {
+        Some("radii")
+    } else {
+        None
+    };
+    match what {
+        Some(what) => Err(ModelError::WrongObject {
+            model: m.name.clone(),
+            given: given.name.clone(),
+            what,
+        }),
+        None => Ok(()),
+    }
+}
