@@ -7,18 +7,17 @@ use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_model::{InputTensors, ModelConfig, prepare};
 
-fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
-    let mesh = revolve_profile(
-        &[
-            (0.0, 0.0),
-            (5.0, 0.0),
-            (5.0, 3.0),
-            (3.0, 3.0),
-            (3.0, 30.0),
-            (0.0, 30.0),
-        ],
-        48,
-    );
+/// A stepped shaft (Ø10 head, Ø6 body, 30 mm) and its spec.
+fn shaft() -> (opde_geom::TriMesh, ObjectSpec) {
+    let profile = [
+        (0.0, 0.0),
+        (5.0, 0.0),
+        (5.0, 3.0),
+        (3.0, 3.0),
+        (3.0, 30.0),
+        (0.0, 30.0),
+    ];
+    let mesh = revolve_profile(&profile, 48);
     let spec = ObjectSpec::from_mesh(
         &mesh,
         "shaft",
@@ -28,6 +27,11 @@ fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
         32,
     )
     .expect("valid");
+    (mesh, spec)
+}
+
+fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
+    let (mesh, spec) = shaft();
     let init = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 480.0),
         UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
@@ -80,26 +84,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     let net = cfg.init(k, &device).expect("valid config");
     let t = InputTensors::new(&x, &device);
     let before = to_vec(net.forward(&t));
-    let mesh = revolve_profile(
-        &[
-            (0.0, 0.0),
-            (5.0, 0.0),
-            (5.0, 3.0),
-            (3.0, 3.0),
-            (3.0, 30.0),
-            (0.0, 30.0),
-        ],
-        48,
-    );
-    let spec = ObjectSpec::from_mesh(
-        &mesh,
-        "shaft",
-        "test",
-        AxisChoice::Auto,
-        AxisSource::Auto,
-        32,
-    )
-    .expect("valid");
+    let (_, spec) = shaft();
     let meta = ModelMeta {
         format: opde_model::checkpoint::MODEL_FORMAT.into(),
         config: cfg.clone(),
