@@ -4,44 +4,21 @@
 
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
-use opde_data::{AxisSource, ObjectSpec};
-use opde_geom::PointCloud;
-use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_model::{InputTensors, ModelConfig, prepare};
 use std::hint::black_box;
 
+#[path = "../tests/fixture.rs"]
+mod fixture;
+
 fn input(c: &mut Criterion) {
-    let mesh = revolve_profile(
-        &[
-            (0.0, 0.0),
-            (5.0, 0.0),
-            (5.0, 3.0),
-            (3.0, 3.0),
-            (3.0, 30.0),
-            (0.0, 30.0),
-        ],
-        48,
-    );
-    let spec = ObjectSpec::from_mesh(
-        &mesh,
-        "shaft",
-        "bench",
-        AxisChoice::Auto,
-        AxisSource::Auto,
-        32,
-    )
-    .expect("valid");
+    let mesh = fixture::stepped_shaft();
+    let spec = fixture::spec_of(&mesh);
     let init = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 480.0),
         UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
     );
-    let s = sample_surface(&mesh, 30_000, 1).expect("area");
-    let cloud = PointCloud::with_normals(
-        s.points.iter().map(|p| init * p).collect(),
-        s.normals.iter().map(|n| init.rotation * n).collect(),
-    )
-    .expect("matching");
+    let cloud = fixture::seen_by(&mesh, &init, 30_000, 1);
     let device = Device::flex();
     for cfg in [ModelConfig::cpu(), ModelConfig::paper()] {
         c.bench_function(&format!("prepare_input_{}", cfg.name), |b| {

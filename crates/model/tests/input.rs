@@ -1,40 +1,21 @@
 //! The input stage: candidate keypoints follow the grid exactly; crops are exact in size and
 //! frame; bad poses give typed errors.
 
-use opde_data::{AxisSource, ObjectSpec};
-use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
+use opde_data::ObjectSpec;
 use opde_geom::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::{CandidateGrid, PointCloud, Pose};
 use opde_model::{ModelConfig, ModelError, candidate_keypoints, prepare};
 
-/// A stepped shaft stored off its axis and tilted, so that `obj_from_sym` is far from identity.
+use crate::fixture::{seen_by, spec_of, stepped_shaft};
+
+/// The shaft stored off its axis and tilted, so that `obj_from_sym` is far from identity.
 fn spec_and_mesh() -> (ObjectSpec, opde_geom::TriMesh) {
-    let shaft = revolve_profile(
-        &[
-            (0.0, 0.0),
-            (5.0, 0.0),
-            (5.0, 3.0),
-            (3.0, 3.0),
-            (3.0, 30.0),
-            (0.0, 30.0),
-        ],
-        48,
-    );
     let obj_from_model = Isometry3::from_parts(
         Translation3::new(4.0, -2.0, 7.0),
         UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9),
     );
-    let mesh = shaft.transformed(&obj_from_model);
-    let spec = ObjectSpec::from_mesh(
-        &mesh,
-        "shaft",
-        "test",
-        AxisChoice::Auto,
-        AxisSource::Auto,
-        32,
-    )
-    .expect("valid");
-    (spec, mesh)
+    let mesh = stepped_shaft().transformed(&obj_from_model);
+    (spec_of(&mesh), mesh)
 }
 
 fn init_pose() -> Pose {
@@ -46,15 +27,7 @@ fn init_pose() -> Pose {
 
 /// The part's surface as seen in the camera frame (all of it, with outward normals).
 fn scene(mesh: &opde_geom::TriMesh, cam_from_obj: &Pose, n: usize) -> PointCloud {
-    let s = sample_surface(mesh, n, 3).expect("has area");
-    PointCloud::with_normals(
-        s.points.iter().map(|p| cam_from_obj * p).collect(),
-        s.normals
-            .iter()
-            .map(|v| cam_from_obj.rotation * v)
-            .collect(),
-    )
-    .expect("matching")
+    seen_by(mesh, cam_from_obj, n, 3)
 }
 
 #[test]

@@ -1,47 +1,20 @@
 //! The network's forward pass: shapes, finiteness, determinism, ablations.
 
 use burn::prelude::*;
-use opde_data::{AxisSource, ObjectSpec};
-use opde_geom::PointCloud;
-use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
+use opde_geom::mesh::revolve_profile;
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_model::{InputTensors, ModelConfig, prepare};
 
-/// A stepped shaft (Ø10 head, Ø6 body, 30 mm) and its spec.
-fn shaft() -> (opde_geom::TriMesh, ObjectSpec) {
-    let profile = [
-        (0.0, 0.0),
-        (5.0, 0.0),
-        (5.0, 3.0),
-        (3.0, 3.0),
-        (3.0, 30.0),
-        (0.0, 30.0),
-    ];
-    let mesh = revolve_profile(&profile, 48);
-    let spec = ObjectSpec::from_mesh(
-        &mesh,
-        "shaft",
-        "test",
-        AxisChoice::Auto,
-        AxisSource::Auto,
-        32,
-    )
-    .expect("valid");
-    (mesh, spec)
-}
+use crate::fixture::{seen_by, spec_of, stepped_shaft};
 
 fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
-    let (mesh, spec) = shaft();
+    let mesh = stepped_shaft();
+    let spec = spec_of(&mesh);
     let init = Isometry3::from_parts(
         Translation3::new(0.0, 0.0, 480.0),
         UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
     );
-    let s = sample_surface(&mesh, 8000, 1).expect("area");
-    let cloud = PointCloud::with_normals(
-        s.points.iter().map(|p| init * p).collect(),
-        s.normals.iter().map(|n| init.rotation * n).collect(),
-    )
-    .expect("matching");
+    let cloud = seen_by(&mesh, &init, 8000, 1);
     (
         prepare(&cloud, &spec, &init, cfg, 1).expect("prepares"),
         spec.keypoints_obj.len(),
@@ -84,7 +57,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     let net = cfg.init(k, &device).expect("valid config");
     let t = InputTensors::new(&x, &device);
     let before = to_vec(net.forward(&t));
-    let (_, spec) = shaft();
+    let spec = spec_of(&stepped_shaft());
     let meta = ModelMeta {
         format: opde_model::checkpoint::MODEL_FORMAT.into(),
         config: cfg.clone(),
@@ -103,15 +76,8 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     check_object(&back, &spec).expect("same object");
     // Another part: a typed error naming both.
     let other_mesh = revolve_profile(&[(0.0, 0.0), (6.0, 0.0), (6.0, 20.0), (0.0, 20.0)], 48);
-    let other = ObjectSpec::from_mesh(
-        &other_mesh,
-        "cap",
-        "test",
-        AxisChoice::Auto,
-        AxisSource::Auto,
-        32,
-    )
-    .expect("valid");
+    let mut other = spec_of(&other_mesh);
+    other.name = "cap".into();
     let e = check_object(&back, &other).expect_err("wrong object");
     assert!(
         matches!(e, ModelError::WrongObject { .. }) && e.to_string().contains("cap"),

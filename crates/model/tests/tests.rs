@@ -1,4 +1,5 @@
 //! Integration tests of opde-model: one binary, one module per concern.
 
+mod fixture;
 mod input;
 mod network;

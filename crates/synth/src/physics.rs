@@ -272,14 +272,8 @@ pub fn drop_parts(
             .map(|(hd, _)| from_rapier(world.bodies[*hd].position()))
             .collect()
     };
-    let motion = |a: &[Pose], b: &[Pose]| {
-        a.iter().zip(b).fold((0.0f32, 0.0f32), |(m, t), (p, q)| {
-            (
-                m.max((p.translation.vector - q.translation.vector).norm()),
-                t.max(p.rotation.angle_to(&q.rotation).to_degrees()),
-            )
-        })
-    };
+    // Which part each handle is (the spawn order).
+    let kinds = &order;
     let mut before = poses_now(&world);
     let mut steps = 0;
     let mut last_motion = (f32::INFINITY, f32::INFINITY);
@@ -303,7 +297,7 @@ pub fn drop_parts(
         }
         if steps % REST_CHECK_STEPS == 0 {
             let now = poses_now(&world);
-            last_motion = motion(&before, &now);
+            last_motion = pile_motion(parts, kinds, &before, &now);
             before = now;
             if handles
                 .iter()
@@ -322,8 +316,7 @@ pub fn drop_parts(
                     world.step();
                 }
                 steps += VERIFY_STEPS;
-                let kinds: Vec<usize> = handles.iter().map(|(_, k)| *k).collect();
-                let (moved, tilt) = pile_motion(parts, &kinds, &asleep, &poses_now(&world));
+                let (moved, tilt) = pile_motion(parts, kinds, &asleep, &poses_now(&world));
                 if moved < REST_MOVE_MM && tilt < REST_TILT_DEG {
                     final_poses = Some(asleep);
                     rest_check = (moved, tilt);
@@ -340,25 +333,25 @@ pub fn drop_parts(
         return Err(SynthError::Unsettled {
             scene,
             detail: format!(
-                "after {steps} steps the pile still moves: a part by {:.2} mm or {:.2}°",
+                "after {steps} steps the pile still moves: a part by {:.2} mm or tilts {:.2}°",
                 last_motion.0, last_motion.1
             ),
         });
     };
     let mut poses = Vec::new();
-    let mut kinds = Vec::new();
-    for ((_, k), pose) in handles.iter().zip(final_poses) {
+    let mut kept_kinds = Vec::new();
+    for (&k, pose) in kinds.iter().zip(final_poses) {
         // The middle of the part (its model origin may lie on its surface).
-        let c = (pose * parts[*k].middle_mm).coords;
+        let c = (pose * parts[k].middle_mm).coords;
         // Inside the real bin: within its walls and below its rim (plus half a part).
         if c.x.abs() < w / 2.0 && c.y.abs() < d / 2.0 && c.z > 0.0 && c.z < h + cell / 2.0 {
             poses.push(pose);
-            kinds.push(*k);
+            kept_kinds.push(k);
         }
     }
     Ok(Settled {
         poses,
-        kinds,
+        kinds: kept_kinds,
         steps,
         rest_check,
     })
