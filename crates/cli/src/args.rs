@@ -27,6 +27,187 @@ pub enum Command {
     Info(InfoArgs),
     /// Generate a synthetic BOP dataset: parts dropped into a bin, seen by a simulated depth camera.
     Synth(SynthArgs),
+    /// Score every revolution and reflection of initial poses in a cloud and decide: act or re-orient.
+    Predict(PredictArgs),
+    /// Coverage and precision of a model on a BOP split (the paper's Table I).
+    Eval(EvalArgs),
+    /// Train a model for one part on a BOP dataset (InfoNCE over the candidate grid, Adam).
+    Train(TrainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// BOP dataset (models/, train/, test/), e.g. from `opde synth`; train/ is noise-free and
+    /// noise is added here, test/ (written once with noise) is the validation split.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run folder: run.json, last/ and best/ models, loss.csv, loss.png, validation.md.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The part, checked against the dataset's models/opde_objects.json: an object spec (.json),
+    /// builtin:NAME, or a mesh. Default: the dataset's spec.
+    #[arg(long)]
+    pub object: Option<String>,
+    /// Object of the dataset (default: its only object).
+    #[arg(long)]
+    pub obj_id: Option<u32>,
+    /// Model config: cpu (N 1024, static-graph DGCNN, f 128) or paper (N 4096, DGCNN, f 512).
+    #[arg(long, default_value = "cpu")]
+    pub config: String,
+    /// Ablation: without the spatial term h_x (the paper's Table III).
+    #[arg(long)]
+    pub no_offsets: bool,
+    /// Ablation: without the feature term h_f.
+    #[arg(long)]
+    pub no_features: bool,
+    /// Stop after this many minutes of training in this session.
+    #[arg(long, conflicts_with = "steps")]
+    pub minutes: Option<f64>,
+    /// Stop when the run reaches this many steps in total.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Continue the run in --out from its last checkpoint (its run.json settings are kept).
+    #[arg(long)]
+    pub resume: bool,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Peak learning rate of Adam (the paper: 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// Warm-up steps to the peak learning rate.
+    #[arg(long, default_value_t = 0)]
+    pub warmup: u64,
+    /// Cosine decay of the learning rate to --lr-floor × lr at this step (0: constant).
+    #[arg(long, default_value_t = 0)]
+    pub decay_steps: u64,
+    #[arg(long, default_value_t = 0.1)]
+    pub lr_floor: f64,
+    /// Samples per step.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Candidates scored per sample in training (the true one, its neighbours, the flipped one,
+    /// random others); 720 = the whole grid, as the paper.
+    #[arg(long, default_value_t = 720)]
+    pub candidates: usize,
+    /// Noisy copies of each training image in the pool.
+    #[arg(long, default_value_t = 2)]
+    pub variants: u32,
+    /// Validation instances (first of the test split), scored on the whole grid.
+    #[arg(long, default_value_t = 200)]
+    pub val_cases: usize,
+    /// Validate and save a checkpoint every this many steps.
+    #[arg(long, default_value_t = 500)]
+    pub validate_every: u64,
+    /// Skip training instances seen less than this share of their pixels.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_visib: f32,
+    /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
+/// The decision rule, shared by predict and eval.
+#[derive(Debug, Args)]
+pub struct PolicyArgs {
+    /// Decision rule: reflection (which end is which), pose (reflection and revolution within a
+    /// window), N-fold or N-fold+reflection (e.g. 4-fold for a part with 4 equal cues).
+    #[arg(long, default_value = "pose")]
+    pub policy: String,
+    /// Certainty threshold τ: the rule's mass must reach it.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
+    pub tau: f32,
+    /// Window w of the pose and n-fold rules, degrees.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
+    pub window_deg: f32,
+}
+
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Model folder (model.safetensors + model.json), as written by training; e.g. models/object-2.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The scene cloud in the camera frame, mm (.ply, .pcd, .npy, or a depth .png with --intrinsics).
+    #[arg(long, conflicts_with = "bop", required_unless_present = "bop")]
+    pub cloud: Option<PathBuf>,
+    /// Intrinsics for a depth-image --cloud: BOP {cam_K, depth_scale} or {camera_mat}.
+    #[arg(long, requires = "cloud")]
+    pub intrinsics: Option<PathBuf>,
+    /// mm per depth unit of a depth-image --cloud.
+    #[arg(long, requires = "cloud")]
+    pub depth_scale: Option<f32>,
+    /// A BOP scene folder (the one holding scene_camera.json); the cloud is its depth image --image.
+    #[arg(long, requires = "image")]
+    pub bop: Option<PathBuf>,
+    /// Image id within --bop (also picks the image in a scene_gt.json-style --poses file).
+    #[arg(long)]
+    pub image: Option<u32>,
+    /// Initial poses (mm): a list of {cam_R_m2c, cam_t_m2c} or {cam_from_obj: 4×4}, or a
+    /// scene_gt.json-style map of such lists by image id.
+    #[arg(long)]
+    pub poses: PathBuf,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
+    /// Write the distribution plot here (.png or .svg); with several poses, -NNN is added to the name.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Print everything as JSON (including the 2 × 360 probabilities) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Print the time of each stage (load, crop + normals, encoder, nearest neighbours, aggregator, head).
+    #[arg(long)]
+    pub timings: bool,
+    /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Seed of the crop's resampling (the same seed gives the same answer).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Model folder (model.safetensors + model.json).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// BOP dataset folder (models/, train/, test/), e.g. as written by `opde synth`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split to evaluate.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Object to evaluate (default: the dataset's only object).
+    #[arg(long)]
+    pub obj_id: Option<u32>,
+    /// Instances seen less than this share of their pixels are skipped.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_visib: f32,
+    /// Initial poses per instance (each a random reflection and revolution plus the paper's noise).
+    #[arg(long, default_value_t = 1)]
+    pub poses_per_instance: u32,
+    /// Evaluate at most this many instances (all by default).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Certainty threshold τ of every rule.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
+    pub tau: f32,
+    /// Window w of the pose rule, degrees.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
+    pub window_deg: f32,
+    /// Extra n-fold rules to tabulate, e.g. 4-fold.
+    #[arg(long)]
+    pub also: Vec<String>,
+    /// Seed of the initial poses and the crops.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print the table as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the table as Markdown here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
 }
 
 #[derive(Debug, Args)]

@@ -2,9 +2,12 @@
 
 mod args;
 mod builtin;
+mod eval_cmd;
 mod info_cmd;
 mod object_cmd;
+mod predict_cmd;
 mod synth_cmd;
+mod train_cmd;
 
 use std::process::ExitCode;
 
@@ -16,13 +19,29 @@ fn main() -> ExitCode {
         args::Command::Object(a) => object_cmd::run(a),
         args::Command::Info(a) => info_cmd::run(a),
         args::Command::Synth(a) => synth_cmd::run(a),
+        args::Command::Predict(a) => predict_cmd::run(a),
+        args::Command::Eval(a) => eval_cmd::run(a),
+        args::Command::Train(a) => train_cmd::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the whole cause chain, outermost first.
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", one_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// One line: the whole cause chain, outermost first, leaving out a cause whose text the
+/// message before it already quotes (typed errors name their cause in their own message).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = e.to_string();
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
 }

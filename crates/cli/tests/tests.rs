@@ -364,3 +364,239 @@ fn object_exports_a_builtin_mesh() {
         stdout(&o)
     );
 }
+
+/// The whole learning path from the command line on a tiny generated dataset: synth → train
+/// (a few steps) → predict on a test image (JSON checked) → eval, plus the bad-input cases of
+/// predict and eval.
+#[test]
+fn synth_train_predict_eval_on_a_tiny_dataset() {
+    let root = scratch("pipeline");
+    let data = root.join("data");
+    let run = root.join("run");
+    let d = data.to_str().expect("utf-8");
+    let r = run.to_str().expect("utf-8");
+    let o = opde(&[
+        "synth",
+        "--scenes",
+        "3",
+        "--instances",
+        "6",
+        "--camera",
+        "small",
+        "--seed",
+        "2",
+        "--test-fraction",
+        "0.34",
+        "--out",
+        d,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = opde(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        r,
+        "--steps",
+        "4",
+        "--validate-every",
+        "2",
+        "--candidates",
+        "32",
+        "--val-cases",
+        "3",
+        "--variants",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("at step 4"), "{}", stdout(&o));
+    for f in [
+        "run.json",
+        "loss.csv",
+        "loss.png",
+        "validation.csv",
+        "validation.md",
+    ] {
+        assert!(run.join(f).exists(), "{f} missing");
+    }
+    for f in [
+        "model.safetensors",
+        "model.json",
+        "optimizer.bpk",
+        "state.json",
+    ] {
+        assert!(run.join("last").join(f).exists(), "last/{f} missing");
+    }
+    let csv = std::fs::read_to_string(run.join("loss.csv")).expect("written");
+    assert_eq!(csv.lines().count(), 5, "header + 4 steps:\n{csv}");
+    // Resuming to 6 steps continues the same run; a fresh run into the same folder is refused.
+    let o = opde(&["train", "--data", d, "--out", r, "--steps", "6", "--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("at step 6"), "{}", stdout(&o));
+    let o = opde(&["train", "--data", d, "--out", r, "--steps", "2"]);
+    assert_one_line_error(&o, &["already holds a run", "--resume"]);
+
+    // predict on the test scene with its own ground truth as the initial poses.
+    let scene = data.join("test/000002");
+    let s = scene.to_str().expect("utf-8");
+    let gt = scene.join("scene_gt.json");
+    let model = run.join("best");
+    let m = model.to_str().expect("utf-8");
+    let plot = root.join("p.png");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        s,
+        "--image",
+        "0",
+        "--poses",
+        gt.to_str().expect("utf-8"),
+        "--json",
+        "--timings",
+        "--plot",
+        plot.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let poses = v["poses"].as_array().expect("poses");
+    assert_eq!(poses.len(), 6);
+    let scored: Vec<&serde_json::Value> = poses.iter().filter_map(|p| p.get("result")).collect();
+    assert!(!scored.is_empty(), "no pose was scored: {v}");
+    for res in &scored {
+        let probs: Vec<f64> = res["probs"]
+            .as_array()
+            .expect("probs")
+            .iter()
+            .map(|p| p.as_f64().expect("number"))
+            .collect();
+        assert_eq!(probs.len(), 720);
+        assert!((probs.iter().sum::<f64>() - 1.0).abs() < 1e-3);
+        assert!(res["times_ms"]["encoder"].as_f64().expect("timed") > 0.0);
+        assert!(["act", "reorient"].contains(&res["action"].as_str().expect("action")));
+    }
+    assert!(root.join("p-000.png").exists(), "numbered plots");
+    // The human table.
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        s,
+        "--image",
+        "0",
+        "--poses",
+        gt.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("decision"), "{}", stdout(&o));
+
+    // Bad input: a scaled rotation, a pose far from the points, a cloud in metres.
+    let bad = root.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"[{"cam_R_m2c": [2,0,0, 0,1,0, 0,0,1], "cam_t_m2c": [0,0,500]}]"#,
+    )
+    .expect("writable");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        s,
+        "--image",
+        "0",
+        "--poses",
+        bad.to_str().expect("utf-8"),
+    ]);
+    assert_one_line_error(&o, &["bad.json", "pose 0", "not orthonormal"]);
+    let far = root.join("far.json");
+    std::fs::write(
+        &far,
+        r#"[{"cam_R_m2c": [1,0,0, 0,1,0, 0,0,1], "cam_t_m2c": [5000,0,500]}]"#,
+    )
+    .expect("writable");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        s,
+        "--image",
+        "0",
+        "--poses",
+        far.to_str().expect("utf-8"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let why = v["poses"][0]["no_decision"].as_str().expect("a reason");
+    assert!(why.contains("no scene point"), "{why}");
+    let metres = root.join("metres.ply");
+    let cloud = opde_geom::PointCloud::new(vec![
+        opde_geom::nalgebra::Point3::new(0.0, 0.0, 0.5),
+        opde_geom::nalgebra::Point3::new(0.01, 0.0, 0.5),
+    ]);
+    opde_data::ply::write_ply(&metres, &cloud, &[], opde_data::ply::PlyEncoding::Ascii)
+        .expect("writes");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--cloud",
+        metres.to_str().expect("utf-8"),
+        "--poses",
+        far.to_str().expect("utf-8"),
+    ]);
+    assert_one_line_error(&o, &["millimetres", "metres"]);
+
+    // eval prints the paper's table; a model for another part is refused.
+    let report = root.join("report.md");
+    let o = opde(&[
+        "eval",
+        "--model",
+        m,
+        "--data",
+        d,
+        "--report",
+        report.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("| object | instances | task |"),
+        "{}",
+        stdout(&o)
+    );
+    assert!(
+        std::fs::read_to_string(&report)
+            .expect("written")
+            .contains("pose")
+    );
+    let other = root.join("other");
+    let o = opde(&[
+        "synth",
+        "--scenes",
+        "1",
+        "--instances",
+        "2",
+        "--camera",
+        "small",
+        "--object",
+        "builtin:shaft",
+        "--test-fraction",
+        "1",
+        "--out",
+        other.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = opde(&[
+        "eval",
+        "--model",
+        m,
+        "--data",
+        other.to_str().expect("utf-8"),
+    ]);
+    assert_one_line_error(&o, &["trained for object", "object-2", "shaft"]);
+    let _ = std::fs::remove_dir_all(&root);
+}

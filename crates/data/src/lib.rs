@@ -12,6 +12,7 @@ pub mod obj;
 pub mod object_spec;
 pub mod pcd;
 pub mod ply;
+pub mod poses;
 mod scalar;
 pub mod stl;
 
@@ -19,3 +20,4 @@ pub use cloud_io::{DepthOptions, LoadedCloud, read_cloud};
 pub use error::{DataError, DataErrorKind, Result};
 pub use mesh_io::{read_mesh, read_mesh_unchecked};
 pub use object_spec::{AxisSource, ObjectSpec};
+pub use poses::{InitialPose, read_poses};

@@ -122,7 +122,7 @@ impl ObjectSpec {
 
     pub fn read(path: &Path) -> Result<Self> {
         let spec: Self = read_json(path)?;
-        spec.check().map_err(|m| DataError::invalid(path, m))?;
+        spec.validate().map_err(|m| DataError::invalid(path, m))?;
         Ok(spec)
     }
 
@@ -131,7 +131,7 @@ impl ObjectSpec {
     }
 
     /// What must hold for a spec to be usable.
-    fn check(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), String> {
         if self.format != OBJECT_FORMAT {
             return Err(format!(
                 "format is {:?}; this opde reads {OBJECT_FORMAT:?}",

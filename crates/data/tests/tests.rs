@@ -5,5 +5,6 @@ mod bop;
 mod common;
 mod depth;
 mod object_spec;
+mod poses;
 mod real_data;
 mod round_trips;

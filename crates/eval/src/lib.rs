@@ -2,12 +2,14 @@
 //! (reflection, pose window, n-fold), and coverage/precision tables. Scores any
 //! `PoseDistribution`, whatever produced it (no dependency on the network).
 
+mod curves;
 mod distribution;
 mod error;
 mod metrics;
 mod plot;
 mod policy;
 
+pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};
 pub use error::EvalError;
 pub use metrics::{Evaluation, Row, Tally};

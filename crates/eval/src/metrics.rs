@@ -45,6 +45,10 @@ pub struct Evaluation {
     pub log_likelihood_sum: f64,
     /// Bins of the grid (set by the first instance), for the uniform baseline.
     pub bins: usize,
+    /// Instances without a distribution (too few points in the crop): counted in every task as
+    /// "no decision", left out of the reflection recall and the log-likelihood.
+    #[serde(default)]
+    pub without_distribution: usize,
 }
 
 /// One row of the paper-style table.
@@ -68,7 +72,16 @@ impl Evaluation {
             reflection_hits: 0,
             log_likelihood_sum: 0.0,
             bins: 0,
+            without_distribution: 0,
         }
+    }
+
+    /// Adds an instance the model could not score: no decision in every task.
+    pub fn add_without_distribution(&mut self) {
+        for tally in &mut self.tallies {
+            tally.instances += 1;
+        }
+        self.without_distribution += 1;
     }
 
     /// Adds one instance: its distribution and its true bin.
@@ -90,6 +103,7 @@ impl Evaluation {
         Ok(())
     }
 
+    /// The most likely reflection is the true one, over the instances with a distribution.
     pub fn reflection_recall(&self) -> f64 {
         if self.instances == 0 {
             0.0
@@ -140,6 +154,12 @@ impl Evaluation {
             self.mean_log_likelihood(),
             -(self.bins.max(1) as f64).ln()
         ));
+        if self.without_distribution > 0 {
+            s.push_str(&format!(
+                "{} instances had too few points in their crop for a distribution (counted as no decision)\n",
+                self.without_distribution
+            ));
+        }
         s
     }
 }

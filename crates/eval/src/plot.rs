@@ -66,14 +66,23 @@ pub fn title(label: &str, outcome: &Outcome, d: &PoseDistribution) -> String {
     }
 }
 
-/// Draws the distribution to `path` (.png or .svg).
-pub fn plot_distribution(
-    path: &Path,
-    d: &PoseDistribution,
-    outcome: &Outcome,
-    label: &str,
-) -> Result<(), PlotError> {
+/// Something drawable on any plotters backend.
+pub(crate) trait Figure {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>;
+}
+
+/// Renders `figure` to `path`: .svg, or .png (8-bit RGB).
+pub(crate) fn save(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(), PlotError> {
     register();
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|source| PlotError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -85,20 +94,20 @@ pub fn plot_distribution(
     };
     match ext.as_str() {
         "svg" => {
-            let root = SVGBackend::new(path, SIZE).into_drawing_area();
-            draw(&root, d, outcome, label).map_err(|e| draw_err(&e))?;
+            let root = SVGBackend::new(path, size).into_drawing_area();
+            figure.draw(&root).map_err(|e| draw_err(&e))?;
             root.present().map_err(|e| draw_err(&e))
         }
         "png" => {
-            let mut rgb = vec![255u8; (SIZE.0 * SIZE.1 * 3) as usize];
+            let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
             {
-                let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
-                draw(&root, d, outcome, label).map_err(|e| draw_err(&e))?;
+                let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+                figure.draw(&root).map_err(|e| draw_err(&e))?;
                 root.present().map_err(|e| draw_err(&e))?;
             }
             let mut out = Vec::new();
             {
-                let mut enc = png::Encoder::new(&mut out, SIZE.0, SIZE.1);
+                let mut enc = png::Encoder::new(&mut out, size.0, size.1);
                 enc.set_color(png::ColorType::Rgb);
                 enc.set_depth(png::BitDepth::Eight);
                 let mut w = enc.write_header().map_err(|e| draw_err(&e))?;
@@ -111,6 +120,31 @@ pub fn plot_distribution(
         }
         _ => Err(PlotError::Format(path.to_path_buf())),
     }
+}
+
+struct DistributionFigure<'a> {
+    d: &'a PoseDistribution,
+    outcome: &'a Outcome,
+    label: &'a str,
+}
+
+impl Figure for DistributionFigure<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        draw(root, self.d, self.outcome, self.label)
+    }
+}
+
+/// Draws the distribution to `path` (.png or .svg).
+pub fn plot_distribution(
+    path: &Path,
+    d: &PoseDistribution,
+    outcome: &Outcome,
+    label: &str,
+) -> Result<(), PlotError> {
+    save(path, SIZE, &DistributionFigure { d, outcome, label })
 }
 
 fn draw<DB: DrawingBackend>(

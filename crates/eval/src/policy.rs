@@ -102,6 +102,34 @@ impl Policy {
         }
     }
 
+    /// A policy by name: `reflection`, `pose`, `N-fold` or `N-fold+reflection` (as [`label`]
+    /// writes them), with τ and the window w in degrees (unused by `reflection`).
+    ///
+    /// [`label`]: Self::label
+    pub fn from_name(name: &str, tau: f32, window_deg: f32) -> Result<Self, EvalError> {
+        let unknown = || EvalError::UnknownPolicy(name.to_string());
+        Ok(match name {
+            "reflection" => Policy::Reflection { tau },
+            "pose" => Policy::Pose { tau, window_deg },
+            _ => {
+                let (fold, with_reflection) = match name.strip_suffix("+reflection") {
+                    Some(f) => (f, true),
+                    None => (name, false),
+                };
+                let n = fold
+                    .strip_suffix("-fold")
+                    .and_then(|n| n.parse().ok())
+                    .ok_or_else(unknown)?;
+                Policy::NFold {
+                    n,
+                    with_reflection,
+                    tau,
+                    window_deg,
+                }
+            }
+        })
+    }
+
     /// A short name for tables: `reflection`, `pose`, `4-fold`, `4-fold+reflection`.
     pub fn label(&self) -> String {
         match self {

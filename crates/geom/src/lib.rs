@@ -11,6 +11,7 @@ mod grid;
 mod knn;
 pub mod mesh;
 mod normals;
+mod perturb;
 pub mod pose;
 mod symmetry;
 
@@ -23,7 +24,8 @@ pub use fps::farthest_point_sampling;
 pub use grid::{Bin, CandidateGrid};
 pub use knn::{KdIndex, Neighbour};
 pub use mesh::TriMesh;
-pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals};
+pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals, estimate_normals_at};
+pub use perturb::{PoseNoise, gaussian, perturbed_pose, random_initial_pose};
 pub use pose::Pose;
 pub use symmetry::SymmetryFrame;
 

@@ -17,6 +17,17 @@ pub fn estimate_normals(
     k: usize,
     viewpoint: Point3<f32>,
 ) -> Result<Vec<Vector3<f32>>, GeomError> {
+    estimate_normals_at(points, points, k, viewpoint)
+}
+
+/// Like [`estimate_normals`], but for `queries` only, each from its `k` nearest `support` points
+/// (a query that is itself a support point counts itself). Cheap when few points need normals.
+pub fn estimate_normals_at(
+    support: &[Point3<f32>],
+    queries: &[Point3<f32>],
+    k: usize,
+    viewpoint: Point3<f32>,
+) -> Result<Vec<Vector3<f32>>, GeomError> {
     if k < 3 {
         return Err(GeomError::TooFew {
             what: "neighbours for a normal",
@@ -24,12 +35,12 @@ pub fn estimate_normals(
             available: 3,
         });
     }
-    let index = KdIndex::new(points)?;
-    Ok(points
+    let index = KdIndex::new(support)?;
+    Ok(queries
         .par_iter()
         .map(|p| {
             let neighbours = index.nearest_k(p, k);
-            let normal = pca_normal(neighbours.iter().map(|n| &points[n.index]));
+            let normal = pca_normal(neighbours.iter().map(|n| &support[n.index]));
             orient_toward(normal, p, &viewpoint)
         })
         .collect())

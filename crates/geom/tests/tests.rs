@@ -7,4 +7,5 @@ mod grid;
 mod knn;
 mod mesh;
 mod normals;
+mod perturb;
 mod pose;

@@ -1,17 +1,27 @@
-//! The input stage for one initial pose: crop, resample, normalise, 720 × 32 candidate keypoints
-//! and their nearest crop points; and the network's forward pass over all 720 candidates; for
-//! the `cpu` (N = 1024) and `paper` (N = 4096) configs, on the Flex CPU backend.
+//! Inference for one part by stage, for the `cpu` (N = 1024) and `paper` (N = 4096) configs on
+//! the Flex CPU backend: the input stage (crop + normals, candidate keypoints and their nearest
+//! crop points), the whole forward pass over the 720 candidates, and the scoring part (aggregator
+//! + head) per 1,000 candidates. `OPDE_BENCH_CONFIGS=cpu` limits the configs.
 
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use opde_model::{InputTensors, ModelConfig, prepare};
+use opde_geom::{Bin, CandidateGrid};
+use opde_model::{InputTensors, ModelConfig, prepare, prepare_for};
 use std::hint::black_box;
 
 #[path = "../tests/fixture.rs"]
 mod fixture;
 
-fn input(c: &mut Criterion) {
+fn configs() -> Vec<ModelConfig> {
+    let names = std::env::var("OPDE_BENCH_CONFIGS").unwrap_or_else(|_| "cpu,paper".into());
+    names
+        .split(',')
+        .map(|n| ModelConfig::by_name(n.trim()).expect("cpu or paper"))
+        .collect()
+}
+
+fn inference(c: &mut Criterion) {
     let mesh = fixture::stepped_shaft();
     let spec = fixture::spec_of(&mesh);
     let init = Isometry3::from_parts(
@@ -20,8 +30,9 @@ fn input(c: &mut Criterion) {
     );
     let cloud = fixture::seen_by(&mesh, &init, 30_000, 1);
     let device = Device::flex();
-    for cfg in [ModelConfig::cpu(), ModelConfig::paper()] {
-        c.bench_function(&format!("prepare_input_{}", cfg.name), |b| {
+    for cfg in configs() {
+        let name = &cfg.name;
+        c.bench_function(&format!("prepare_input_{name}"), |b| {
             b.iter(|| black_box(prepare(&cloud, &spec, &init, &cfg, 1).expect("prepares")))
         });
         // Freshly initialised weights: the cost does not depend on their values.
@@ -30,12 +41,36 @@ fn input(c: &mut Criterion) {
         let t = InputTensors::new(&x, &device);
         let mut g = c.benchmark_group("network");
         g.sample_size(10);
-        g.bench_function(format!("forward_720_candidates_{}", cfg.name), |b| {
+        g.bench_function(format!("forward_720_candidates_{name}"), |b| {
             b.iter(|| black_box(net.forward(&t).into_data()))
         });
+        // The scoring part alone: the same pass on 1,000 vs 0 extra candidates isolates it,
+        // so time 1,000 candidates (the grid's bins repeated) against the encoder-only cost.
+        let grid = CandidateGrid::default();
+        let all: Vec<Bin> = grid.bins().collect();
+        let bins: Vec<Bin> = all.iter().copied().cycle().take(1000).collect();
+        let x1000 = prepare_for(&cloud, &spec, &init, &cfg, &bins, 1).expect("prepares");
+        let t1000 = InputTensors::new(&x1000, &device);
+        g.bench_function(format!("forward_1000_candidates_{name}"), |b| {
+            b.iter(|| black_box(net.forward(&t1000).into_data()))
+        });
+        let x1 = prepare_for(&cloud, &spec, &init, &cfg, &bins[..1], 1).expect("prepares");
+        let t1 = InputTensors::new(&x1, &device);
+        g.bench_function(format!("forward_1_candidate_{name}"), |b| {
+            b.iter(|| black_box(net.forward(&t1).into_data()))
+        });
         g.finish();
+        // One timed pass by stage, printed for docs/performance.md (medians come from criterion).
+        let mut rows = Vec::new();
+        for _ in 0..9 {
+            let (_, times) = net.forward_timed(&t);
+            rows.push((x.times, times));
+        }
+        rows.sort_by_key(|(_, n)| n.encoder + n.aggregator + n.head);
+        let (input, net_times) = rows[rows.len() / 2];
+        println!("stages_{name} (median of 9 by total): {input:?} {net_times:?}");
     }
 }
 
-criterion_group!(benches, input);
+criterion_group!(benches, inference);
 criterion_main!(benches);

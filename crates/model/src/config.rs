@@ -32,6 +32,13 @@ pub struct ModelConfig {
     pub features: usize,
     /// Neighbours of the EdgeConv graphs.
     pub k: usize,
+    /// Width of the keypoint vectors h_x, h_f, ĥ (paper: 64).
+    pub key_width: usize,
+    /// Width of the head's hidden layers (paper: 256).
+    pub head_width: usize,
+    /// Dropout after each hidden head layer, and keypoint dropout (training only).
+    pub dropout: f32,
+    pub keypoint_dropout: f32,
     /// Fewest points the crop must hold.
     pub min_points: usize,
     /// Ablations (the paper's Table III): drop the spatial term h_x or the feature term h_f.
@@ -57,6 +64,10 @@ impl ModelConfig {
             encoder: EncoderKind::Dgcnn,
             features: 512,
             k: 20,
+            key_width: 64,
+            head_width: 256,
+            dropout: 0.1,
+            keypoint_dropout: 0.1,
             min_points: 32,
             use_offsets: true,
             use_features: true,
@@ -111,8 +122,16 @@ impl ModelConfig {
                 self.k, self.min_points
             ));
         }
-        if self.features == 0 {
-            return bad("features must be positive".into());
+        if self.features == 0 || self.key_width == 0 || self.head_width == 0 {
+            return bad("features, key_width and head_width must be positive".into());
+        }
+        for (name, p) in [
+            ("dropout", self.dropout),
+            ("keypoint_dropout", self.keypoint_dropout),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return bad(format!("{name} must be within [0, 1), got {p}"));
+            }
         }
         opde_geom::CandidateGrid::new(self.grid_step_deg)?;
         Ok(())

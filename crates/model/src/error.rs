@@ -15,12 +15,15 @@ pub enum ModelError {
         needed: usize,
         radius_mm: f32,
     },
-    #[error("the scene cloud has no normals: estimate them first (opde-geom add_normals)")]
-    NoNormals,
     #[error("{0}")]
     Geometry(#[from] GeomError),
+    #[error("the network produced unusable scores: {0} (damaged weights?)")]
+    Numerics(String),
     #[error("invalid model config: {0}")]
     Config(String),
+    /// A dataset file could not be used (the message names it).
+    #[error("{0}")]
+    Data(String),
     #[error("{path}: {message}")]
     Checkpoint { path: String, message: String },
     #[error(
@@ -31,4 +34,10 @@ pub enum ModelError {
         given: String,
         what: &'static str,
     },
+}
+
+impl From<opde_data::DataError> for ModelError {
+    fn from(e: opde_data::DataError) -> Self {
+        ModelError::Data(e.to_string())
+    }
 }

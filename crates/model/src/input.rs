@@ -6,11 +6,29 @@
 //! centre (the symmetry-frame origin seen through the initial pose) and divided by the object
 //! radius.
 
+use std::time::{Duration, Instant};
+
 use opde_data::ObjectSpec;
 use opde_geom::nalgebra::{Isometry3, Point3, Vector3};
-use opde_geom::{CandidateGrid, KdIndex, PointCloud, Pose, crop_sphere_indices, resample_indices};
+use opde_geom::{
+    Bin, CandidateGrid, DEFAULT_NORMAL_K, KdIndex, PointCloud, Pose, crop_sphere_indices,
+    estimate_normals_at, resample_indices,
+};
 
 use crate::{ModelConfig, ModelError};
+
+/// Normals estimated here use support points up to this share of the object radius beyond the
+/// crop, so that points at the crop's rim get whole neighbourhoods.
+const NORMAL_MARGIN: f32 = 0.25;
+
+/// Wall time of the input stage's two parts (the paper's Table IV rows).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct InputTimes {
+    /// Crop, resample, normals (when the cloud has none), normalise, xyz graph.
+    pub crop_normals: Duration,
+    /// Candidate keypoints and their nearest crop points.
+    pub nearest: Duration,
+}
 
 /// Everything the network needs for one initial pose.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,6 +44,7 @@ pub struct PreparedInput {
     pub neighbours: Vec<u32>,
     /// # Shapes: `[C · K]`: `(x_i − x_j) · offset_scale`, keypoint minus its neighbour, `norm`.
     pub offsets: Vec<Vector3<f32>>,
+    /// Candidates scored (the whole grid, or the subset asked for in training).
     pub candidates: usize,
     pub keypoints: usize,
     /// The crop centre in the camera frame (mm) and the object radius (mm).
@@ -33,6 +52,7 @@ pub struct PreparedInput {
     pub radius_mm: f32,
     /// Scene points inside the crop before resampling.
     pub points_in_crop: usize,
+    pub times: InputTimes,
 }
 
 /// Keypoint `k` of every candidate `c` in the camera frame (mm), candidate-major `[C · K]`:
@@ -40,6 +60,7 @@ pub struct PreparedInput {
 pub fn candidate_keypoints(
     spec: &ObjectSpec,
     grid: &CandidateGrid,
+    bins: &[Bin],
     cam_from_obj_init: &Pose,
 ) -> Vec<Point3<f32>> {
     let frame = spec.frame();
@@ -49,8 +70,8 @@ pub fn candidate_keypoints(
         .map(|k| frame.sym_from_obj() * k)
         .collect();
     let cam_from_sym = cam_from_obj_init * frame.obj_from_sym();
-    let mut out = Vec::with_capacity(grid.len() * keypoints_sym.len());
-    for bin in grid.bins() {
+    let mut out = Vec::with_capacity(bins.len() * keypoints_sym.len());
+    for &bin in bins {
         let cam_from_sym_candidate =
             cam_from_sym * Isometry3::from_parts(Default::default(), grid.sym_rotation(bin));
         out.extend(keypoints_sym.iter().map(|k| cam_from_sym_candidate * k));
@@ -58,7 +79,8 @@ pub fn candidate_keypoints(
     out
 }
 
-/// Prepares the input for one initial pose. The cloud must have normals (camera frame, mm).
+/// Prepares the input for one initial pose, scoring the whole grid. The cloud is in the camera
+/// frame (mm); its normals are used when it has them, else estimated for the crop points.
 pub fn prepare(
     cloud: &PointCloud,
     spec: &ObjectSpec,
@@ -66,13 +88,34 @@ pub fn prepare(
     cfg: &ModelConfig,
     seed: u64,
 ) -> Result<PreparedInput, ModelError> {
+    let grid = CandidateGrid::new(cfg.grid_step_deg)?;
+    let bins: Vec<Bin> = grid.bins().collect();
+    prepare_for(cloud, spec, cam_from_obj_init, cfg, &bins, seed)
+}
+
+/// Like [`prepare`], but for the candidates `bins` only, in that order (training's sub-sampled
+/// negatives).
+pub fn prepare_for(
+    cloud: &PointCloud,
+    spec: &ObjectSpec,
+    cam_from_obj_init: &Pose,
+    cfg: &ModelConfig,
+    bins: &[Bin],
+    seed: u64,
+) -> Result<PreparedInput, ModelError> {
     cfg.validate()?;
-    let normals = cloud.normals.as_ref().ok_or(ModelError::NoNormals)?;
+    let t0 = Instant::now();
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let radius_mm = spec.radius_mm;
     let centre_cam = spec.frame().centre_in(cam_from_obj_init);
     let crop_mm = cfg.crop_factor * radius_mm;
-    let inside = crop_sphere_indices(cloud, &centre_cam, crop_mm);
+    let support_mm = crop_mm + NORMAL_MARGIN * radius_mm;
+    let near = crop_sphere_indices(cloud, &centre_cam, support_mm);
+    let inside: Vec<usize> = near
+        .iter()
+        .copied()
+        .filter(|&i| (cloud.points[i] - centre_cam).norm() <= crop_mm)
+        .collect();
     if inside.is_empty() {
         return Err(ModelError::EmptyCrop {
             centre_mm: centre_cam.into(),
@@ -86,14 +129,21 @@ pub fn prepare(
             radius_mm: crop_mm,
         });
     }
-    let picked = resample_indices(inside.len(), cfg.points, seed)?;
-    let to_norm = |p: &Point3<f32>| Point3::from((p - centre_cam) / radius_mm);
-    let points_norm: Vec<Point3<f32>> = picked
-        .iter()
-        .map(|&i| to_norm(&cloud.points[inside[i]]))
+    let picked: Vec<usize> = resample_indices(inside.len(), cfg.points, seed)?
+        .into_iter()
+        .map(|i| inside[i])
         .collect();
-    let crop_normals = picked.iter().map(|&i| normals[inside[i]]).collect();
-
+    let crop_normals = match &cloud.normals {
+        Some(normals) => picked.iter().map(|&i| normals[i]).collect(),
+        None => {
+            let support: Vec<Point3<f32>> = near.iter().map(|&i| cloud.points[i]).collect();
+            let queries: Vec<Point3<f32>> = picked.iter().map(|&i| cloud.points[i]).collect();
+            let k = DEFAULT_NORMAL_K.min(support.len());
+            estimate_normals_at(&support, &queries, k, Point3::origin())?
+        }
+    };
+    let to_norm = |p: &Point3<f32>| Point3::from((p - centre_cam) / radius_mm);
+    let points_norm: Vec<Point3<f32>> = picked.iter().map(|&i| to_norm(&cloud.points[i])).collect();
     let index = KdIndex::new(&points_norm)?;
     let xyz_graph = points_norm
         .iter()
@@ -104,7 +154,8 @@ pub fn prepare(
                 .map(|n| n.index as u32)
         })
         .collect();
-    let keypoints_cam = candidate_keypoints(spec, &grid, cam_from_obj_init);
+    let t1 = Instant::now();
+    let keypoints_cam = candidate_keypoints(spec, &grid, bins, cam_from_obj_init);
     let mut neighbours = Vec::with_capacity(keypoints_cam.len());
     let mut offsets = Vec::with_capacity(keypoints_cam.len());
     for k in &keypoints_cam {
@@ -113,16 +164,21 @@ pub fn prepare(
         neighbours.push(n.index as u32);
         offsets.push((k_norm - points_norm[n.index]) * cfg.offset_scale);
     }
+    let t2 = Instant::now();
     Ok(PreparedInput {
         points_norm,
         normals: crop_normals,
         xyz_graph,
         neighbours,
         offsets,
-        candidates: grid.len(),
+        candidates: bins.len(),
         keypoints: spec.keypoints_obj.len(),
         centre_cam,
         radius_mm,
         points_in_crop: inside.len(),
+        times: InputTimes {
+            crop_normals: t1 - t0,
+            nearest: t2 - t1,
+        },
     })
 }

@@ -2,14 +2,20 @@
 //! normalise, candidate keypoints and their nearest crop points, outside autodiff) and the burn
 //! network (DGCNN encoder, keypoint aggregator, head) that scores every candidate.
 
+pub mod bop_views;
 pub mod checkpoint;
 mod config;
+mod device;
 mod error;
 pub mod input;
 pub mod network;
+mod predict;
+pub mod train;
 
 pub use checkpoint::{ModelMeta, check_object, load_model, save_model};
 pub use config::{EncoderKind, ModelConfig};
+pub use device::{Device, device_by_name};
 pub use error::ModelError;
-pub use input::{PreparedInput, candidate_keypoints, prepare};
-pub use network::{InputTensors, PoseNet};
+pub use input::{InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
+pub use network::{DropoutMasks, InputTensors, NetTimes, PoseNet};
+pub use predict::{Prediction, Predictor, StageTimes};

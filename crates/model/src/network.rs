@@ -6,6 +6,8 @@ use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, leaky_relu};
 use burn::tensor::{Int, TensorData};
+use rand::Rng;
+use std::time::{Duration, Instant};
 
 use crate::ModelError;
 use crate::config::{EncoderKind, ModelConfig};
@@ -13,9 +15,6 @@ use crate::input::PreparedInput;
 
 const GROUPS: usize = 32;
 const SLOPE: f64 = 0.2;
-/// Width of the keypoint vectors (h_x, h_f, ĥ) and of the head.
-const KEY: usize = 64;
-const HEAD: usize = 256;
 
 /// A bias-free 1×1 convolution (a Linear over the channel axis) + GroupNorm(32) + LeakyReLU(0.2).
 #[derive(Module, Debug)]
@@ -34,7 +33,11 @@ impl ConvBlock {
 
     /// # Shapes: `[rows, d_in]` → `[rows, d_out]` (GroupNorm over all rows as one sample).
     fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let y = self.linear.forward(x); // [rows, C]
+        self.activate(self.linear.forward(x))
+    }
+
+    /// GroupNorm + LeakyReLU of an already mapped `[rows, d_out]`.
+    fn activate(&self, y: Tensor<2>) -> Tensor<2> {
         let y = self.norm.forward(y.swap_dims(0, 1).unsqueeze_dim::<3>(0)); // [1, C, rows]
         leaky_relu(y.squeeze_dim::<2>(0).swap_dims(0, 1), SLOPE)
     }
@@ -99,19 +102,27 @@ impl Dgcnn {
 }
 
 /// EdgeConv: edge features `[x_j − x_i, x_i]` through the blocks, max over the k neighbours.
+///
+/// The first block's bias-free linear map is applied through the exact split
+/// `W[x_j − x_i, x_i] = W₁x_j + (W₂ − W₁)x_i`: both halves are computed once per point and then
+/// gathered, instead of once per edge.
 /// # Shapes: x `[N, C]`, graph `[N, k]` → `[N, C_out]`.
 fn edge_conv(blocks: &[&ConvBlock], x: Tensor<2>, graph: Tensor<2, Int>) -> Tensor<2> {
     let [n, c] = x.dims();
     let k = graph.dims()[1];
-    let xj = x
-        .clone()
+    let (first, rest) = blocks.split_first().expect("at least one block");
+    let w = first.linear.weight.val(); // [2C, C_out]
+    let c_out = w.dims()[1];
+    let w1 = w.clone().slice([0..c, 0..c_out]);
+    let w2 = w.slice([c..2 * c, 0..c_out]);
+    let per_j = x.clone().matmul(w1.clone()); // [N, C_out]
+    let per_i = x.matmul(w2 - w1); // [N, C_out]
+    let gathered = per_j
         .select(0, graph.reshape([n * k]))
-        .reshape([n, k, c]);
-    let xi = x
-        .unsqueeze_dim::<3>(1)
-        .expand([n as i64, k as i64, c as i64]);
-    let mut e = Tensor::cat(vec![xj - xi.clone(), xi], 2).reshape([n * k, 2 * c]);
-    for b in blocks {
+        .reshape([n, k, c_out]);
+    let e = gathered + per_i.unsqueeze_dim::<3>(1); // [N, k, C_out]
+    let mut e = first.activate(e.reshape([n * k, c_out]));
+    for b in rest {
         e = b.forward(e);
     }
     let c_out = e.dims()[1];
@@ -127,18 +138,26 @@ fn feature_graph(x: Tensor<2>, k: usize) -> Tensor<2, Int> {
 }
 
 /// The whole network.
+///
+/// The forward pass uses two exact rewrites of the paper's layers: h_f is computed once per
+/// crop point and then gathered for every keypoint, and ĥ's weight is split as
+/// `ĥ[h_x, h_f] = W_x h_x + W_f h_f + b`, so the `W_f h_f` half is also computed per point.
 #[derive(Module, Debug)]
 pub struct PoseNet {
     encoder: Dgcnn,
     h_x: Linear,
     h_f: Linear,
-    h_hat: Linear,
+    /// ĥ's columns for h_x (with ĥ's bias) and for h_f.
+    h_hat_x: Linear,
+    h_hat_f: Linear,
     head1: Linear,
     head2: Linear,
     head3: Linear,
     head_out: Linear,
     #[module(skip)]
     keypoints: usize,
+    #[module(skip)]
+    key_width: usize,
     #[module(skip)]
     use_offsets: bool,
     #[module(skip)]
@@ -149,16 +168,19 @@ impl ModelConfig {
     /// Builds a freshly initialised network for `keypoints` keypoints on `device`.
     pub fn init(&self, keypoints: usize, device: &Device) -> Result<PoseNet, ModelError> {
         self.validate()?;
+        let (kw, hw) = (self.key_width, self.head_width);
         Ok(PoseNet {
             encoder: Dgcnn::new(self, device),
-            h_x: LinearConfig::new(3, KEY).init(device),
-            h_f: LinearConfig::new(self.features, KEY).init(device),
-            h_hat: LinearConfig::new(2 * KEY, KEY).init(device),
-            head1: LinearConfig::new(keypoints * KEY, HEAD).init(device),
-            head2: LinearConfig::new(HEAD, HEAD).init(device),
-            head3: LinearConfig::new(HEAD, HEAD).init(device),
-            head_out: LinearConfig::new(HEAD, 1).init(device),
+            h_x: LinearConfig::new(3, kw).init(device),
+            h_f: LinearConfig::new(self.features, kw).init(device),
+            h_hat_x: LinearConfig::new(kw, kw).init(device),
+            h_hat_f: LinearConfig::new(kw, kw).with_bias(false).init(device),
+            head1: LinearConfig::new(keypoints * kw, hw).init(device),
+            head2: LinearConfig::new(hw, hw).init(device),
+            head3: LinearConfig::new(hw, hw).init(device),
+            head_out: LinearConfig::new(hw, 1).init(device),
             keypoints,
+            key_width: kw,
             use_offsets: self.use_offsets,
             use_features: self.use_features,
         })
@@ -199,6 +221,56 @@ impl InputTensors {
     }
 }
 
+/// Training-time dropout, drawn by the caller from its own seeded generator (so that a resumed
+/// run draws the same masks): Dropout(p) after each hidden head layer, and keypoint dropout
+/// (a whole keypoint's vector dropped for every candidate of the sample, survivors scaled).
+pub struct DropoutMasks {
+    /// `[C, head_width]` × 3, entries 0 or 1/(1−p).
+    pub head: [Tensor<2>; 3],
+    /// `[1, K · key_width]`, constant within each keypoint's block.
+    pub keypoints: Tensor<2>,
+}
+
+impl DropoutMasks {
+    pub fn sample(
+        rng: &mut impl Rng,
+        candidates: usize,
+        net: &PoseNet,
+        cfg: &ModelConfig,
+        device: &Device,
+    ) -> Self {
+        let mut mask = |len: usize, p: f32| -> Vec<f32> {
+            let keep = 1.0 / (1.0 - p);
+            (0..len)
+                .map(|_| if rng.random::<f32>() < p { 0.0 } else { keep })
+                .collect()
+        };
+        let hw = cfg.head_width;
+        let head = std::array::from_fn(|_| {
+            let m = mask(candidates * hw, cfg.dropout);
+            Tensor::from_data(TensorData::new(m, [candidates, hw]), device)
+        });
+        let per_key = mask(net.keypoints, cfg.keypoint_dropout);
+        let kp: Vec<f32> = per_key
+            .iter()
+            .flat_map(|&m| std::iter::repeat_n(m, net.key_width))
+            .collect();
+        let len = kp.len();
+        Self {
+            head,
+            keypoints: Tensor::from_data(TensorData::new(kp, [1, len]), device),
+        }
+    }
+}
+
+/// Wall time of the network's stages (the paper's Table IV rows).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NetTimes {
+    pub encoder: Duration,
+    pub aggregator: Duration,
+    pub head: Duration,
+}
+
 impl PoseNet {
     /// The same weights with the spatial term h_x or the feature term h_f switched off (the
     /// paper's Table III ablations).
@@ -208,29 +280,80 @@ impl PoseNet {
         self
     }
 
-    /// Scores every candidate: logits `[C]`.
+    pub fn keypoints(&self) -> usize {
+        self.keypoints
+    }
+
+    /// Scores every candidate of the input: logits `[C]`.
     pub fn forward(&self, x: &InputTensors) -> Tensor<1> {
+        self.forward_with(x, None, None)
+    }
+
+    /// Scores with per-stage timings (each stage is synchronised before its clock stops).
+    pub fn forward_timed(&self, x: &InputTensors) -> (Tensor<1>, NetTimes) {
+        let mut times = NetTimes::default();
+        let logits = self.forward_with(x, None, Some(&mut times));
+        (logits, times)
+    }
+
+    /// Scores in training: with dropout.
+    pub fn forward_train(&self, x: &InputTensors, masks: &DropoutMasks) -> Tensor<1> {
+        self.forward_with(x, Some(masks), None)
+    }
+
+    fn forward_with(
+        &self,
+        x: &InputTensors,
+        masks: Option<&DropoutMasks>,
+        mut times: Option<&mut NetTimes>,
+    ) -> Tensor<1> {
+        let device = x.points.device();
+        let mut clock = Instant::now();
+        let mut lap = |t: Option<&mut Duration>| {
+            if let Some(t) = t {
+                let _ = device.sync();
+                let now = Instant::now();
+                *t = now - clock;
+                clock = now;
+            }
+        };
         let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone()); // [N, f]
-        let hf = gelu(self.h_f.forward(features)); // [N, 64], once per scene point
-        let hf = hf.select(0, x.neighbours.clone()); // [C·K, 64]
-        let hf = if self.use_features {
-            hf
+        lap(times.as_deref_mut().map(|t| &mut t.encoder));
+
+        let kw = self.key_width;
+        let ck = x.neighbours.dims()[0];
+        // ĥ = GELU(W_x h_x + W_f h_f + b); W_f h_f per crop point, then gathered.
+        let mut h = self.h_hat_x.forward(if self.use_offsets {
+            gelu(self.h_x.forward(x.offsets.clone())) // [C·K, kw]
         } else {
-            hf.zeros_like()
-        };
-        let hx = gelu(self.h_x.forward(x.offsets.clone())); // [C·K, 64]
-        let hx = if self.use_offsets {
-            hx
-        } else {
-            hx.zeros_like()
-        };
-        let h = gelu(self.h_hat.forward(Tensor::cat(vec![hx, hf], 1))); // [C·K, 64]
-        let ck = h.dims()[0];
+            Tensor::zeros([ck, kw], &device)
+        });
+        if self.use_features {
+            let hf = self.h_hat_f.forward(gelu(self.h_f.forward(features))); // [N, kw]
+            h = h + hf.select(0, x.neighbours.clone()); // [C·K, kw]
+        }
+        let h = gelu(h);
         let c = ck / self.keypoints;
-        let h = h.reshape([c, self.keypoints * KEY]); // [C, K·64]
-        let h = gelu(self.head1.forward(h));
-        let h = gelu(self.head2.forward(h));
-        let h = gelu(self.head3.forward(h));
-        self.head_out.forward(h).reshape([c]) // [C]
+        let mut h = h.reshape([c, self.keypoints * kw]); // [C, K·kw]
+        if let Some(m) = masks {
+            h = h * m.keypoints.clone();
+        }
+        lap(times.as_deref_mut().map(|t| &mut t.aggregator));
+
+        let mut h = gelu(self.head1.forward(h)); // [C, hw]
+        for (i, layer) in [None, Some(&self.head2), Some(&self.head3)]
+            .iter()
+            .enumerate()
+        {
+            if let Some(layer) = layer {
+                h = gelu(layer.forward(h));
+            }
+            if let Some(m) = masks {
+                h = h * m.head[i].clone();
+            }
+        }
+        let logits = self.head_out.forward(h).reshape([c]); // [C]
+        lap(times.map(|t| &mut t.head));
+        logits
     }
 }

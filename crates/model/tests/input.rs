@@ -35,7 +35,8 @@ fn candidate_keypoints_match_the_grid_exactly() {
     let (spec, _) = spec_and_mesh();
     let grid = CandidateGrid::default();
     let init = init_pose();
-    let got = candidate_keypoints(&spec, &grid, &init);
+    let bins: Vec<_> = grid.bins().collect();
+    let got = candidate_keypoints(&spec, &grid, &bins, &init);
     let k = spec.keypoints();
     assert_eq!(got.len(), 720 * 32);
     for (c, bin) in grid.bins().enumerate() {
@@ -78,11 +79,9 @@ fn prepared_input_has_the_configured_shapes_and_frame() {
     );
     // The crop centre is the symmetry-frame origin seen through the pose.
     assert!((x.centre_cam - init * spec.frame().origin_obj()).norm() < 1e-4);
-    assert_eq!(
-        x,
-        prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, 1).expect("prepares"),
-        "deterministic"
-    );
+    let mut again = prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, 1).expect("prepares");
+    again.times = x.times;
+    assert_eq!(x, again, "deterministic");
 }
 
 #[test]
@@ -119,11 +118,17 @@ fn bad_poses_and_clouds_are_typed_errors() {
             ..
         })
     ));
+    // A cloud without normals gets them estimated for the crop points, facing the camera.
     let bare = PointCloud::new(cloud.points.clone());
-    assert_eq!(
-        prepare(&bare, &spec, &init, &ModelConfig::cpu(), 1),
-        Err(ModelError::NoNormals)
-    );
+    let x = prepare(&bare, &spec, &init, &ModelConfig::cpu(), 1).expect("estimates normals");
+    let facing = x
+        .normals
+        .iter()
+        .zip(&x.points_norm)
+        .filter(|(n, p)| n.dot(&(x.centre_cam + p.coords * x.radius_mm).coords) < 0.0)
+        .count();
+    assert!(x.normals.iter().all(|n| (n.norm() - 1.0).abs() < 1e-4));
+    assert_eq!(facing, x.normals.len(), "normals face the camera");
     // A cloud in metres: nothing lies within the crop of a pose given in mm.
     let metres = PointCloud::with_normals(
         cloud

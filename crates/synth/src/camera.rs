@@ -2,7 +2,7 @@
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use opde_data::intrinsics::Intrinsics;
-use opde_geom::Pose;
+use opde_geom::{Pose, gaussian};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -78,12 +78,4 @@ impl CameraConfig {
         );
         world_from_cam.inverse()
     }
-}
-
-/// A normal sample of standard deviation `sigma` (Box–Muller; portable, unlike rand_distr's
-/// ziggurat tables changing between versions).
-pub fn gaussian(rng: &mut (impl Rng + ?Sized), sigma: f32) -> f32 {
-    let u1: f32 = rng.random::<f32>().max(f32::MIN_POSITIVE);
-    let u2: f32 = rng.random();
-    sigma * (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
 }

@@ -6,7 +6,7 @@ use opde_data::depth::DepthImage;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::gaussian;
+use opde_geom::gaussian;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NoiseConfig {

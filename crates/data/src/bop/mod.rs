@@ -13,7 +13,10 @@ pub use scene::{BopScene, GtInfo, GtInstance, SceneCamera};
 
 use std::path::{Path, PathBuf};
 
-use crate::error::{DataError, Result};
+use std::collections::BTreeMap;
+
+use crate::ObjectSpec;
+use crate::error::{DataError, Result, read_json};
 
 /// A BOP dataset folder: `models/` plus split folders of scenes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -54,6 +57,52 @@ impl BopDataset {
             .collect();
         ids.sort_unstable();
         Ok(ids)
+    }
+}
+
+impl BopDataset {
+    /// `models/opde_objects.json`: opde's object specs by BOP obj_id.
+    pub fn objects_path(&self) -> PathBuf {
+        self.models_dir().join("opde_objects.json")
+    }
+
+    /// The object specs of the dataset (`models/opde_objects.json`), each checked.
+    pub fn object_specs(&self) -> Result<BTreeMap<u32, ObjectSpec>> {
+        let path = self.objects_path();
+        let raw: BTreeMap<String, ObjectSpec> = read_json(&path)?;
+        raw.into_iter()
+            .map(|(id, spec)| {
+                let id: u32 = id.parse().map_err(|_| {
+                    DataError::invalid(&path, format!("obj_id {id:?} is not a number"))
+                })?;
+                spec.validate()
+                    .map_err(|m| DataError::invalid(&path, format!("object {id}: {m}")))?;
+                Ok((id, spec))
+            })
+            .collect()
+    }
+
+    /// The spec of `obj_id`, or of the dataset's only object when `obj_id` is `None`.
+    pub fn object(&self, obj_id: Option<u32>) -> Result<(u32, ObjectSpec)> {
+        let mut specs = self.object_specs()?;
+        let ids: Vec<String> = specs.keys().map(u32::to_string).collect();
+        let path = self.objects_path();
+        match obj_id {
+            Some(id) => specs.remove(&id).map(|s| (id, s)).ok_or_else(|| {
+                DataError::invalid(
+                    &path,
+                    format!("no object {id}; objects here: {}", ids.join(", ")),
+                )
+            }),
+            None if specs.len() == 1 => Ok(specs.pop_first().expect("one")),
+            None => Err(DataError::invalid(
+                &path,
+                format!(
+                    "the dataset holds objects {}: pick one with --obj-id",
+                    ids.join(", ")
+                ),
+            )),
+        }
     }
 }
 

@@ -7,6 +7,9 @@ use opde_geom::Pose;
 use opde_geom::pose::{pose_from_rt, pose_to_rt};
 use serde::{Deserialize, Serialize};
 
+use opde_geom::PointCloud;
+
+use crate::depth::{DepthImage, depth_to_cloud};
 use crate::error::{DataError, Result, read_json, write_json};
 use crate::intrinsics::Intrinsics;
 
@@ -26,6 +29,12 @@ pub struct SceneCamera {
 impl SceneCamera {
     pub fn intrinsics(&self) -> Intrinsics {
         Intrinsics::from_cam_k(&self.cam_k)
+    }
+
+    /// The camera-frame cloud (mm) of a depth image taken by this camera, with image-space
+    /// normals; pixels without depth are left out.
+    pub fn cloud(&self, depth: &DepthImage) -> PointCloud {
+        depth_to_cloud(depth, &self.intrinsics(), self.depth_scale).to_cloud()
     }
 }
 

@@ -1,0 +1,148 @@
+//! `opde eval`: coverage and precision of a model on a BOP split, the paper's Table I.
+
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use opde_data::bop::BopDataset;
+use opde_eval::{Evaluation, Policy};
+use opde_geom::{PoseNoise, random_initial_pose};
+use opde_model::bop_views::{case_seed, split_views};
+use opde_model::{ModelError, Predictor, check_object, device_by_name};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::args::EvalArgs;
+
+pub fn run(a: EvalArgs) -> Result<()> {
+    if !(0.0..=1.0).contains(&a.min_visib) {
+        bail!("--min-visib must be within [0, 1], got {}", a.min_visib);
+    }
+    if a.poses_per_instance == 0 {
+        bail!("--poses-per-instance must be at least 1");
+    }
+    let mut policies = vec![
+        Policy::from_name("reflection", a.tau, a.window_deg)?,
+        Policy::from_name("pose", a.tau, a.window_deg)?,
+    ];
+    for name in &a.also {
+        policies.push(Policy::from_name(name, a.tau, a.window_deg)?);
+    }
+    let grid = opde_geom::CandidateGrid::default();
+    for p in &policies {
+        p.validate(grid.revolutions())?;
+    }
+    let device = device_by_name(&a.device)?;
+    let predictor = Predictor::load(&a.model, &device)?;
+    let ds = BopDataset::new(&a.data);
+    let (obj_id, spec) = ds.object(a.obj_id.or(predictor.meta().obj_id))?;
+    check_object(predictor.meta(), &spec)?;
+    let images = split_views(&ds, &a.split, obj_id, a.min_visib)?;
+    let total: usize =
+        images.iter().map(|i| i.views.len()).sum::<usize>() * a.poses_per_instance as usize;
+    let total = a.limit.map_or(total, |l| l.min(total));
+    if total == 0 {
+        bail!(
+            "{}: no instance of object {obj_id} in split {:?} is visible ≥ {}",
+            a.data.display(),
+            a.split,
+            a.min_visib
+        );
+    }
+    let summary =
+        serde_json::json!({"data": a.data, "split": a.split, "obj_id": obj_id, "seed": a.seed});
+    let result = evaluate(&predictor, &images, &policies, &a, total)?;
+    let eval = result.0;
+    if a.json {
+        let out = serde_json::json!({
+            "run": summary,
+            "rows": eval.rows(),
+            "reflection_recall": eval.reflection_recall(),
+            "mean_log_likelihood": eval.mean_log_likelihood(),
+            "evaluation": eval,
+            "ms_per_instance": result.1,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "{} on {} split {:?}, object {obj_id}: {total} cases, {:.0} ms each\n",
+            a.model.display(),
+            a.data.display(),
+            a.split,
+            result.1
+        );
+        print!("{}", eval.markdown());
+    }
+    if let Some(path) = &a.report {
+        let text = format!(
+            "# opde eval\n\nmodel `{}`, data `{}`, split `{}`, object {obj_id}, seed {}, {} case(s) per instance, τ = {}, w = {}°\n\n{}",
+            a.model.display(),
+            a.data.display(),
+            a.split,
+            a.seed,
+            a.poses_per_instance,
+            a.tau,
+            a.window_deg,
+            eval.markdown()
+        );
+        std::fs::write(path, text)
+            .map_err(|e| anyhow::anyhow!("{}: cannot write the report: {e}", path.display()))?;
+        if !a.json {
+            println!("report: {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+/// Runs every case; returns the evaluation and the mean milliseconds per case.
+fn evaluate(
+    predictor: &Predictor,
+    images: &[opde_model::bop_views::ImageViews],
+    policies: &[Policy],
+    a: &EvalArgs,
+    total: usize,
+) -> Result<(Evaluation, f64)> {
+    let object = &predictor.meta().object;
+    let frame = object.frame();
+    let grid = *predictor.grid();
+    let mut eval = Evaluation::new(&object.name, policies.to_vec());
+    let bar = ProgressBar::new(total as u64).with_style(
+        ProgressStyle::with_template(
+            "{spinner} eval [{bar:30}] {pos}/{len} instances, {per_sec}, ETA {eta}",
+        )?
+        .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let mut done = 0;
+    'images: for image in images {
+        let cloud = image.camera.cloud(&image.read_depth()?);
+        for view in &image.views {
+            for draw in 0..a.poses_per_instance {
+                if done == total {
+                    break 'images;
+                }
+                let seed = case_seed(a.seed, image.scene_id, image.image_id, view.index, draw);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let init = random_initial_pose(
+                    &view.cam_from_obj,
+                    &frame,
+                    &PoseNoise::default(),
+                    &mut rng,
+                );
+                let truth = grid.ground_truth_bin(&init, &view.cam_from_obj, &frame);
+                match predictor.predict(&cloud, &init, seed) {
+                    Ok(p) => eval.add(&p.distribution, truth)?,
+                    Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
+                        eval.add_without_distribution()
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+                done += 1;
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let ms = started.elapsed().as_secs_f64() * 1e3 / done.max(1) as f64;
+    Ok((eval, ms))
+}

@@ -1,0 +1,307 @@
+//! `opde predict`: one distribution and decision per initial pose, as a table, JSON and plots.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use opde_data::bop::{BopScene, depth_path};
+use opde_data::depth::read_depth_png;
+use opde_data::intrinsics::read_intrinsics;
+use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
+use opde_eval::{Outcome, Policy, plot_distribution};
+use opde_geom::PointCloud;
+use opde_geom::pose::pose_to_matrix;
+use opde_model::{Predictor, StageTimes, device_by_name};
+use serde::Serialize;
+
+use crate::args::{PolicyArgs, PredictArgs};
+
+/// Clouds spanning less than this (mm) are almost surely in metres.
+const METRES_SUSPECT_BELOW_MM: f32 = 5.0;
+
+/// Validated settings.
+struct Settings {
+    model: PathBuf,
+    scene: SceneSource,
+    poses: PathBuf,
+    image: Option<u32>,
+    policy: Policy,
+    plot: Option<PathBuf>,
+    json: bool,
+    timings: bool,
+    device: String,
+    seed: u64,
+}
+
+enum SceneSource {
+    Cloud { path: PathBuf, depth: DepthOptions },
+    Bop { dir: PathBuf, image: u32 },
+}
+
+pub fn policy_of(a: &PolicyArgs) -> Result<Policy> {
+    let policy = Policy::from_name(&a.policy, a.tau, a.window_deg)?;
+    policy.validate(opde_geom::CandidateGrid::default().revolutions())?;
+    Ok(policy)
+}
+
+impl Settings {
+    fn from_args(a: PredictArgs) -> Result<Self> {
+        let scene = match (a.cloud, a.bop) {
+            (Some(path), None) => {
+                let camera = a.intrinsics.as_deref().map(read_intrinsics).transpose()?;
+                SceneSource::Cloud {
+                    path,
+                    depth: DepthOptions {
+                        camera,
+                        depth_scale: a.depth_scale,
+                    },
+                }
+            }
+            (None, Some(dir)) => SceneSource::Bop {
+                dir,
+                image: a.image.context("--bop needs --image ID")?,
+            },
+            _ => bail!("give the scene as --cloud FILE or as --bop SCENE_DIR --image ID"),
+        };
+        Ok(Self {
+            policy: policy_of(&a.policy)?,
+            model: a.model,
+            scene,
+            poses: a.poses,
+            image: a.image,
+            plot: a.plot,
+            json: a.json,
+            timings: a.timings,
+            device: a.device,
+            seed: a.seed,
+        })
+    }
+}
+
+/// Reads the scene cloud (camera frame, mm) and checks its units.
+fn load_scene(source: &SceneSource) -> Result<PointCloud> {
+    let cloud = match source {
+        SceneSource::Cloud { path, depth } => read_cloud(path, depth)?.cloud,
+        SceneSource::Bop { dir, image } => {
+            let scene = BopScene::read(dir, false)?;
+            let camera = scene.camera(dir, *image)?;
+            camera.cloud(&read_depth_png(&depth_path(dir, *image))?)
+        }
+    };
+    let diagonal = cloud.bounds().map_or(0.0, |b| b.diagonal());
+    if diagonal < METRES_SUSPECT_BELOW_MM {
+        bail!(
+            "the scene spans only {diagonal:.4} units: opde expects millimetres; if the cloud is in metres, scale it by 1000"
+        );
+    }
+    Ok(cloud)
+}
+
+#[derive(Serialize)]
+struct PoseReport {
+    pose: usize,
+    cam_from_obj_init: [[f32; 4]; 4],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    result: Option<PoseResult>,
+    /// Why there is no distribution for this pose.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    no_decision: Option<String>,
+}
+
+#[derive(Serialize)]
+struct PoseResult {
+    points_in_crop: usize,
+    reflection_mass: [f32; 2],
+    best_window: opde_eval::Window,
+    best_window_deg: f32,
+    outcome: Outcome,
+    action: opde_eval::Action,
+    /// The most likely candidate as a full pose.
+    cam_from_obj_most_likely: [[f32; 4]; 4],
+    times_ms: Option<Timings>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plot: Option<PathBuf>,
+    /// Index `r · 360 + a`: reflection r, revolution a degrees.
+    probs: Vec<f32>,
+}
+
+#[derive(Serialize, Clone, Copy)]
+struct Timings {
+    crop_normals: f64,
+    encoder: f64,
+    nearest_neighbours: f64,
+    aggregator: f64,
+    head: f64,
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+impl From<StageTimes> for Timings {
+    fn from(t: StageTimes) -> Self {
+        Self {
+            crop_normals: ms(t.crop_normals),
+            encoder: ms(t.encoder),
+            nearest_neighbours: ms(t.nearest),
+            aggregator: ms(t.aggregator),
+            head: ms(t.head),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct Report {
+    model: PathBuf,
+    object: String,
+    policy: Policy,
+    load_ms: Option<f64>,
+    poses: Vec<PoseReport>,
+}
+
+/// `out.png` → `out-003.png` when there are several poses.
+pub fn numbered(path: &Path, i: usize, many: bool) -> PathBuf {
+    if !many {
+        return path.to_path_buf();
+    }
+    let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("plot");
+    let ext = path.extension().and_then(|s| s.to_str()).unwrap_or("png");
+    path.with_file_name(format!("{stem}-{i:03}.{ext}"))
+}
+
+pub fn run(a: PredictArgs) -> Result<()> {
+    let s = Settings::from_args(a)?;
+    let device = device_by_name(&s.device)?;
+    let predictor = Predictor::load(&s.model, &device)?;
+    let t_load = Instant::now();
+    let cloud = load_scene(&s.scene)?;
+    let load = t_load.elapsed();
+    let poses: Vec<InitialPose> = read_poses(&s.poses, s.image)?;
+    if let Some(id) = predictor.meta().obj_id
+        && let Some(other) = poses.iter().filter_map(|p| p.obj_id).find(|&o| o != id)
+    {
+        bail!(
+            "{}: a pose is for obj_id {other} but the model {} is for obj_id {id}: keep only this part's poses or use its model",
+            s.poses.display(),
+            s.model.display()
+        );
+    }
+    let label = s.policy.label();
+    let many = poses.len() > 1;
+    let mut reports = Vec::with_capacity(poses.len());
+    for (i, p) in poses.iter().enumerate() {
+        let init = p.cam_from_obj;
+        let mut report = PoseReport {
+            pose: i,
+            cam_from_obj_init: pose_to_matrix(&init),
+            result: None,
+            no_decision: None,
+        };
+        match predictor.predict(&cloud, &init, s.seed) {
+            Ok(pred) => {
+                let d = &pred.distribution;
+                let outcome = s.policy.decide(d)?;
+                let plot = match &s.plot {
+                    Some(path) => {
+                        let path = numbered(path, i, many);
+                        plot_distribution(&path, d, &outcome, &label)?;
+                        Some(path)
+                    }
+                    None => None,
+                };
+                let window_deg = window_of(&s.policy);
+                report.result = Some(PoseResult {
+                    points_in_crop: pred.points_in_crop,
+                    reflection_mass: [d.reflection_mass(0), d.reflection_mass(1)],
+                    best_window: d.best_window(window_deg),
+                    best_window_deg: window_deg,
+                    action: outcome.action(),
+                    outcome,
+                    cam_from_obj_most_likely: pose_to_matrix(
+                        &d.most_likely_pose(&init, &predictor.meta().object.frame()),
+                    ),
+                    times_ms: s.timings.then(|| pred.times.into()),
+                    plot,
+                    probs: d.probs().to_vec(),
+                });
+            }
+            // A pose the model cannot judge gets "no decision" with the reason, not a crash.
+            Err(e) => report.no_decision = Some(e.to_string()),
+        }
+        reports.push(report);
+    }
+    let report = Report {
+        model: s.model.clone(),
+        object: predictor.meta().object.name.clone(),
+        policy: s.policy,
+        load_ms: s.timings.then(|| ms(load)),
+        poses: reports,
+    };
+    if s.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report, &label, predictor.grid());
+    }
+    Ok(())
+}
+
+fn window_of(policy: &Policy) -> f32 {
+    match *policy {
+        Policy::Pose { window_deg, .. } | Policy::NFold { window_deg, .. } => window_deg,
+        Policy::Reflection { .. } => opde_eval::DEFAULT_WINDOW_DEG,
+    }
+}
+
+fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
+    println!("model {} ({}), policy {label}", r.model.display(), r.object);
+    println!(
+        "{:>4}  {:>7}  {:>18}  {:>24}  decision",
+        "pose", "points", "reflection", "best window"
+    );
+    for p in &r.poses {
+        match (&p.result, &p.no_decision) {
+            (Some(res), _) => {
+                let [m0, m1] = res.reflection_mass;
+                let (refl, mass) = if m1 > m0 { (1, m1) } else { (0, m0) };
+                let w = &res.best_window;
+                let centre = w.centre_deg(grid);
+                let decision = match &res.outcome {
+                    Outcome::Certain(_) => "act".to_string(),
+                    Outcome::Uncertain { reason, .. } => format!("re-orient ({reason})"),
+                };
+                println!(
+                    "{:>4}  {:>7}  {:>18}  {:>24}  {decision}",
+                    p.pose,
+                    res.points_in_crop,
+                    format!("{refl} ({:.1} %)", mass * 100.0),
+                    format!(
+                        "r{} {centre:.0}°±{:.1}° {:.1} %",
+                        w.reflection,
+                        res.best_window_deg / 2.0,
+                        w.mass * 100.0
+                    ),
+                );
+                if let Some(plot) = &res.plot {
+                    println!("      plot: {}", plot.display());
+                }
+                if let Some(t) = &res.times_ms {
+                    println!(
+                        "      ms: crop + normals {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}",
+                        t.crop_normals, t.encoder, t.nearest_neighbours, t.aggregator, t.head
+                    );
+                }
+            }
+            (None, reason) => println!(
+                "{:>4}  {:>7}  {:>18}  {:>24}  no decision: {}",
+                p.pose,
+                "-",
+                "-",
+                "-",
+                reason.as_deref().unwrap_or("")
+            ),
+        }
+    }
+    if let Some(load) = r.load_ms {
+        println!("load (read the scene): {load:.1} ms");
+    }
+}

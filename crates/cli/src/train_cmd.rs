@@ -1,0 +1,385 @@
+//! `opde train`: a run folder, a progress bar, checkpoints (last, best), the loss curve and the
+//! validation table at each checkpoint; `--resume` continues exactly; Ctrl-C saves and stops.
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use opde_data::ObjectSpec;
+use opde_data::bop::BopDataset;
+use opde_eval::{Curve, plot_curves};
+use opde_model::train::run::{
+    RUN_FILE, RunInfo, RunState, ValidationSet, load_checkpoint, read_json, save_checkpoint,
+    write_json,
+};
+use opde_model::train::{TrainConfig, Trainer, build_pool};
+use opde_model::{ModelConfig, device_by_name, save_model};
+use opde_synth::object::SynthObject;
+
+use crate::args::TrainArgs;
+
+/// Seed offset of the validation cases' initial poses (independent of the training stream).
+const VALIDATION_SEED: u64 = 0x5EED_0F_7E57;
+/// Without a terminal (a log file), a status line every this many steps.
+const LOG_EVERY: u64 = 100;
+
+fn git_revision() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The part given on the command line, to check against the dataset's spec.
+fn given_spec(source: &str) -> Result<ObjectSpec> {
+    if source.ends_with(".json") {
+        return Ok(ObjectSpec::read(Path::new(source))?);
+    }
+    Ok(SynthObject::load(source, 1)?.spec)
+}
+
+fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
+    let (obj_id, spec) = ds.object(a.obj_id)?;
+    if let Some(source) = &a.object {
+        let given = given_spec(source)?;
+        if given.mesh.sha256 != spec.mesh.sha256 {
+            bail!(
+                "--object {source} is not the part of {} (object {obj_id}, {:?}): the meshes differ",
+                a.data.display(),
+                spec.name
+            );
+        }
+    }
+    let mut model = ModelConfig::by_name(&a.config)?;
+    model.use_offsets = !a.no_offsets;
+    model.use_features = !a.no_features;
+    if a.no_offsets && a.no_features {
+        bail!("--no-offsets and --no-features together leave the head nothing to score");
+    }
+    let train = TrainConfig {
+        lr: a.lr,
+        warmup_steps: a.warmup,
+        decay_steps: a.decay_steps,
+        lr_floor: if a.decay_steps > 0 { a.lr_floor } else { 1.0 },
+        batch: a.batch,
+        candidates: a.candidates,
+        seed: a.seed,
+        ..TrainConfig::default()
+    };
+    train.validate()?;
+    Ok(RunInfo {
+        model,
+        train,
+        object: spec,
+        obj_id,
+        data: a.data.clone(),
+        pool_variants: a.variants,
+        pool_max_points: 0,
+        min_visib: a.min_visib,
+        validation_split: "test".into(),
+        validation_cases: a.val_cases,
+        git_revision: git_revision(),
+    })
+}
+
+fn append(path: &Path, header: &str, line: &str) -> Result<()> {
+    let fresh = !path.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("{}: cannot open", path.display()))?;
+    if fresh {
+        writeln!(f, "{header}")?;
+    }
+    writeln!(f, "{line}")?;
+    Ok(())
+}
+
+/// Reads back `step,value…` CSV columns for the plot.
+fn read_column(path: &Path, col: usize) -> Vec<(f32, f32)> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            Some((v.first()?.parse().ok()?, v.get(col)?.parse().ok()?))
+        })
+        .collect()
+}
+
+/// A running mean over `window` points, for a readable training curve.
+fn smooth(points: &[(f32, f32)], window: usize) -> Vec<(f32, f32)> {
+    let w = window.max(1);
+    points
+        .chunks(w)
+        .map(|c| {
+            let n = c.len() as f32;
+            (
+                c.iter().map(|p| p.0).sum::<f32>() / n,
+                c.iter().map(|p| p.1).sum::<f32>() / n,
+            )
+        })
+        .collect()
+}
+
+fn plot_loss(out: &Path) -> Result<()> {
+    let train = read_column(&out.join("loss.csv"), 1);
+    let val = read_column(&out.join("validation.csv"), 1);
+    let window = (train.len() / 200).max(1);
+    plot_curves(
+        &out.join("loss.png"),
+        "opde train: InfoNCE loss",
+        "loss (nats)",
+        &[
+            Curve {
+                name: format!("training (mean of {window} steps, sub-sampled candidates)"),
+                points: smooth(&train, window),
+            },
+            Curve {
+                name: "validation (whole grid)".into(),
+                points: val,
+            },
+        ],
+    )?;
+    Ok(())
+}
+
+pub fn run(a: TrainArgs) -> Result<()> {
+    let device = device_by_name(&a.device)?;
+    let ds = BopDataset::new(&a.data);
+    let run_file = a.out.join(RUN_FILE);
+    let last = a.out.join("last");
+    let mut info: RunInfo = if a.resume {
+        read_json(&run_file)
+            .with_context(|| format!("--resume: {} is not a run folder", a.out.display()))?
+    } else {
+        if run_file.exists() {
+            bail!(
+                "{} already holds a run: pass --resume to continue it, or choose another --out",
+                a.out.display()
+            );
+        }
+        new_run(&a, &ds)?
+    };
+    info.pool_max_points = 4 * info.model.points;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the run folder", a.out.display()))?;
+    write_json(&run_file, &info)?;
+
+    let bar = ProgressBar::new(1).with_style(ProgressStyle::with_template(
+        "{spinner} {msg} [{bar:30}] {pos}/{len}",
+    )?);
+    bar.set_message("cropping training views");
+    let progress = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let pool = build_pool(
+        &ds,
+        "train",
+        info.obj_id,
+        &info.object,
+        &info.model,
+        &info.pool(),
+        &progress,
+    )?;
+    bar.finish_and_clear();
+    if pool.is_empty() {
+        bail!(
+            "{}: the train split has no instance of object {} visible ≥ {}",
+            a.data.display(),
+            info.obj_id,
+            info.min_visib
+        );
+    }
+    let val = ValidationSet::build(&ds, &info, info.train.seed ^ VALIDATION_SEED)?;
+    eprintln!(
+        "{} training views ({} variants), {} validation cases",
+        pool.len(),
+        info.pool_variants.max(1),
+        val.cases.len()
+    );
+
+    let (mut trainer, mut state) = if a.resume {
+        load_checkpoint(&last, &info, &device)?
+    } else {
+        let t = Trainer::new(
+            info.model.clone(),
+            info.train.clone(),
+            info.object.keypoints_obj.len(),
+            &device,
+        )?;
+        let s = RunState {
+            step: 0,
+            best_validation_loss: None,
+            elapsed_s: 0.0,
+        };
+        (t, s)
+    };
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C while saving falls through to the default (the handler is set once).
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let target = a.steps;
+    let deadline = a
+        .minutes
+        .map(|m| Instant::now() + std::time::Duration::from_secs_f64(m * 60.0));
+    if target.is_none() && deadline.is_none() {
+        bail!("give a budget: --steps S (total) or --minutes M (this session)");
+    }
+    let bar = ProgressBar::new(target.unwrap_or(0).max(trainer.step));
+    bar.set_style(ProgressStyle::with_template(
+        "{spinner} step {pos}{msg} [{elapsed_precise}, ETA {eta}]",
+    )?);
+    bar.set_position(trainer.step);
+    let session = Instant::now();
+    let elapsed_before = state.elapsed_s;
+    let mut ema: Option<f32> = None;
+    let mut since_val = 0u64;
+    loop {
+        let done_steps = target.is_some_and(|t| trainer.step >= t);
+        let out_of_time = deadline.is_some_and(|d| Instant::now() >= d);
+        let interrupted = stop.load(Ordering::SeqCst);
+        if done_steps || out_of_time || interrupted || since_val >= a.validate_every {
+            state.step = trainer.step;
+            state.elapsed_s = elapsed_before + session.elapsed().as_secs_f64();
+            checkpoint(&a.out, &trainer, &info, &mut state, &val, &device, &bar)?;
+            since_val = 0;
+            if done_steps || out_of_time || interrupted {
+                break;
+            }
+        }
+        let t0 = Instant::now();
+        let loss = trainer.step(&pool, &info.object)?;
+        let dt = t0.elapsed().as_secs_f64();
+        ema = Some(ema.map_or(loss, |e| 0.98 * e + 0.02 * loss));
+        since_val += 1;
+        append(
+            &a.out.join("loss.csv"),
+            "step,loss,lr,step_s",
+            &format!(
+                "{},{loss:.5},{:.3e},{dt:.4}",
+                trainer.step,
+                info.train.lr_at(trainer.step - 1)
+            ),
+        )?;
+        bar.set_position(trainer.step);
+        if target.is_none() {
+            bar.set_length(trainer.step);
+        }
+        let status = format!(
+            ", loss {:.3} (uniform {:.3}), {:.2} steps/s",
+            ema.unwrap_or(loss),
+            (info.train.candidates.min(720) as f32).ln(),
+            1.0 / dt
+        );
+        if bar.is_hidden() && trainer.step % LOG_EVERY == 0 {
+            eprintln!("step {}{status}", trainer.step);
+        }
+        bar.set_message(status);
+    }
+    bar.finish_and_clear();
+    let how = if stop.load(Ordering::SeqCst) {
+        "interrupted; "
+    } else {
+        ""
+    };
+    println!(
+        "{how}run {} at step {}: {:.1} min of training in all; best validation loss {}; models in {}/last and {}/best",
+        a.out.display(),
+        state.step,
+        state.elapsed_s / 60.0,
+        state
+            .best_validation_loss
+            .map_or("–".into(), |v| format!("{v:.3}")),
+        a.out.display(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// A line above the bar, or on stderr when the bar is hidden (output to a log file).
+fn say(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+/// Validates, writes the tables and curves, saves last/ and (if better) best/.
+fn checkpoint(
+    out: &Path,
+    trainer: &Trainer,
+    info: &RunInfo,
+    state: &mut RunState,
+    val: &ValidationSet,
+    device: &opde_model::Device,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let net = trainer.inference_net();
+    let (val_loss, eval) = val.score(&net, &info.object.name, opde_eval::DEFAULT_TAU, device)?;
+    let rows = eval.rows();
+    let cell = |i: usize| {
+        rows.get(i).map_or(",".to_string(), |r| {
+            format!(
+                "{:.2},{}",
+                r.coverage_pct,
+                r.precision_pct.map_or(String::new(), |p| format!("{p:.2}"))
+            )
+        })
+    };
+    append(
+        &out.join("validation.csv"),
+        "step,val_loss,reflection_recall,reflection_coverage,reflection_precision,pose_coverage,pose_precision,elapsed_s",
+        &format!(
+            "{},{val_loss:.5},{:.4},{},{},{:.1}",
+            state.step,
+            eval.reflection_recall(),
+            cell(0),
+            cell(1),
+            state.elapsed_s
+        ),
+    )?;
+    append(
+        &out.join("validation.md"),
+        "# Validation at each checkpoint (whole grid, τ = 0.99, w = 15°)\n",
+        &format!(
+            "## step {} ({:.1} min), validation loss {val_loss:.3}\n\n{}",
+            state.step,
+            state.elapsed_s / 60.0,
+            eval.markdown()
+        ),
+    )?;
+    let best = state.best_validation_loss.is_none_or(|b| val_loss < b);
+    if best {
+        state.best_validation_loss = Some(val_loss);
+        save_model(&out.join("best"), &net, &info.meta())?;
+    }
+    save_checkpoint(&out.join("last"), trainer, info, state)?;
+    plot_loss(out)?;
+    say(
+        bar,
+        format!(
+            "step {}: validation loss {val_loss:.3}, reflection recall {:.1} %, coverage/precision reflection {} pose {}{}",
+            state.step,
+            100.0 * eval.reflection_recall(),
+            cell(0).replace(',', "/"),
+            cell(1).replace(',', "/"),
+            if best { " (best)" } else { "" }
+        ),
+    );
+    Ok(())
+}

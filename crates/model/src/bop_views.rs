@@ -1,0 +1,95 @@
+//! The annotated views of a BOP split: for each image, the instances of one object seen at
+//! least `min_visib` of their pixels. Shared by evaluation, training and the demo so that all
+//! three pick instances the same way.
+
+use std::path::PathBuf;
+
+use opde_data::bop::{BopDataset, BopScene, SceneCamera, depth_path};
+use opde_data::depth::{DepthImage, read_depth_png};
+use opde_data::{DataError, Result};
+use opde_geom::Pose;
+
+/// One ground-truth instance in an image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GtView {
+    /// Position in the image's `scene_gt.json` list.
+    pub index: usize,
+    pub cam_from_obj: Pose,
+    pub visib_fract: f32,
+}
+
+/// One image with its usable instances.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageViews {
+    pub scene_dir: PathBuf,
+    pub scene_id: u32,
+    pub image_id: u32,
+    pub camera: SceneCamera,
+    pub views: Vec<GtView>,
+}
+
+impl ImageViews {
+    pub fn read_depth(&self) -> Result<DepthImage> {
+        read_depth_png(&depth_path(&self.scene_dir, self.image_id))
+    }
+}
+
+/// Every image of `split` with its instances of `obj_id` seen at least `min_visib`; images
+/// without such instances are left out. Needs `scene_gt_info.json` for the visibility.
+pub fn split_views(
+    ds: &BopDataset,
+    split: &str,
+    obj_id: u32,
+    min_visib: f32,
+) -> Result<Vec<ImageViews>> {
+    let mut out = Vec::new();
+    for scene_id in ds.scene_ids(split)? {
+        let dir = ds.scene_dir(split, scene_id);
+        let scene = BopScene::read(&dir, true)?;
+        let info = scene.gt_info.as_ref().ok_or_else(|| {
+            DataError::new(
+                dir.join("scene_gt_info.json"),
+                opde_data::DataErrorKind::Invalid(
+                    "missing: the visibility of each instance is needed (BOP's calc_gt_info, or opde synth)".into(),
+                ),
+            )
+        })?;
+        for (&image_id, instances) in &scene.gt {
+            let views: Vec<GtView> = instances
+                .iter()
+                .zip(info.get(&image_id).map_or(&[][..], Vec::as_slice))
+                .enumerate()
+                .filter(|(_, (gt, i))| gt.obj_id == obj_id && i.visib_fract >= min_visib)
+                .map(|(index, (gt, i))| GtView {
+                    index,
+                    cam_from_obj: gt.cam_from_obj(),
+                    visib_fract: i.visib_fract,
+                })
+                .collect();
+            if views.is_empty() {
+                continue;
+            }
+            out.push(ImageViews {
+                scene_dir: dir.clone(),
+                scene_id,
+                image_id,
+                camera: scene.camera(&dir, image_id)?.clone(),
+                views,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// A seed for one (scene, image, instance, draw), mixed from a run seed (SplitMix64 steps), so
+/// every case gets its own reproducible stream whatever order cases run in.
+pub fn case_seed(seed: u64, scene_id: u32, image_id: u32, index: usize, draw: u32) -> u64 {
+    let mut z = seed;
+    for v in [scene_id as u64, image_id as u64, index as u64, draw as u64] {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(v);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+    }
+    z
+}

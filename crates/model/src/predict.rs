@@ -1,0 +1,129 @@
+//! Inference for one part: a loaded model scores every candidate of the grid for an initial
+//! pose and returns the pose distribution with the per-stage times of the paper's Table IV.
+
+use std::path::Path;
+use std::time::Duration;
+
+use burn::prelude::*;
+use opde_eval::PoseDistribution;
+use opde_geom::nalgebra::Point3;
+use opde_geom::{CandidateGrid, PointCloud, Pose};
+
+use crate::checkpoint::{ModelMeta, load_model};
+use crate::input::prepare;
+use crate::network::{InputTensors, PoseNet};
+use crate::{ModelError, PreparedInput};
+
+/// Wall time of each inference stage once the scene is loaded.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub crop_normals: Duration,
+    pub encoder: Duration,
+    pub nearest: Duration,
+    pub aggregator: Duration,
+    pub head: Duration,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> Duration {
+        self.crop_normals + self.encoder + self.nearest + self.aggregator + self.head
+    }
+
+    /// `(name, time)` rows in pipeline order.
+    pub fn rows(&self) -> [(&'static str, Duration); 5] {
+        [
+            ("crop + normals", self.crop_normals),
+            ("encoder", self.encoder),
+            ("nearest neighbours", self.nearest),
+            ("aggregator", self.aggregator),
+            ("head", self.head),
+        ]
+    }
+}
+
+/// One initial pose's result.
+#[derive(Debug, Clone)]
+pub struct Prediction {
+    pub distribution: PoseDistribution,
+    /// Scene points within the crop (before resampling to N).
+    pub points_in_crop: usize,
+    /// The crop centre, camera frame (mm).
+    pub centre_cam: Point3<f32>,
+    pub times: StageTimes,
+}
+
+/// A model ready to score: weights, metadata and the device they live on.
+pub struct Predictor {
+    net: PoseNet,
+    meta: ModelMeta,
+    grid: CandidateGrid,
+    device: Device,
+}
+
+impl Predictor {
+    /// Loads a model folder (`model.safetensors` + `model.json`).
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
+        let (net, meta) = load_model(dir, device)?;
+        Self::new(net, meta, device)
+    }
+
+    pub fn new(net: PoseNet, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
+        let grid = CandidateGrid::new(meta.config.grid_step_deg)?;
+        Ok(Self {
+            net,
+            meta,
+            grid,
+            device: device.clone(),
+        })
+    }
+
+    pub fn meta(&self) -> &ModelMeta {
+        &self.meta
+    }
+
+    pub fn grid(&self) -> &CandidateGrid {
+        &self.grid
+    }
+
+    /// The distribution over the grid for one initial pose. `seed` fixes the resampling of the
+    /// crop, so the same inputs give the same output.
+    pub fn predict(
+        &self,
+        cloud: &PointCloud,
+        cam_from_obj_init: &Pose,
+        seed: u64,
+    ) -> Result<Prediction, ModelError> {
+        let x = prepare(
+            cloud,
+            &self.meta.object,
+            cam_from_obj_init,
+            &self.meta.config,
+            seed,
+        )?;
+        self.score(&x)
+    }
+
+    /// Scores a prepared input (the whole grid).
+    pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
+        let tensors = InputTensors::new(x, &self.device);
+        let (logits, net_times) = self.net.forward_timed(&tensors);
+        let logits = logits
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| ModelError::Config(format!("logits are not f32: {e:?}")))?;
+        let distribution = PoseDistribution::from_logits(self.grid, &logits)
+            .map_err(|e| ModelError::Numerics(e.to_string()))?;
+        Ok(Prediction {
+            distribution,
+            points_in_crop: x.points_in_crop,
+            centre_cam: x.centre_cam,
+            times: StageTimes {
+                crop_normals: x.times.crop_normals,
+                encoder: net_times.encoder,
+                nearest: x.times.nearest,
+                aggregator: net_times.aggregator,
+                head: net_times.head,
+            },
+        })
+    }
+}

@@ -1,0 +1,226 @@
+//! The run folder: `run.json` (configs, object, data, git revision), `last/` and `best/` model
+//! folders (`last/` also holds the optimiser state and the step), `loss.csv`, `validation.csv`
+//! and `validation.md`. And the fixed validation set, scored on the whole grid.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use opde_data::ObjectSpec;
+use opde_data::bop::BopDataset;
+use opde_eval::{Evaluation, Policy, PoseDistribution};
+use opde_geom::{Bin, CandidateGrid, PoseNoise, random_initial_pose};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::bop_views::{case_seed, split_views};
+use burn::store::{BurnpackStore, ModuleSnapshot};
+
+use crate::checkpoint::{MODEL_FORMAT, ModelMeta, save_model};
+use crate::input::prepare;
+use crate::network::{InputTensors, PoseNet};
+use crate::train::pool::PoolConfig;
+use crate::train::trainer::{TrainConfig, Trainer};
+use crate::{ModelConfig, ModelError, PreparedInput};
+
+pub const RUN_FILE: &str = "run.json";
+pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+pub const STATE_FILE: &str = "state.json";
+/// The training weights with their parameter ids (burnpack), which key the optimiser state;
+/// safetensors carries no ids, so `model.safetensors` alone cannot resume exactly.
+pub const TRAIN_WEIGHTS_FILE: &str = "train-weights.bpk";
+
+/// What `run.json` holds: everything needed to continue or reproduce the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+    pub object: ObjectSpec,
+    pub obj_id: u32,
+    pub data: PathBuf,
+    pub pool_variants: u32,
+    pub pool_max_points: usize,
+    pub min_visib: f32,
+    pub validation_split: String,
+    pub validation_cases: usize,
+    pub git_revision: String,
+}
+
+impl RunInfo {
+    pub fn pool(&self) -> PoolConfig {
+        PoolConfig {
+            min_visib: self.min_visib,
+            variants: self.pool_variants,
+            max_points: self.pool_max_points,
+            seed: self.train.seed,
+        }
+    }
+
+    pub fn meta(&self) -> ModelMeta {
+        ModelMeta {
+            format: MODEL_FORMAT.into(),
+            config: self.model.clone(),
+            object: self.object.clone(),
+            obj_id: Some(self.obj_id),
+        }
+    }
+}
+
+/// Progress saved with `last/`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    pub step: u64,
+    pub best_validation_loss: Option<f64>,
+    /// Training wall time so far (seconds), over all sessions of the run.
+    pub elapsed_s: f64,
+}
+
+fn io_err(path: &Path, what: &str, e: impl std::fmt::Display) -> ModelError {
+    ModelError::Checkpoint {
+        path: path.display().to_string(),
+        message: format!("cannot {what}: {e}"),
+    }
+}
+
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ModelError> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| io_err(path, "encode", e))?;
+    std::fs::write(path, text + "\n").map_err(|e| io_err(path, "write", e))
+}
+
+pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
+    let bytes = std::fs::read(path).map_err(|e| io_err(path, "read", e))?;
+    serde_json::from_slice(&bytes).map_err(|e| io_err(path, "parse", e))
+}
+
+/// Saves the weights (with `model.json`), the optimiser and the state into `dir`, replacing a
+/// previous checkpoint only once the new one is complete.
+pub fn save_checkpoint(
+    dir: &Path,
+    trainer: &Trainer,
+    info: &RunInfo,
+    state: &RunState,
+) -> Result<(), ModelError> {
+    let tmp = dir.with_extension("tmp");
+    let _ = std::fs::remove_dir_all(&tmp);
+    save_model(&tmp, &trainer.inference_net(), &info.meta())?;
+    let weights = tmp.join(TRAIN_WEIGHTS_FILE);
+    let mut store = BurnpackStore::from_file(&weights).overwrite(true);
+    trainer
+        .net
+        .save_into(&mut store)
+        .map_err(|e| io_err(&weights, "write the training weights", e))?;
+    let opt = tmp.join(OPTIMIZER_FILE);
+    trainer
+        .optim
+        .save(&opt)
+        .map_err(|e| io_err(&opt, "write the optimiser state", e))?;
+    write_json(&tmp.join(STATE_FILE), state)?;
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::rename(&tmp, dir).map_err(|e| io_err(dir, "move the checkpoint into place", e))
+}
+
+/// Rebuilds the trainer from a checkpoint folder written by [`save_checkpoint`].
+pub fn load_checkpoint(
+    dir: &Path,
+    info: &RunInfo,
+    device: &Device,
+) -> Result<(Trainer, RunState), ModelError> {
+    let state: RunState = read_json(&dir.join(STATE_FILE))?;
+    let mut trainer = Trainer::new(
+        info.model.clone(),
+        info.train.clone(),
+        info.object.keypoints_obj.len(),
+        device,
+    )?;
+    let weights = dir.join(TRAIN_WEIGHTS_FILE);
+    let result = trainer
+        .net
+        .load_from(&mut BurnpackStore::from_file(&weights))
+        .map_err(|e| io_err(&weights, "read the training weights", e))?;
+    if !result.is_success() || !result.missing.is_empty() {
+        return Err(io_err(
+            &weights,
+            "use the training weights",
+            "they do not fit the run's model config",
+        ));
+    }
+    let opt = dir.join(OPTIMIZER_FILE);
+    trainer.optim = trainer
+        .optim
+        .clone()
+        .load(&opt)
+        .map_err(|e| io_err(&opt, "read the optimiser state", e))?;
+    trainer.step = state.step;
+    Ok((trainer, state))
+}
+
+/// Fixed validation cases: the first `cases` instances of a split (visibility ≥ `min_visib`),
+/// each from one seeded random initial pose, prepared once for the whole grid.
+pub struct ValidationSet {
+    pub cases: Vec<(PreparedInput, Bin)>,
+}
+
+impl ValidationSet {
+    pub fn build(ds: &BopDataset, info: &RunInfo, seed: u64) -> Result<Self, ModelError> {
+        let grid = CandidateGrid::new(info.model.grid_step_deg)?;
+        let frame = info.object.frame();
+        let mut cases = Vec::new();
+        'images: for image in split_views(ds, &info.validation_split, info.obj_id, info.min_visib)?
+        {
+            let cloud = image.camera.cloud(&image.read_depth()?);
+            for view in &image.views {
+                if cases.len() == info.validation_cases {
+                    break 'images;
+                }
+                let s = case_seed(seed, image.scene_id, image.image_id, view.index, 0);
+                let mut rng = ChaCha8Rng::seed_from_u64(s);
+                let init = random_initial_pose(
+                    &view.cam_from_obj,
+                    &frame,
+                    &PoseNoise::default(),
+                    &mut rng,
+                );
+                let truth = grid.ground_truth_bin(&init, &view.cam_from_obj, &frame);
+                match prepare(&cloud, &info.object, &init, &info.model, s) {
+                    Ok(x) => cases.push((x, truth)),
+                    Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+        Ok(Self { cases })
+    }
+
+    /// The mean InfoNCE loss over the whole grid and the coverage/precision table.
+    pub fn score(
+        &self,
+        net: &PoseNet,
+        object: &str,
+        tau: f32,
+        device: &Device,
+    ) -> Result<(f64, Evaluation), ModelError> {
+        let grid = CandidateGrid::default();
+        let mut eval = Evaluation::new(
+            object,
+            vec![
+                Policy::Reflection { tau },
+                Policy::Pose {
+                    tau,
+                    window_deg: opde_eval::DEFAULT_WINDOW_DEG,
+                },
+            ],
+        );
+        for (x, truth) in &self.cases {
+            let logits = net
+                .forward(&InputTensors::new(x, device))
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|e| ModelError::Numerics(format!("{e:?}")))?;
+            let d = PoseDistribution::from_logits(grid, &logits)
+                .map_err(|e| ModelError::Numerics(e.to_string()))?;
+            eval.add(&d, *truth)
+                .map_err(|e| ModelError::Numerics(e.to_string()))?;
+        }
+        Ok((-eval.mean_log_likelihood(), eval))
+    }
+}

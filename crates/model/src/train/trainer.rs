@@ -1,0 +1,243 @@
+//! The training loop's state: the network on an autodiff device, Adam, the step counter, and
+//! one step = `batch` samples, each an instance of the pool seen from a random initial pose.
+//!
+//! Every random draw of step `s` comes from a generator seeded by `(seed, s)`, so a run resumed
+//! from a checkpoint at step `s` continues exactly as an uninterrupted run would.
+
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use opde_data::ObjectSpec;
+use opde_geom::nalgebra::Point3;
+use opde_geom::{CandidateGrid, PointCloud, PoseNoise, random_initial_pose};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::input::prepare_for;
+use crate::network::{DropoutMasks, InputTensors, PoseNet};
+use crate::train::candidates::training_bins;
+use crate::train::loss::info_nce;
+use crate::train::pool::PooledView;
+use crate::{ModelConfig, ModelError};
+
+/// How to train (saved in the run folder beside the model config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Peak learning rate of Adam (paper: 1e-4).
+    pub lr: f64,
+    /// Linear warm-up steps to the peak, then cosine decay to `lr_floor · lr` at `decay_steps`.
+    pub warmup_steps: u64,
+    pub decay_steps: u64,
+    pub lr_floor: f64,
+    /// Samples per step (paper: 1).
+    pub batch: usize,
+    /// Candidates scored per training sample, the true one included (the whole grid: 720).
+    pub candidates: usize,
+    /// Per-axis scale jitter of the crop, uniform in `1 ± scale_jitter`.
+    pub scale_jitter: f32,
+    pub pose_noise: PoseNoise,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            lr: 1e-4,
+            warmup_steps: 0,
+            decay_steps: 0,
+            lr_floor: 1.0,
+            batch: 1,
+            candidates: 720,
+            scale_jitter: 0.05,
+            pose_noise: PoseNoise::default(),
+            seed: 1,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The learning rate at `step`.
+    pub fn lr_at(&self, step: u64) -> f64 {
+        if step < self.warmup_steps {
+            return self.lr * (step + 1) as f64 / self.warmup_steps as f64;
+        }
+        if self.decay_steps <= self.warmup_steps {
+            return self.lr;
+        }
+        let t = ((step - self.warmup_steps) as f64 / (self.decay_steps - self.warmup_steps) as f64)
+            .min(1.0);
+        let cos = 0.5 * (1.0 + (std::f64::consts::PI * t).cos());
+        self.lr * (self.lr_floor + (1.0 - self.lr_floor) * cos)
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: String| Err(ModelError::Config(m));
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad(format!(
+                "the learning rate must be positive, got {}",
+                self.lr
+            ));
+        }
+        if self.batch == 0 || self.candidates < 2 {
+            return bad("batch must be ≥ 1 and candidates ≥ 2".into());
+        }
+        if !(0.0..1.0).contains(&self.scale_jitter) || !(0.0..=1.0).contains(&self.lr_floor) {
+            return bad("scale_jitter must be in [0, 1) and lr_floor in [0, 1]".into());
+        }
+        Ok(())
+    }
+}
+
+/// One training sample, ready for the network.
+pub struct Sample {
+    pub input: crate::PreparedInput,
+}
+
+/// Draws sample `b` of step `step`: a pooled view, a random initial pose with the paper's noise,
+/// the true bin first among the candidates, and the scale jitter.
+pub fn draw_sample(
+    pool: &[PooledView],
+    spec: &ObjectSpec,
+    model: &ModelConfig,
+    train: &TrainConfig,
+    rng: &mut impl Rng,
+) -> Result<Sample, ModelError> {
+    let grid = CandidateGrid::new(model.grid_step_deg)?;
+    let frame = spec.frame();
+    for _ in 0..16 {
+        let view = &pool[rng.random_range(0..pool.len())];
+        let gt = view.cam_from_obj_gt;
+        let init = random_initial_pose(&gt, &frame, &train.pose_noise, rng);
+        let truth = grid.ground_truth_bin(&init, &gt, &frame);
+        let bins = training_bins(&grid, truth, train.candidates, rng);
+        let centre = frame.centre_in(&gt);
+        let s: [f32; 3] =
+            std::array::from_fn(|_| 1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0));
+        let points = view
+            .points
+            .iter()
+            .map(|p| {
+                let d = p - centre;
+                Point3::new(
+                    centre.x + s[0] * d.x,
+                    centre.y + s[1] * d.y,
+                    centre.z + s[2] * d.z,
+                )
+            })
+            .collect();
+        let cloud = PointCloud::with_normals(points, view.normals.clone())?;
+        match prepare_for(&cloud, spec, &init, model, &bins, rng.random()) {
+            Ok(input) => return Ok(Sample { input }),
+            // The noise moved the crop off a sparse view: draw another.
+            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    Err(ModelError::Config(
+        "16 draws in a row found too few points in the crop: the training views are too sparse"
+            .into(),
+    ))
+}
+
+/// The generator of step `step` of a run seeded `seed`.
+pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(step);
+    rng
+}
+
+/// The network, its optimiser and how far they are.
+pub struct Trainer {
+    pub net: PoseNet,
+    pub optim: ModuleOptimizer,
+    pub step: u64,
+    pub model: ModelConfig,
+    pub train: TrainConfig,
+    pub device: Device,
+}
+
+impl Trainer {
+    /// A fresh run: weights initialised from the run's seed.
+    pub fn new(
+        model: ModelConfig,
+        train: TrainConfig,
+        keypoints: usize,
+        device: &Device,
+    ) -> Result<Self, ModelError> {
+        train.validate()?;
+        let device = device.clone().autodiff();
+        device.seed(train.seed);
+        let net = model.init(keypoints, &device)?;
+        Ok(Self {
+            net,
+            optim: AdamConfig::new().init(),
+            step: 0,
+            model,
+            train,
+            device,
+        })
+    }
+
+    /// One optimisation step on `batch` fresh samples; returns the mean loss.
+    pub fn step(&mut self, pool: &[PooledView], spec: &ObjectSpec) -> Result<f32, ModelError> {
+        if pool.is_empty() {
+            return Err(ModelError::Config("the training pool is empty".into()));
+        }
+        let mut rng = step_rng(self.train.seed, self.step);
+        let mut total: Option<Tensor<1>> = None;
+        for _ in 0..self.train.batch {
+            let sample = draw_sample(pool, spec, &self.model, &self.train, &mut rng)?;
+            let loss = self.sample_loss(&sample, &mut rng);
+            total = Some(match total {
+                Some(t) => t + loss,
+                None => loss,
+            });
+        }
+        let loss = total.expect("batch ≥ 1") / self.train.batch as f32;
+        let value = scalar(&loss)?;
+        self.apply(loss);
+        Ok(value)
+    }
+
+    /// The InfoNCE loss of one sample (with dropout), the true candidate first.
+    pub fn sample_loss(&self, sample: &Sample, rng: &mut impl Rng) -> Tensor<1> {
+        let t = InputTensors::new(&sample.input, &self.device);
+        let masks = DropoutMasks::sample(
+            rng,
+            sample.input.candidates,
+            &self.net,
+            &self.model,
+            &self.device,
+        );
+        info_nce(self.net.forward_train(&t, &masks), 0)
+    }
+
+    /// Back-propagates `loss` and takes one Adam step.
+    pub fn apply(&mut self, loss: Tensor<1>) {
+        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        let lr = self.train.lr_at(self.step);
+        let net = self.net.clone();
+        self.net = self.optim.step(lr, net, grads);
+        self.step += 1;
+    }
+
+    /// The weights for inference (no autodiff).
+    pub fn inference_net(&self) -> PoseNet {
+        self.net.valid()
+    }
+}
+
+/// The value of a one-element tensor.
+pub fn scalar(t: &Tensor<1>) -> Result<f32, ModelError> {
+    let v = t
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| ModelError::Numerics(format!("{e:?}")))?;
+    match v.first() {
+        Some(x) if x.is_finite() => Ok(*x),
+        other => Err(ModelError::Numerics(format!(
+            "the loss is {other:?}: lower the learning rate"
+        ))),
+    }
+}

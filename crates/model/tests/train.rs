@@ -1,0 +1,222 @@
+//! The learning path: the loss against a hand-computed value, one step lowering it, a tiny
+//! model overfitting fixed samples, and resume equal to an uninterrupted run.
+
+use burn::prelude::*;
+use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use opde_geom::{CandidateGrid, PoseNoise};
+use opde_model::train::candidates::training_bins;
+use opde_model::train::loss::info_nce;
+use opde_model::train::run::{RunInfo, RunState, load_checkpoint, save_checkpoint};
+use opde_model::train::trainer::{Sample, draw_sample, scalar, step_rng};
+use opde_model::train::{PooledView, TrainConfig, Trainer};
+use opde_model::{EncoderKind, InputTensors, ModelConfig};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::fixture::{seen_by, spec_of, stepped_shaft};
+
+/// A small but complete configuration of the real network, for fast tests.
+fn tiny_config() -> ModelConfig {
+    ModelConfig {
+        name: "tiny".into(),
+        points: 256,
+        encoder: EncoderKind::StaticDgcnn,
+        features: 32,
+        k: 8,
+        key_width: 16,
+        head_width: 64,
+        dropout: 0.0,
+        keypoint_dropout: 0.0,
+        ..ModelConfig::cpu()
+    }
+}
+
+fn pool(views: usize) -> Vec<PooledView> {
+    let mesh = stepped_shaft();
+    (0..views)
+        .map(|i| {
+            let gt = Isometry3::from_parts(
+                Translation3::new(3.0 * i as f32, -2.0, 480.0),
+                UnitQuaternion::from_euler_angles(0.4 + i as f32, -0.3 * i as f32, 0.2),
+            );
+            let c = seen_by(&mesh, &gt, 3000, i as u64);
+            PooledView {
+                points: c.points,
+                normals: c.normals.expect("has normals"),
+                cam_from_obj_gt: gt,
+            }
+        })
+        .collect()
+}
+
+fn train_config(candidates: usize, lr: f64) -> TrainConfig {
+    TrainConfig {
+        lr,
+        candidates,
+        batch: 1,
+        seed: 4,
+        ..TrainConfig::default()
+    }
+}
+
+#[test]
+fn info_nce_matches_a_hand_computed_value() {
+    let device = Device::flex();
+    let logits = Tensor::<1>::from_floats([1.0, 2.0, 3.0], &device);
+    // −ln(e¹ / (e¹ + e² + e³)) = ln(e¹ + e² + e³) − 1 = 3.407606 − 1.
+    let loss = scalar(&info_nce(logits.clone(), 0)).expect("finite");
+    assert!((loss - 2.407_606).abs() < 1e-5, "{loss}");
+    let loss = scalar(&info_nce(logits, 2)).expect("finite");
+    assert!((loss - 0.407_606).abs() < 1e-5, "{loss}");
+}
+
+#[test]
+fn training_bins_put_the_truth_first_and_are_distinct() {
+    let grid = CandidateGrid::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for truth_index in [0, 5, 359, 360, 719] {
+        let truth = grid.bin(truth_index).expect("in range");
+        let bins = training_bins(&grid, truth, 64, &mut rng);
+        assert_eq!(bins.len(), 64);
+        assert_eq!(bins[0], truth);
+        let mut idx: Vec<usize> = bins.iter().map(|b| grid.index(*b)).collect();
+        idx.sort_unstable();
+        idx.dedup();
+        assert_eq!(idx.len(), 64, "distinct");
+        // The flipped twin is among them (a hard negative).
+        assert!(
+            bins.iter()
+                .any(|b| b.reflection != truth.reflection && b.revolution == truth.revolution)
+        );
+    }
+    let all = training_bins(&grid, grid.bin(3).expect("in range"), 5000, &mut rng);
+    assert_eq!(all.len(), 720);
+}
+
+#[test]
+fn one_step_lowers_the_loss_on_a_fixed_sample() {
+    let cfg = tiny_config();
+    let spec = spec_of(&stepped_shaft());
+    let views = pool(2);
+    let mut t =
+        Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let sample = draw_sample(&views, &spec, &cfg, &t.train, &mut rng).expect("draws");
+    let loss_of = |t: &Trainer| {
+        let x = InputTensors::new(&sample.input, &t.device);
+        scalar(&info_nce(t.inference_net().forward(&x), 0)).expect("finite")
+    };
+    let before = loss_of(&t);
+    let loss = t.sample_loss(&sample, &mut rng);
+    t.apply(loss);
+    let after = loss_of(&t);
+    assert!(after < before, "loss {before} → {after}");
+    assert_eq!(t.step, 1);
+}
+
+#[test]
+fn a_tiny_model_overfits_eight_fixed_samples() {
+    let cfg = tiny_config();
+    let spec = spec_of(&stepped_shaft());
+    let views = pool(8);
+    let mut t =
+        Trainer::new(cfg.clone(), train_config(48, 3e-3), 32, &Device::flex()).expect("valid");
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let samples: Vec<Sample> = (0..8)
+        .map(|i| {
+            let one = std::slice::from_ref(&views[i]);
+            draw_sample(one, &spec, &cfg, &t.train, &mut rng).expect("draws")
+        })
+        .collect();
+    let top1 = |t: &Trainer| {
+        let net = t.inference_net();
+        samples
+            .iter()
+            .filter(|s| {
+                let x = InputTensors::new(&s.input, &t.device);
+                let l: Vec<f32> = net.forward(&x).into_data().try_to_vec().expect("f32");
+                let best = (0..l.len()).max_by(|&a, &b| l[a].total_cmp(&l[b]));
+                best == Some(0)
+            })
+            .count()
+    };
+    let mut steps = 0;
+    while top1(&t) < 8 {
+        assert!(
+            steps < 400,
+            "not overfitted after {steps} steps: {}/8",
+            top1(&t)
+        );
+        for s in &samples {
+            let loss = t.sample_loss(s, &mut rng);
+            t.apply(loss);
+            steps += 1;
+        }
+    }
+    // 8/8 = 100 % > 95 % top-1 among the 48 candidates (chance: 2 %).
+    assert!(top1(&t) * 100 > 95 * 8);
+}
+
+#[test]
+fn resume_gives_the_weights_of_an_uninterrupted_run() {
+    let cfg = tiny_config();
+    let spec = spec_of(&stepped_shaft());
+    let views = pool(3);
+    let mut train = train_config(32, 1e-3);
+    train.pose_noise = PoseNoise::default();
+    let mut info = RunInfo {
+        model: cfg.clone(),
+        train: train.clone(),
+        object: spec.clone(),
+        obj_id: 1,
+        data: "unused".into(),
+        pool_variants: 0,
+        pool_max_points: 4096,
+        min_visib: 0.5,
+        validation_split: "test".into(),
+        validation_cases: 0,
+        git_revision: "test".into(),
+    };
+    info.model.dropout = 0.1;
+    info.model.keypoint_dropout = 0.1;
+    let device = Device::flex();
+    let new = || Trainer::new(info.model.clone(), info.train.clone(), 32, &device).expect("valid");
+    let mut straight = new();
+    for _ in 0..4 {
+        straight.step(&views, &spec).expect("steps");
+    }
+    let mut first = new();
+    for _ in 0..2 {
+        first.step(&views, &spec).expect("steps");
+    }
+    let dir = std::env::temp_dir().join(format!("opde-resume-{}", std::process::id()));
+    let state = RunState {
+        step: first.step,
+        best_validation_loss: None,
+        elapsed_s: 0.0,
+    };
+    save_checkpoint(&dir, &first, &info, &state).expect("saves");
+    drop(first);
+    let (mut resumed, back) = load_checkpoint(&dir, &info, &device).expect("loads");
+    assert_eq!(back, state);
+    for _ in 0..2 {
+        resumed.step(&views, &spec).expect("steps");
+    }
+    let mut rng = step_rng(99, 0);
+    let probe = draw_sample(&views, &spec, &info.model, &info.train, &mut rng).expect("draws");
+    let x = InputTensors::new(&probe.input, &device);
+    let a: Vec<f32> = straight
+        .inference_net()
+        .forward(&x)
+        .into_data()
+        .try_to_vec()
+        .expect("f32");
+    let b: Vec<f32> = resumed
+        .inference_net()
+        .forward(&x)
+        .into_data()
+        .try_to_vec()
+        .expect("f32");
+    assert_eq!(a, b, "resumed weights differ from the uninterrupted run's");
+    let _ = std::fs::remove_dir_all(&dir);
+}
