@@ -89,6 +89,10 @@ pub struct TrainArgs {
     /// random others); 720 = the whole grid, as the paper.
     #[arg(long, default_value_t = 720)]
     pub candidates: usize,
+    /// Weight of the dense auxiliary loss (0: InfoNCE alone, as the paper): every crop point on
+    /// the part also regresses where it sits on the part (axial coordinate, azimuth).
+    #[arg(long, default_value_t = 0.0)]
+    pub aux_weight: f32,
     /// Noisy copies of each training image in the pool.
     #[arg(long, default_value_t = 2)]
     pub variants: u32,

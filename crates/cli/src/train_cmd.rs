@@ -71,6 +71,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         batch: a.batch,
         candidates: a.candidates,
         seed: a.seed,
+        aux_weight: a.aux_weight,
         ..TrainConfig::default()
     };
     train.validate()?;

@@ -154,6 +154,9 @@ pub struct PoseNet {
     head2: Linear,
     head3: Linear,
     head_out: Linear,
+    /// Training-only dense head: each crop point's position in the symmetry frame
+    /// (axial coordinate, cos and sin of its azimuth) from its feature.
+    aux: Linear,
     #[module(skip)]
     keypoints: usize,
     #[module(skip)]
@@ -179,6 +182,7 @@ impl ModelConfig {
             head2: LinearConfig::new(hw, hw).init(device),
             head3: LinearConfig::new(hw, hw).init(device),
             head_out: LinearConfig::new(hw, 1).init(device),
+            aux: LinearConfig::new(self.features, 3).init(device),
             keypoints,
             key_width: kw,
             use_offsets: self.use_offsets,
@@ -296,13 +300,32 @@ impl PoseNet {
         (logits, times)
     }
 
-    /// Scores in training: with dropout.
-    pub fn forward_train(&self, x: &InputTensors, masks: &DropoutMasks) -> Tensor<1> {
-        self.forward_with(x, Some(masks), None)
+    /// Scores in training (with dropout), and the dense head's per-point prediction `[N, 3]`.
+    pub fn forward_train(&self, x: &InputTensors, masks: &DropoutMasks) -> (Tensor<1>, Tensor<2>) {
+        let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone());
+        let aux = self.aux.forward(features.clone());
+        (self.score(features, x, Some(masks), None), aux)
     }
 
     fn forward_with(
         &self,
+        x: &InputTensors,
+        masks: Option<&DropoutMasks>,
+        mut times: Option<&mut NetTimes>,
+    ) -> Tensor<1> {
+        let start = Instant::now();
+        let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone()); // [N, f]
+        if let Some(t) = times.as_deref_mut() {
+            let _ = x.points.device().sync();
+            t.encoder = start.elapsed();
+        }
+        self.score(features, x, masks, times)
+    }
+
+    /// The aggregator and the head on the encoder's features `[N, f]`.
+    fn score(
+        &self,
+        features: Tensor<2>,
         x: &InputTensors,
         masks: Option<&DropoutMasks>,
         mut times: Option<&mut NetTimes>,
@@ -317,8 +340,6 @@ impl PoseNet {
                 clock = now;
             }
         };
-        let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone()); // [N, f]
-        lap(times.as_deref_mut().map(|t| &mut t.encoder));
 
         let kw = self.key_width;
         let ck = x.neighbours.dims()[0];

@@ -329,6 +329,12 @@ pub fn drop_parts(
             }
         }
     }
+    // A pile that never fell asleep but creeps less than the rest thresholds per check window
+    // is at rest as far as the annotation goes (the depth is rendered from these same poses).
+    if final_poses.is_none() && last_motion.0 < REST_MOVE_MM && last_motion.1 < REST_TILT_DEG {
+        final_poses = Some(poses_now(&world));
+        rest_check = last_motion;
+    }
     let Some(final_poses) = final_poses else {
         return Err(SynthError::Unsettled {
             scene,

@@ -15,7 +15,8 @@ use crate::physics::{PhysicsPart, drop_parts};
 use crate::render::{Coverage, Frame, NO_PART, Rasteriser, coverage};
 
 /// Drops tried per scene before giving up on a pile that will not settle.
-const MAX_DROPS: u32 = 3;
+/// (object-1 at 30 copies needs up to 4 now and then: scene 166 of seed 12 failed 3 in a row.)
+const MAX_DROPS: u32 = 8;
 
 /// Id in the instance image of distractor parts (rendered, not annotated).
 pub const DISTRACTOR_ID: u16 = u16::MAX;
@@ -107,7 +108,7 @@ pub fn make_scene(
         parts.push(p);
     }
     // A pile that does not come to rest within the time limit is dropped again (the stream
-    // goes on, so this stays deterministic); three failures in a row are an error.
+    // goes on, so this stays deterministic); MAX_DROPS failures in a row are an error.
     let mut attempt = 1;
     let settled = loop {
         match drop_parts(&parts, &[n, nd][..parts.len()], r.bin, scene_id, rng) {

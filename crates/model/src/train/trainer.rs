@@ -6,6 +6,7 @@
 
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
+use burn::tensor::TensorData;
 use opde_data::ObjectSpec;
 use opde_geom::nalgebra::Point3;
 use opde_geom::{CandidateGrid, PointCloud, PoseNoise, random_initial_pose};
@@ -37,6 +38,11 @@ pub struct TrainConfig {
     pub scale_jitter: f32,
     pub pose_noise: PoseNoise,
     pub seed: u64,
+    /// Weight of the dense auxiliary loss (0: the paper's InfoNCE alone): every crop point on
+    /// the part regresses its axial coordinate and the cos/sin of its azimuth in the symmetry
+    /// frame, known exactly from the ground truth.
+    #[serde(default)]
+    pub aux_weight: f32,
 }
 
 impl Default for TrainConfig {
@@ -51,6 +57,7 @@ impl Default for TrainConfig {
             scale_jitter: 0.05,
             pose_noise: PoseNoise::default(),
             seed: 1,
+            aux_weight: 0.0,
         }
     }
 }
@@ -91,7 +98,43 @@ impl TrainConfig {
 /// One training sample, ready for the network.
 pub struct Sample {
     pub input: crate::PreparedInput,
+    /// # Shapes: `[N, 3]` dense targets (axial coordinate / radius, cos φ, sin φ) and `[N, 3]`
+    /// weights (0 off the part; the azimuth terms fade out near the axis).
+    pub aux_targets: Vec<f32>,
+    pub aux_weights: Vec<f32>,
 }
+
+/// Dense targets of the crop points (norm frame) of an input whose ground truth is `gt`;
+/// `unjitter` maps a crop point (camera frame) back to where the sensor saw it.
+fn aux_targets(
+    input: &crate::PreparedInput,
+    spec: &ObjectSpec,
+    gt: &opde_geom::Pose,
+    unjitter: impl Fn(Point3<f32>) -> Point3<f32>,
+) -> (Vec<f32>, Vec<f32>) {
+    let sym_from_cam = (gt * spec.frame().obj_from_sym()).inverse();
+    let r = spec.radius_mm;
+    let [z_lo, z_hi] = spec.axis_extent_mm;
+    let mut targets = Vec::with_capacity(3 * input.points_norm.len());
+    let mut weights = Vec::with_capacity(3 * input.points_norm.len());
+    for p in &input.points_norm {
+        let q = sym_from_cam * unjitter(input.centre_cam + p.coords * input.radius_mm);
+        let rho = q.x.hypot(q.y);
+        let on_part = q.coords.norm() <= 1.02 * r
+            && q.z >= z_lo - AUX_MARGIN_MM
+            && q.z <= z_hi + AUX_MARGIN_MM
+            && rho <= spec.axis_radius_mm + AUX_MARGIN_MM;
+        let phi = q.y.atan2(q.x);
+        targets.extend([q.z / r, phi.cos(), phi.sin()]);
+        let w = if on_part { 1.0 } else { 0.0 };
+        let w_phi = w * (rho / (0.3 * spec.axis_radius_mm)).min(1.0);
+        weights.extend([w, w_phi, w_phi]);
+    }
+    (targets, weights)
+}
+
+/// Points this close outside the part's extent still count as on it (sensor noise).
+const AUX_MARGIN_MM: f32 = 0.5;
 
 /// Draws sample `b` of step `step`: a pooled view, a random initial pose with the paper's noise,
 /// the true bin first among the candidates, and the scale jitter.
@@ -127,7 +170,18 @@ pub fn draw_sample(
             .collect();
         let cloud = PointCloud::with_normals(points, view.normals.clone())?;
         match prepare_for(&cloud, spec, &init, model, &bins, rng.random()) {
-            Ok(input) => return Ok(Sample { input }),
+            Ok(input) => {
+                let unjitter = |p: Point3<f32>| {
+                    let d = p - centre;
+                    Point3::new(centre.x + d.x / s[0], centre.y + d.y / s[1], centre.z + d.z / s[2])
+                };
+                let (aux_targets, aux_weights) = aux_targets(&input, spec, &gt, unjitter);
+                return Ok(Sample {
+                    input,
+                    aux_targets,
+                    aux_weights,
+                });
+            }
             // The noise moved the crop off a sparse view: draw another.
             Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => continue,
             Err(e) => return Err(e),
@@ -199,7 +253,8 @@ impl Trainer {
         Ok(value)
     }
 
-    /// The InfoNCE loss of one sample (with dropout), the true candidate first.
+    /// The loss of one sample (with dropout): InfoNCE with the true candidate first, plus
+    /// `aux_weight` × the dense loss.
     pub fn sample_loss(&self, sample: &Sample, rng: &mut impl Rng) -> Tensor<1> {
         let t = InputTensors::new(&sample.input, &self.device);
         let masks = DropoutMasks::sample(
@@ -209,7 +264,23 @@ impl Trainer {
             &self.model,
             &self.device,
         );
-        info_nce(self.net.forward_train(&t, &masks), 0)
+        let (logits, aux) = self.net.forward_train(&t, &masks);
+        let loss = info_nce(logits, 0);
+        if self.train.aux_weight == 0.0 {
+            return loss;
+        }
+        let n = sample.input.points_norm.len();
+        let target = Tensor::<2>::from_data(
+            TensorData::new(sample.aux_targets.clone(), [n, 3]),
+            &self.device,
+        );
+        let weight = Tensor::<2>::from_data(
+            TensorData::new(sample.aux_weights.clone(), [n, 3]),
+            &self.device,
+        );
+        let on_part: f32 = sample.aux_weights.iter().step_by(3).sum::<f32>().max(1.0);
+        let dense = ((aux - target).powi_scalar(2) * weight).sum() / on_part;
+        loss + dense.mul_scalar(self.train.aux_weight)
     }
 
     /// Back-propagates `loss` and takes one Adam step.
