@@ -33,6 +33,30 @@ pub enum Command {
     Eval(EvalArgs),
     /// Train a model for one part on a BOP dataset (InfoNCE over the candidate grid, Adam).
     Train(TrainArgs),
+    /// A fresh simulated bin of object-2, a pose estimator's errors, the shipped model's
+    /// decisions per part, and plots: opde end to end in one command.
+    Demo(DemoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Model folder (default: the shipped models/object-2 of this repository).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Seed of the bin, the camera, the sensor noise and the initial-pose errors.
+    #[arg(long, default_value_t = 2026)]
+    pub seed: u64,
+    /// Copies dropped into the bin.
+    #[arg(long, default_value_t = 20)]
+    pub instances: usize,
+    /// Parts seen less than this share of their pixels are listed but not judged.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_visib: f32,
+    #[command(flatten)]
+    pub policy: PolicyArgs,
+    /// Folder for the plots (created).
+    #[arg(long, default_value = "opde-demo")]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]

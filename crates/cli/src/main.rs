@@ -2,6 +2,7 @@
 
 mod args;
 mod builtin;
+mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
 mod object_cmd;
@@ -22,6 +23,7 @@ fn main() -> ExitCode {
         args::Command::Predict(a) => predict_cmd::run(a),
         args::Command::Eval(a) => eval_cmd::run(a),
         args::Command::Train(a) => train_cmd::run(a),
+        args::Command::Demo(a) => demo_cmd::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

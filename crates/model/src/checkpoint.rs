@@ -72,7 +72,7 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     if !weights.exists() {
         return Err(err(&weights, "the weights file is missing"));
     }
-    let mut store = SafetensorsStore::from_file(&weights);
+    let mut store = SafetensorsStore::from_file(&weights).allow_partial(true);
     let result = net
         .load_from(&mut store)
         .map_err(|e| err(&weights, format!("cannot read the weights: {e}")))?;
@@ -80,8 +80,15 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
         return Err(err(
             &weights,
             format!(
-                "the weights do not fit the config in {META_FILE} (a different config or a damaged file): {} missing, {} errors",
+                "the weights do not fit the config in {META_FILE} (a different config, an older opde, or a damaged file): {} tensors missing ({}), {} errors",
                 result.missing.len(),
+                result
+                    .missing
+                    .iter()
+                    .take(3)
+                    .map(|(name, _)| name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 result.errors.len()
             ),
         ));

@@ -232,19 +232,38 @@ fn dense_targets_place_every_crop_point_on_the_part() {
     let n = s.input.points_norm.len();
     assert_eq!((s.aux_targets.len(), s.aux_weights.len()), (3 * n, 3 * n));
     // The fixture's cloud is the part alone (scaled by ≤ 5 % jitter): nearly all points are on it.
-    let on = s.aux_weights.iter().step_by(3).filter(|&&w| w == 1.0).count();
+    let on = s
+        .aux_weights
+        .iter()
+        .step_by(3)
+        .filter(|&&w| w == 1.0)
+        .count();
     assert!(on * 100 >= 90 * n, "{on} of {n} on the part");
     let [lo, hi] = spec.axis_extent_mm;
     for (t, w) in s.aux_targets.chunks(3).zip(s.aux_weights.chunks(3)) {
         if w[0] == 1.0 {
             let z = t[0] * spec.radius_mm;
-            assert!(z >= lo - 0.6 && z <= hi + 0.6, "axial {z} outside [{lo}, {hi}]");
-            assert!((t[1].hypot(t[2]) - 1.0).abs() < 1e-4, "azimuth is a unit vector");
+            assert!(
+                z >= lo - 0.6 && z <= hi + 0.6,
+                "axial {z} outside [{lo}, {hi}]"
+            );
+            assert!(
+                (t[1].hypot(t[2]) - 1.0).abs() < 1e-4,
+                "azimuth is a unit vector"
+            );
         }
     }
     // With the dense loss on, a step still lowers the total loss on this sample.
-    let mut t = Trainer::new(cfg, TrainConfig { aux_weight: 1.0, ..train }, 32, &Device::flex())
-        .expect("valid");
+    let mut t = Trainer::new(
+        cfg,
+        TrainConfig {
+            aux_weight: 1.0,
+            ..train
+        },
+        32,
+        &Device::flex(),
+    )
+    .expect("valid");
     let before = scalar(&t.sample_loss(&s, &mut step_rng(1, 0))).expect("finite");
     let loss = t.sample_loss(&s, &mut step_rng(1, 0));
     t.apply(loss);

@@ -55,16 +55,56 @@ pub fn encode_preview(width: u32, height: u32, depth: &[u16], ids: &[u16]) -> Ve
             rgb.extend_from_slice(&c);
         }
     }
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, pw, ph);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().expect("writing to memory cannot fail");
-        w.write_image_data(&rgb)
-            .expect("writing to memory cannot fail");
+    encode_rgb(pw, ph, &rgb)
+}
+
+/// A scene image whose parts are painted by `label(id)` (shaded by depth; `None` leaves a part
+/// grey like the background), with white outlines: e.g. the demo's parts coloured by decision.
+pub fn encode_labelled(
+    width: u32,
+    height: u32,
+    depth: &[u16],
+    ids: &[u16],
+    label: impl Fn(u16) -> Option<[u8; 3]>,
+) -> Vec<u8> {
+    let s = width.div_ceil(MAX_WIDTH).max(1);
+    let (pw, ph) = (width / s, height / s);
+    let valid = depth.iter().copied().filter(|&d| d > 0);
+    let (lo, hi) = valid.fold((u16::MAX, 0u16), |(lo, hi), d| (lo.min(d), hi.max(d)));
+    let span = (hi.saturating_sub(lo)).max(1) as f32;
+    let is_part = |v: u16| v != NO_PART && v != DISTRACTOR_ID;
+    let mut rgb = Vec::with_capacity((pw * ph * 3) as usize);
+    for py in 0..ph {
+        for px in 0..pw {
+            let (x, y) = (px * s, py * s);
+            let i = (y * width + x) as usize;
+            let id = ids[i];
+            let right = if x + s < width {
+                ids[i + s as usize]
+            } else {
+                id
+            };
+            let below = if y + s < height {
+                ids[i + (s * width) as usize]
+            } else {
+                id
+            };
+            let outline = (id != right && (is_part(id) || is_part(right)))
+                || (id != below && (is_part(id) || is_part(below)));
+            let near = 1.0 - depth[i].saturating_sub(lo) as f32 / span;
+            let shade = 0.45 + 0.55 * near.clamp(0.0, 1.0);
+            let c = if outline {
+                [255, 255, 255]
+            } else if depth[i] == 0 {
+                [0, 0, 0]
+            } else {
+                let base = label(id).filter(|_| is_part(id)).unwrap_or([150, 150, 150]);
+                base.map(|v| (v as f32 * shade) as u8)
+            };
+            rgb.extend_from_slice(&c);
+        }
     }
-    out
+    encode_rgb(pw, ph, &rgb)
 }
 
 /// Nearness 0 (far) … 1 (near) as blue → cyan → green → yellow.
@@ -101,6 +141,20 @@ pub fn encode_mask(width: u32, height: u32, inside: impl Fn(u32, u32) -> bool) -
         enc.set_compression(png::Compression::Fast);
         let mut w = enc.write_header().expect("writing to memory cannot fail");
         w.write_image_data(&data)
+            .expect("writing to memory cannot fail");
+    }
+    out
+}
+
+/// An 8-bit RGB PNG in memory.
+fn encode_rgb(width: u32, height: u32, rgb: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().expect("writing to memory cannot fail");
+        w.write_image_data(rgb)
             .expect("writing to memory cannot fail");
     }
     out

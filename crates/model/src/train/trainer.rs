@@ -173,7 +173,11 @@ pub fn draw_sample(
             Ok(input) => {
                 let unjitter = |p: Point3<f32>| {
                     let d = p - centre;
-                    Point3::new(centre.x + d.x / s[0], centre.y + d.y / s[1], centre.z + d.z / s[2])
+                    Point3::new(
+                        centre.x + d.x / s[0],
+                        centre.y + d.y / s[1],
+                        centre.z + d.z / s[2],
+                    )
                 };
                 let (aux_targets, aux_weights) = aux_targets(&input, spec, &gt, unjitter);
                 return Ok(Sample {

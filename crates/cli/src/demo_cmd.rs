@@ -1,0 +1,257 @@
+//! `opde demo`: a fresh simulated bin of object-2 seen by the simulated Zivid, initial poses as a
+//! pose estimator would err (the ground truth with a random reflection and revolution plus the
+//! paper's noise), the shipped model's distribution and decision for every visible part, checked
+//! against the ground truth; a table, a summary and plots.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use opde_data::bop::SceneCamera;
+use opde_data::depth::DepthImage;
+use opde_eval::{Outcome, Policy, Tally, plot_distribution};
+use opde_geom::{PoseNoise, random_initial_pose};
+use opde_model::bop_views::case_seed;
+use opde_model::{Predictor, check_object, device_by_name};
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::dataset::DEPTH_SCALE;
+use opde_synth::noise::NoiseConfig;
+use opde_synth::object::SynthObject;
+use opde_synth::preview::encode_labelled;
+use opde_synth::scene::{SceneRecipe, make_scene};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::args::DemoArgs;
+use crate::predict_cmd::policy_of;
+
+const PART: &str = "builtin:object-2";
+const ACT_CORRECT: [u8; 3] = [40, 200, 60];
+const ACT_WRONG: [u8; 3] = [230, 30, 30];
+const REORIENT: [u8; 3] = [250, 190, 40];
+
+/// The shipped model: `models/object-2` in the working directory, else in this source tree.
+fn default_model() -> PathBuf {
+    let local = PathBuf::from("models/object-2");
+    if local.join("model.json").exists() {
+        return local;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2")
+}
+
+struct Row {
+    id: usize,
+    visib: f32,
+    judged: Option<Judged>,
+}
+
+struct Judged {
+    reflection_mass: f32,
+    window: String,
+    outcome: Outcome,
+    reflection_outcome: Outcome,
+    correct: Option<bool>,
+    reflection_correct: Option<bool>,
+}
+
+pub fn run(a: DemoArgs) -> Result<()> {
+    let started = Instant::now();
+    let policy = policy_of(&a.policy)?;
+    let reflection = Policy::Reflection { tau: a.policy.tau };
+    let model = a.model.clone().unwrap_or_else(default_model);
+    let predictor = Predictor::load(&model, &device_by_name("cpu")?)
+        .with_context(|| format!("the demo needs the shipped model {}", model.display()))?;
+    let object = SynthObject::load(PART, 1)?;
+    check_object(predictor.meta(), &object.spec)?;
+    if a.instances == 0 {
+        bail!("--instances must be at least 1");
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
+
+    let camera = CameraConfig::zivid();
+    let noise = NoiseConfig::default();
+    let bin = BinConfig::default();
+    let recipe = SceneRecipe {
+        object: &object,
+        distractor: None,
+        instances: (a.instances, a.instances),
+        distractors: (0, 0),
+        bin: &bin,
+        camera: &camera,
+        noise: &noise,
+        depth_scale: DEPTH_SCALE,
+    };
+    let scene = make_scene(&recipe, 0, &mut ChaCha8Rng::seed_from_u64(a.seed))?;
+    let depth = DepthImage {
+        width: camera.width,
+        height: camera.height,
+        data: scene.depth.clone(),
+    };
+    let cam = SceneCamera {
+        cam_k: camera.intrinsics.cam_k(),
+        depth_scale: DEPTH_SCALE,
+        cam_r_w2c: None,
+        cam_t_w2c: None,
+    };
+    let cloud = cam.cloud(&depth);
+    println!(
+        "a bin of {} × {} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}",
+        a.instances,
+        object.spec.name,
+        camera.width,
+        camera.height,
+        a.seed,
+        cloud.len(),
+        model.display()
+    );
+
+    let frame = object.spec.frame();
+    let grid = *predictor.grid();
+    let label = policy.label();
+    let mut rows = Vec::new();
+    for (i, inst) in scene.instances.iter().enumerate() {
+        let visib = inst.visib_fract();
+        let mut row = Row {
+            id: i + 1,
+            visib,
+            judged: None,
+        };
+        if visib >= a.min_visib {
+            let seed = case_seed(a.seed, 0, 0, i, 0);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let gt = inst.cam_from_obj;
+            let init = random_initial_pose(&gt, &frame, &PoseNoise::default(), &mut rng);
+            let truth = grid.ground_truth_bin(&init, &gt, &frame);
+            // Too few points for a distribution counts as "not judged", like a hidden part.
+            if let Ok(pred) = predictor.predict(&cloud, &init, seed) {
+                let d = &pred.distribution;
+                let outcome = policy.decide(d)?;
+                let reflection_outcome = reflection.decide(d)?;
+                let plot = a.out.join(format!("part-{:02}.png", i + 1));
+                plot_distribution(&plot, d, &outcome, &label)?;
+                let w = d.best_window(a.policy.window_deg);
+                row.judged = Some(Judged {
+                    reflection_mass: d.reflection_mass(0).max(d.reflection_mass(1)),
+                    window: format!(
+                        "r{} {:.0}° {:.1} %",
+                        w.reflection,
+                        w.centre_deg(&grid),
+                        w.mass * 100.0
+                    ),
+                    correct: outcome.is_correct(truth, grid.revolutions()),
+                    reflection_correct: reflection_outcome.is_correct(truth, grid.revolutions()),
+                    outcome,
+                    reflection_outcome,
+                });
+            }
+        }
+        rows.push(row);
+    }
+
+    print_table(&rows, &label, a.policy.window_deg);
+    let colour = |id: u16| {
+        let row = rows.get((id as usize).checked_sub(1)?)?;
+        let j = row.judged.as_ref()?;
+        Some(match j.correct {
+            Some(true) => ACT_CORRECT,
+            Some(false) => ACT_WRONG,
+            None => REORIENT,
+        })
+    };
+    let image = a.out.join("scene.png");
+    let png = encode_labelled(
+        camera.width,
+        camera.height,
+        &scene.depth,
+        &scene.clean.ids,
+        colour,
+    );
+    std::fs::write(&image, png)
+        .with_context(|| format!("{}: cannot write the scene image", image.display()))?;
+
+    let mut pose_tally = Tally::default();
+    let mut refl_tally = Tally::default();
+    for j in rows.iter().filter_map(|r| r.judged.as_ref()) {
+        for (t, c) in [
+            (&mut pose_tally, j.correct),
+            (&mut refl_tally, j.reflection_correct),
+        ] {
+            t.instances += 1;
+            if let Some(ok) = c {
+                t.decisions += 1;
+                t.correct += usize::from(ok);
+            }
+        }
+    }
+    let pct = |t: &Tally| {
+        format!(
+            "coverage {:.0} % ({} of {}), precision {}",
+            100.0 * t.coverage(),
+            t.decisions,
+            t.instances,
+            t.precision().map_or("– (no decision)".into(), |p| format!(
+                "{:.0} %",
+                100.0 * p
+            ))
+        )
+    };
+    println!();
+    println!("{label} task (τ = {}): {}", a.policy.tau, pct(&pose_tally));
+    println!(
+        "reflection task (τ = {}): {}",
+        a.policy.tau,
+        pct(&refl_tally)
+    );
+    println!(
+        "plots: {}/part-NN.png (one per judged part); {} (green: act and right, red: act and wrong, amber: re-orient, grey: not judged)",
+        a.out.display(),
+        image.display()
+    );
+    println!("done in {:.1} s", started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+fn print_table(rows: &[Row], label: &str, window_deg: f32) {
+    println!(
+        "{:>4}  {:>6}  {:>10}  {:>20}  {:<28}  {}",
+        "part",
+        "visib",
+        "reflection",
+        format!("best {window_deg}° window"),
+        format!("{label}: action"),
+        "right?"
+    );
+    for r in rows {
+        let Some(j) = &r.judged else {
+            println!(
+                "{:>4}  {:>5.0}%  {:>10}  {:>20}  {:<28}  -",
+                r.id,
+                100.0 * r.visib,
+                "-",
+                "-",
+                "not judged (hidden)"
+            );
+            continue;
+        };
+        let action = match (&j.outcome, &j.reflection_outcome) {
+            (Outcome::Certain(_), _) => "act".to_string(),
+            (_, Outcome::Certain(_)) => "re-orient (reflection sure)".to_string(),
+            _ => "re-orient".to_string(),
+        };
+        let right = match j.correct {
+            Some(true) => "yes",
+            Some(false) => "NO",
+            None => "-",
+        };
+        println!(
+            "{:>4}  {:>5.0}%  {:>9.1}%  {:>20}  {:<28}  {right}",
+            r.id,
+            100.0 * r.visib,
+            100.0 * j.reflection_mass,
+            j.window,
+            action
+        );
+    }
+}
