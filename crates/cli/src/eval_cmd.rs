@@ -6,11 +6,8 @@ use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
 use opde_eval::{Evaluation, Policy};
-use opde_geom::{PoseNoise, random_initial_pose};
-use opde_model::bop_views::{case_seed, split_views};
+use opde_model::bop_views::split_views;
 use opde_model::{ModelError, Predictor, check_object, device_by_name};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use crate::args::EvalArgs;
 
@@ -121,17 +118,9 @@ fn evaluate(
                 if done == total {
                     break 'images;
                 }
-                let seed = case_seed(a.seed, image.scene_id, image.image_id, view.index, draw);
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                let init = random_initial_pose(
-                    &view.cam_from_obj,
-                    &frame,
-                    &PoseNoise::default(),
-                    &mut rng,
-                );
-                let truth = grid.ground_truth_bin(&init, &view.cam_from_obj, &frame);
-                match predictor.predict(&cloud, &init, seed) {
-                    Ok(p) => eval.add(&p.distribution, truth)?,
+                let case = image.case(view, draw, a.seed, &frame, &grid);
+                match predictor.predict(&cloud, &case.cam_from_obj_init, case.seed) {
+                    Ok(p) => eval.add(&p.distribution, case.truth)?,
                     Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
                         eval.add_without_distribution()
                     }

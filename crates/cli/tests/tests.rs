@@ -493,46 +493,34 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert!(stdout(&o).contains("decision"), "{}", stdout(&o));
 
     // Bad input: a scaled rotation, a pose far from the points, a cloud in metres.
-    let bad = root.join("bad.json");
-    std::fs::write(
-        &bad,
+    let predict_scene = |name: &str, poses: &str, json: bool| {
+        let path = root.join(name);
+        std::fs::write(&path, poses).expect("writable");
+        let p = path.to_str().expect("utf-8");
+        let mut args = vec![
+            "predict", "--model", m, "--bop", s, "--image", "0", "--poses", p,
+        ];
+        if json {
+            args.push("--json");
+        }
+        opde(&args)
+    };
+    let o = predict_scene(
+        "bad.json",
         r#"[{"cam_R_m2c": [2,0,0, 0,1,0, 0,0,1], "cam_t_m2c": [0,0,500]}]"#,
-    )
-    .expect("writable");
-    let o = opde(&[
-        "predict",
-        "--model",
-        m,
-        "--bop",
-        s,
-        "--image",
-        "0",
-        "--poses",
-        bad.to_str().expect("utf-8"),
-    ]);
+        false,
+    );
     assert_one_line_error(&o, &["bad.json", "pose 0", "not orthonormal"]);
-    let far = root.join("far.json");
-    std::fs::write(
-        &far,
+    let o = predict_scene(
+        "far.json",
         r#"[{"cam_R_m2c": [1,0,0, 0,1,0, 0,0,1], "cam_t_m2c": [5000,0,500]}]"#,
-    )
-    .expect("writable");
-    let o = opde(&[
-        "predict",
-        "--model",
-        m,
-        "--bop",
-        s,
-        "--image",
-        "0",
-        "--poses",
-        far.to_str().expect("utf-8"),
-        "--json",
-    ]);
+        true,
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
     let why = v["poses"][0]["no_decision"].as_str().expect("a reason");
     assert!(why.contains("no scene point"), "{why}");
+    let far = root.join("far.json");
     let metres = root.join("metres.ply");
     let cloud = opde_geom::PointCloud::new(vec![
         opde_geom::nalgebra::Point3::new(0.0, 0.0, 0.5),

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use opde_data::bop::{BopDataset, BopScene, SceneCamera, depth_path};
 use opde_data::depth::{DepthImage, read_depth_png};
 use opde_data::{DataError, Result};
-use opde_geom::Pose;
+use opde_geom::{Bin, CandidateGrid, Pose, PoseNoise, SymmetryFrame, random_initial_pose};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 /// One ground-truth instance in an image.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,4 +94,33 @@ pub fn case_seed(seed: u64, scene_id: u32, image_id: u32, index: usize, draw: u3
         z ^= z >> 31;
     }
     z
+}
+
+/// One evaluation case: the seed of (scene, image, instance, draw), the initial pose drawn from
+/// it (the truth with a random reflection and revolution plus the paper's noise) and the true bin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Case {
+    pub seed: u64,
+    pub cam_from_obj_init: Pose,
+    pub truth: Bin,
+}
+
+impl ImageViews {
+    pub fn case(
+        &self,
+        view: &GtView,
+        draw: u32,
+        run_seed: u64,
+        frame: &SymmetryFrame,
+        grid: &CandidateGrid,
+    ) -> Case {
+        let seed = case_seed(run_seed, self.scene_id, self.image_id, view.index, draw);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let init = random_initial_pose(&view.cam_from_obj, frame, &PoseNoise::default(), &mut rng);
+        Case {
+            seed,
+            cam_from_obj_init: init,
+            truth: grid.ground_truth_bin(&init, &view.cam_from_obj, frame),
+        }
+    }
 }

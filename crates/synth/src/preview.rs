@@ -13,7 +13,6 @@ pub fn encode_preview(width: u32, height: u32, depth: &[u16], ids: &[u16]) -> Ve
     let (pw, ph) = (width / s, height / s);
     // Colour the parts' depth range, from the nearest part to a little beyond the farthest, so
     // the parts stand out; the floor and table beyond come out dark blue.
-    let is_part = |v: u16| v != NO_PART && v != DISTRACTOR_ID;
     let parts = depth
         .iter()
         .zip(ids)
@@ -32,19 +31,7 @@ pub fn encode_preview(width: u32, height: u32, depth: &[u16], ids: &[u16]) -> Ve
         for px in 0..pw {
             let (x, y) = (px * s, py * s);
             let i = (y * width + x) as usize;
-            let id = ids[i];
-            let right = if x + s < width {
-                ids[i + s as usize]
-            } else {
-                id
-            };
-            let below = if y + s < height {
-                ids[i + (s * width) as usize]
-            } else {
-                id
-            };
-            let outline = (id != right && (is_part(id) || is_part(right)))
-                || (id != below && (is_part(id) || is_part(below)));
+            let outline = outline_at(ids, width, height, x, y, s);
             let c = if outline {
                 [255, 255, 255]
             } else if depth[i] == 0 {
@@ -72,25 +59,13 @@ pub fn encode_labelled(
     let valid = depth.iter().copied().filter(|&d| d > 0);
     let (lo, hi) = valid.fold((u16::MAX, 0u16), |(lo, hi), d| (lo.min(d), hi.max(d)));
     let span = (hi.saturating_sub(lo)).max(1) as f32;
-    let is_part = |v: u16| v != NO_PART && v != DISTRACTOR_ID;
     let mut rgb = Vec::with_capacity((pw * ph * 3) as usize);
     for py in 0..ph {
         for px in 0..pw {
             let (x, y) = (px * s, py * s);
             let i = (y * width + x) as usize;
             let id = ids[i];
-            let right = if x + s < width {
-                ids[i + s as usize]
-            } else {
-                id
-            };
-            let below = if y + s < height {
-                ids[i + (s * width) as usize]
-            } else {
-                id
-            };
-            let outline = (id != right && (is_part(id) || is_part(right)))
-                || (id != below && (is_part(id) || is_part(below)));
+            let outline = outline_at(ids, width, height, x, y, s);
             let near = 1.0 - depth[i].saturating_sub(lo) as f32 / span;
             let shade = 0.45 + 0.55 * near.clamp(0.0, 1.0);
             let c = if outline {
@@ -158,4 +133,27 @@ fn encode_rgb(width: u32, height: u32, rgb: &[u8]) -> Vec<u8> {
             .expect("writing to memory cannot fail");
     }
     out
+}
+
+/// Whether pixel (x, y) of a preview shrunk by `s` lies on the border of an annotated part.
+fn outline_at(ids: &[u16], width: u32, height: u32, x: u32, y: u32, s: u32) -> bool {
+    let i = (y * width + x) as usize;
+    let id = ids[i];
+    let right = if x + s < width {
+        ids[i + s as usize]
+    } else {
+        id
+    };
+    let below = if y + s < height {
+        ids[i + (s * width) as usize]
+    } else {
+        id
+    };
+    (id != right && (is_part(id) || is_part(right)))
+        || (id != below && (is_part(id) || is_part(below)))
+}
+
+/// An annotated part's id (not the background, not a distractor).
+fn is_part(id: u16) -> bool {
+    id != NO_PART && id != DISTRACTOR_ID
 }

@@ -8,12 +8,10 @@ use burn::prelude::*;
 use opde_data::ObjectSpec;
 use opde_data::bop::BopDataset;
 use opde_eval::{Evaluation, Policy, PoseDistribution};
-use opde_geom::{Bin, CandidateGrid, PoseNoise, random_initial_pose};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
 
-use crate::bop_views::{case_seed, split_views};
+use crate::bop_views::split_views;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 
 use crate::checkpoint::{MODEL_FORMAT, ModelMeta, save_model};
@@ -172,17 +170,10 @@ impl ValidationSet {
                 if cases.len() == info.validation_cases {
                     break 'images;
                 }
-                let s = case_seed(seed, image.scene_id, image.image_id, view.index, 0);
-                let mut rng = ChaCha8Rng::seed_from_u64(s);
-                let init = random_initial_pose(
-                    &view.cam_from_obj,
-                    &frame,
-                    &PoseNoise::default(),
-                    &mut rng,
-                );
-                let truth = grid.ground_truth_bin(&init, &view.cam_from_obj, &frame);
-                match prepare(&cloud, &info.object, &init, &info.model, s) {
-                    Ok(x) => cases.push((x, truth)),
+                let case = image.case(view, 0, seed, &frame, &grid);
+                let init = &case.cam_from_obj_init;
+                match prepare(&cloud, &info.object, init, &info.model, case.seed) {
+                    Ok(x) => cases.push((x, case.truth)),
                     Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
                     Err(e) => return Err(e),
                 }
