@@ -215,13 +215,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
 
 fn print_table(rows: &[Row], label: &str, window_deg: f32) {
     println!(
-        "{:>4}  {:>6}  {:>10}  {:>20}  {:<28}  {}",
+        "{:>4}  {:>6}  {:>10}  {:>20}  {:<28}  right?",
         "part",
         "visib",
         "reflection",
         format!("best {window_deg}° window"),
         format!("{label}: action"),
-        "right?"
     );
     for r in rows {
         let Some(j) = &r.judged else {

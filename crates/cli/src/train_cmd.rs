@@ -23,7 +23,7 @@ use opde_synth::object::SynthObject;
 use crate::args::TrainArgs;
 
 /// Seed offset of the validation cases' initial poses (independent of the training stream).
-const VALIDATION_SEED: u64 = 0x5EED_0F_7E57;
+const VALIDATION_SEED: u64 = 0x005E_ED0F_7E57;
 /// Without a terminal (a log file), a status line every this many steps.
 const LOG_EVERY: u64 = 100;
 

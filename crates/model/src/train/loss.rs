@@ -6,5 +6,5 @@ use burn::tensor::activation::log_softmax;
 /// `−log softmax(logits)[target]`.
 /// # Shapes: logits `[C]` → `[1]`.
 pub fn info_nce(logits: Tensor<1>, target: usize) -> Tensor<1> {
-    log_softmax(logits, 0).slice([target..target + 1]).neg()
+    log_softmax(logits, 0).slice(target..target + 1).neg()
 }
