@@ -43,6 +43,13 @@ impl ConvBlock {
     }
 }
 
+/// A per-point encoder: crop points (xyz + normal) and their xyz k-NN graph in, one feature
+/// vector per point out. The seam where another PointNet-like encoder plugs in.
+pub trait Encoder: Module + core::fmt::Debug {
+    /// # Shapes: points `[N, 6]`, xyz graph `[N, k]` → features `[N, f]`.
+    fn encode(&self, points: Tensor<2>, xyz_graph: Tensor<2, Int>) -> Tensor<2>;
+}
+
 /// The DGCNN per-point encoder (KeyMatchNet layout, channel widths scaled by `width`).
 #[derive(Module, Debug)]
 pub struct Dgcnn {
@@ -77,9 +84,11 @@ impl Dgcnn {
             dynamic: cfg.encoder == EncoderKind::Dgcnn,
         }
     }
+}
 
+impl Encoder for Dgcnn {
     /// # Shapes: points `[N, 6]` (xyz + normal), xyz graph `[N, k]` → features `[N, f]`.
-    fn forward(&self, points: Tensor<2>, xyz_graph: Tensor<2, Int>) -> Tensor<2> {
+    fn encode(&self, points: Tensor<2>, xyz_graph: Tensor<2, Int>) -> Tensor<2> {
         let x1 = edge_conv(&[&self.e1a, &self.e1b], points, xyz_graph.clone());
         let g2 = if self.dynamic {
             feature_graph(x1.clone(), self.k)
@@ -143,8 +152,8 @@ fn feature_graph(x: Tensor<2>, k: usize) -> Tensor<2, Int> {
 /// crop point and then gathered for every keypoint, and ĥ's weight is split as
 /// `ĥ[h_x, h_f] = W_x h_x + W_f h_f + b`, so the `W_f h_f` half is also computed per point.
 #[derive(Module, Debug)]
-pub struct PoseNet {
-    encoder: Dgcnn,
+pub struct PoseNet<E: Encoder = Dgcnn> {
+    encoder: E,
     h_x: Linear,
     h_f: Linear,
     /// ĥ's columns for h_x (with ĥ's bias) and for h_f.
@@ -275,7 +284,7 @@ pub struct NetTimes {
     pub head: Duration,
 }
 
-impl PoseNet {
+impl<E: Encoder> PoseNet<E> {
     /// The same weights with the spatial term h_x or the feature term h_f switched off (the
     /// paper's Table III ablations).
     pub fn ablated(mut self, use_offsets: bool, use_features: bool) -> Self {
@@ -302,7 +311,7 @@ impl PoseNet {
 
     /// Scores in training (with dropout), and the dense head's per-point prediction `[N, 3]`.
     pub fn forward_train(&self, x: &InputTensors, masks: &DropoutMasks) -> (Tensor<1>, Tensor<2>) {
-        let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone());
+        let features = self.encoder.encode(x.points.clone(), x.xyz_graph.clone());
         let aux = self.aux.forward(features.clone());
         (self.score(features, x, Some(masks), None), aux)
     }
@@ -314,7 +323,7 @@ impl PoseNet {
         mut times: Option<&mut NetTimes>,
     ) -> Tensor<1> {
         let start = Instant::now();
-        let features = self.encoder.forward(x.points.clone(), x.xyz_graph.clone()); // [N, f]
+        let features = self.encoder.encode(x.points.clone(), x.xyz_graph.clone()); // [N, f]
         if let Some(t) = times.as_deref_mut() {
             let _ = x.points.device().sync();
             t.encoder = start.elapsed();
