@@ -29,6 +29,7 @@ use crate::predict_cmd::policy_of;
 const PART: &str = "builtin:object-2";
 const ACT_CORRECT: [u8; 3] = [40, 200, 60];
 const ACT_WRONG: [u8; 3] = [230, 30, 30];
+const REFLECTION_SURE: [u8; 3] = [60, 120, 240];
 const REORIENT: [u8; 3] = [250, 190, 40];
 
 /// The shipped model: `models/object-2` in the working directory, else in this source tree.
@@ -154,10 +155,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let colour = |id: u16| {
         let row = rows.get((id as usize).checked_sub(1)?)?;
         let j = row.judged.as_ref()?;
-        Some(match j.correct {
-            Some(true) => ACT_CORRECT,
-            Some(false) => ACT_WRONG,
-            None => REORIENT,
+        Some(match (j.correct, j.reflection_correct) {
+            (Some(true), _) => ACT_CORRECT,
+            (Some(false), _) | (None, Some(false)) => ACT_WRONG,
+            (None, Some(true)) => REFLECTION_SURE,
+            (None, None) => REORIENT,
         })
     };
     let image = a.out.join("scene.png");
@@ -205,7 +207,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         pct(&refl_tally)
     );
     println!(
-        "plots: {}/part-NN.png (one per judged part); {} (green: act and right, red: act and wrong, amber: re-orient, grey: not judged)",
+        "plots: {}/part-NN.png (one per judged part); {} (green: act and right, red: a certain decision that is wrong, blue: re-orient but the reflection is sure and right, amber: re-orient, grey: not judged)",
         a.out.display(),
         image.display()
     );
@@ -239,10 +241,12 @@ fn print_table(rows: &[Row], label: &str, window_deg: f32) {
             (_, Outcome::Certain(_)) => "re-orient (reflection sure)".to_string(),
             _ => "re-orient".to_string(),
         };
-        let right = match j.correct {
-            Some(true) => "yes",
-            Some(false) => "NO",
-            None => "-",
+        let right = match (j.correct, j.reflection_correct) {
+            (Some(true), _) => "yes",
+            (Some(false), _) => "NO",
+            (None, Some(true)) => "reflection: yes",
+            (None, Some(false)) => "reflection: NO",
+            (None, None) => "-",
         };
         println!(
             "{:>4}  {:>5.0}%  {:>9.1}%  {:>20}  {:<28}  {right}",

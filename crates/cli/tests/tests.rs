@@ -588,3 +588,41 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert_one_line_error(&o, &["trained for object", "object-2", "shaft"]);
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The README's first command, smaller: the shipped object-2 model on a fresh bin.
+#[test]
+fn demo_runs_the_shipped_model_on_a_fresh_bin() {
+    let out = scratch("demo");
+    let o = opde(&[
+        "demo",
+        "--instances",
+        "4",
+        "--seed",
+        "5",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    for want in [
+        "part",
+        "visib",
+        "reflection",
+        "pose task",
+        "reflection task",
+        "scene.png",
+    ] {
+        assert!(text.contains(want), "{want:?} missing from:\n{text}");
+    }
+    assert!(out.join("scene.png").exists());
+    let judged = std::fs::read_dir(&out).expect("written").count() - 1;
+    let rows = text
+        .lines()
+        .filter(|l| l.contains('%') && !l.contains("task"))
+        .count();
+    assert!(
+        judged >= 1 && rows >= 4,
+        "{judged} plots, {rows} rows:\n{text}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

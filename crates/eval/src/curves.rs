@@ -48,6 +48,7 @@ impl Figure for CurvesFigure<'_> {
             .configure_mesh()
             .x_desc("step")
             .y_desc(self.y_label)
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))
             .draw()?;
