@@ -1,7 +1,8 @@
 //! Inference for one part by stage, for the `cpu` (N = 1024) and `paper` (N = 4096) configs on
 //! the Flex CPU backend: the input stage (crop + normals, candidate keypoints and their nearest
 //! crop points), the whole forward pass over the 720 candidates, and the scoring part (aggregator
-//! + head) per 1,000 candidates. `OPDE_BENCH_CONFIGS=cpu` limits the configs.
+//! + head) per 1,000 candidates. `OPDE_BENCH_CONFIGS=cpu` limits the configs;
+//! `OPDE_BENCH_KEY_WIDTH=32` overrides the key width (to measure a lighter `cpu`).
 
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -17,7 +18,17 @@ fn configs() -> Vec<ModelConfig> {
     let names = std::env::var("OPDE_BENCH_CONFIGS").unwrap_or_else(|_| "cpu,paper".into());
     names
         .split(',')
-        .map(|n| ModelConfig::by_name(n.trim()).expect("cpu or paper"))
+        .map(|n| {
+            let mut cfg = ModelConfig::by_name(n.trim()).expect("cpu or paper");
+            if let Some(w) = std::env::var("OPDE_BENCH_KEY_WIDTH")
+                .ok()
+                .and_then(|w| w.parse().ok())
+            {
+                cfg.key_width = w;
+                cfg.name = format!("{}_key{w}", cfg.name);
+            }
+            cfg
+        })
         .collect()
 }
 
