@@ -1,8 +1,10 @@
 //! Inference for one part by stage, for the `cpu` (N = 1024) and `paper` (N = 4096) configs on
 //! the Flex CPU backend: the input stage (crop + normals, candidate keypoints and their nearest
-//! crop points), the whole forward pass over the 720 candidates, and the scoring part (aggregator
-//! + head) per 1,000 candidates. `OPDE_BENCH_CONFIGS=cpu` limits the configs;
-//! `OPDE_BENCH_KEY_WIDTH=32` overrides the key width (to measure a lighter `cpu`).
+//! crop points), the whole forward pass over the 720 candidates, and the scoring part (the
+//! aggregator and the head) per 1,000 candidates.
+//!
+//! `OPDE_BENCH_CONFIGS=cpu` limits the configs; `OPDE_BENCH_KEY_WIDTH=32` overrides the key
+//! width (to measure a lighter `cpu`).
 
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
