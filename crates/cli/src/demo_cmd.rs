@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use opde_data::bop::SceneCamera;
 use opde_data::depth::DepthImage;
-use opde_eval::{Outcome, Policy, Tally, plot_distribution};
+use opde_eval::{Evaluation, Outcome, Policy, Tally, plot_distribution};
 use opde_geom::{PoseNoise, random_initial_pose};
 use opde_model::bop_views::case_seed;
 use opde_model::{Predictor, check_object, device_by_name};
@@ -112,6 +112,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let grid = *predictor.grid();
     let label = policy.label();
     let mut rows = Vec::new();
+    // The summary's coverage and precision: the pose rule, then the reflection rule.
+    let mut eval = Evaluation::new(&object.spec.name, vec![policy, reflection]);
     for (i, inst) in scene.instances.iter().enumerate() {
         let visib = inst.visib_fract();
         let mut row = Row {
@@ -128,6 +130,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
             // Too few points for a distribution counts as "not judged", like a hidden part.
             if let Ok(pred) = predictor.predict(&cloud, &init, seed) {
                 let d = &pred.distribution;
+                eval.add(d, truth)?;
                 let outcome = policy.decide(d)?;
                 let reflection_outcome = reflection.decide(d)?;
                 let plot = a.out.join(format!("part-{:02}.png", i + 1));
@@ -173,20 +176,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     std::fs::write(&image, png)
         .with_context(|| format!("{}: cannot write the scene image", image.display()))?;
 
-    let mut pose_tally = Tally::default();
-    let mut refl_tally = Tally::default();
-    for j in rows.iter().filter_map(|r| r.judged.as_ref()) {
-        for (t, c) in [
-            (&mut pose_tally, j.correct),
-            (&mut refl_tally, j.reflection_correct),
-        ] {
-            t.instances += 1;
-            if let Some(ok) = c {
-                t.decisions += 1;
-                t.correct += usize::from(ok);
-            }
-        }
-    }
+    let (pose_tally, refl_tally) = (eval.tallies[0], eval.tallies[1]);
     let pct = |t: &Tally| {
         format!(
             "coverage {:.0} % ({} of {}), precision {}",

@@ -299,13 +299,13 @@ impl<E: Encoder> PoseNet<E> {
 
     /// Scores every candidate of the input: logits `[C]`.
     pub fn forward(&self, x: &InputTensors) -> Tensor<1> {
-        self.forward_with(x, None, None)
+        self.forward_with(x, None)
     }
 
     /// Scores with per-stage timings (each stage is synchronised before its clock stops).
     pub fn forward_timed(&self, x: &InputTensors) -> (Tensor<1>, NetTimes) {
         let mut times = NetTimes::default();
-        let logits = self.forward_with(x, None, Some(&mut times));
+        let logits = self.forward_with(x, Some(&mut times));
         (logits, times)
     }
 
@@ -316,19 +316,15 @@ impl<E: Encoder> PoseNet<E> {
         (self.score(features, x, Some(masks), None), aux)
     }
 
-    fn forward_with(
-        &self,
-        x: &InputTensors,
-        masks: Option<&DropoutMasks>,
-        mut times: Option<&mut NetTimes>,
-    ) -> Tensor<1> {
+    /// Inference: the encoder, then [`Self::score`] without dropout.
+    fn forward_with(&self, x: &InputTensors, mut times: Option<&mut NetTimes>) -> Tensor<1> {
         let start = Instant::now();
         let features = self.encoder.encode(x.points.clone(), x.xyz_graph.clone()); // [N, f]
         if let Some(t) = times.as_deref_mut() {
             let _ = x.points.device().sync();
             t.encoder = start.elapsed();
         }
-        self.score(features, x, masks, times)
+        self.score(features, x, None, times)
     }
 
     /// The aggregator and the head on the encoder's features `[N, f]`.
@@ -370,14 +366,12 @@ impl<E: Encoder> PoseNet<E> {
         }
         lap(times.as_deref_mut().map(|t| &mut t.aggregator));
 
-        let mut h = gelu(self.head1.forward(h)); // [C, hw]
-        for (i, layer) in [None, Some(&self.head2), Some(&self.head3)]
-            .iter()
+        // Linear → GELU → Dropout, three times: [C, K·kw] → [C, hw].
+        for (i, layer) in [&self.head1, &self.head2, &self.head3]
+            .into_iter()
             .enumerate()
         {
-            if let Some(layer) = layer {
-                h = gelu(layer.forward(h));
-            }
+            h = gelu(layer.forward(h));
             if let Some(m) = masks {
                 h = h * m.head[i].clone();
             }
