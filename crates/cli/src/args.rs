@@ -75,7 +75,7 @@ pub struct TrainArgs {
     /// Object of the dataset (default: its only object).
     #[arg(long)]
     pub obj_id: Option<u32>,
-    /// Model config: cpu (N 1024, static-graph DGCNN, f 128) or paper (N 4096, DGCNN, f 512).
+    /// Model config: cpu (N 1024, static-graph DGCNN, f 128, key width 32) or paper (N 4096, DGCNN, f 512, key width 64).
     #[arg(long, default_value = "cpu")]
     pub config: String,
     /// Ablation: without the spatial term h_x (the paper's Table III).
@@ -84,6 +84,9 @@ pub struct TrainArgs {
     /// Ablation: without the feature term h_f.
     #[arg(long)]
     pub no_features: bool,
+    /// Width of the keypoint vectors h_x, h_f, ĥ, overriding the config's (cpu 32, paper 64).
+    #[arg(long)]
+    pub key_width: Option<usize>,
     /// Stop after this many minutes of training in this session.
     #[arg(long, conflicts_with = "steps")]
     pub minutes: Option<f64>,

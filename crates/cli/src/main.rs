@@ -15,6 +15,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    opde_model::keep_freed_memory();
     let cli = args::Cli::parse();
     let result = match cli.command {
         args::Command::Object(a) => object_cmd::run(a),

@@ -60,6 +60,10 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
     let mut model = ModelConfig::by_name(&a.config)?;
     model.use_offsets = !a.no_offsets;
     model.use_features = !a.no_features;
+    if let Some(w) = a.key_width {
+        model.key_width = w;
+    }
+    model.validate()?;
     if a.no_offsets && a.no_features {
         bail!("--no-offsets and --no-features together leave the head nothing to score");
     }

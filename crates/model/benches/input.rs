@@ -42,6 +42,7 @@ fn inference(c: &mut Criterion) {
         UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
     );
     let cloud = fixture::seen_by(&mesh, &init, 30_000, 1);
+    opde_model::keep_freed_memory();
     let device = Device::flex();
     for cfg in configs() {
         let name = &cfg.name;

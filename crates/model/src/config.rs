@@ -74,14 +74,17 @@ impl ModelConfig {
         }
     }
 
-    /// The CPU configuration: fewer points and a lighter encoder (sizes to be fixed by
-    /// measurement when the network lands).
+    /// The CPU configuration: N = 1024, the static-graph DGCNN with f = 128, and keypoint
+    /// vectors of 32 instead of 64 (the aggregator's 23k keypoint rows and the head's first
+    /// layer cost half; docs/performance.md has the timings, docs/training.md the equal-budget
+    /// comparison with 64).
     pub fn cpu() -> Self {
         Self {
             name: "cpu".into(),
             points: 1024,
             encoder: EncoderKind::StaticDgcnn,
             features: 128,
+            key_width: 32,
             ..Self::paper()
         }
     }

@@ -2,6 +2,7 @@
 //! normalise, candidate keypoints and their nearest crop points, outside autodiff) and the burn
 //! network (DGCNN encoder, keypoint aggregator, head) that scores every candidate.
 
+mod allocator;
 pub mod bop_views;
 pub mod checkpoint;
 mod config;
@@ -12,6 +13,7 @@ pub mod network;
 mod predict;
 pub mod train;
 
+pub use allocator::keep_freed_memory;
 pub use checkpoint::{ModelMeta, check_object, load_model, save_model};
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};

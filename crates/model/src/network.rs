@@ -4,7 +4,7 @@
 
 use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, leaky_relu};
+use burn::tensor::activation::leaky_relu;
 use burn::tensor::{Int, TensorData};
 use rand::Rng;
 use std::time::{Duration, Instant};
@@ -38,9 +38,78 @@ impl ConvBlock {
 
     /// GroupNorm + LeakyReLU of an already mapped `[rows, d_out]`.
     fn activate(&self, y: Tensor<2>) -> Tensor<2> {
-        let y = self.norm.forward(y.swap_dims(0, 1).unsqueeze_dim::<3>(0)); // [1, C, rows]
-        leaky_relu(y.squeeze_dim::<2>(0).swap_dims(0, 1), SLOPE)
+        leaky_relu(group_norm_rows(&self.norm, y), SLOPE)
     }
+}
+
+/// burn's `GroupNorm` on a `[rows, C]` layout, all rows one sample: the same statistics (mean
+/// and biased variance over the rows and the group's channels, two passes) and the same
+/// parameters, from column sums, without transposing the rows to burn's `[1, C, rows]` (on 20k
+/// edge rows that transpose cost 5× the rest; pinned against burn's by `group_norm_rows_*`).
+/// # Shapes: `[rows, C]` → `[rows, C]`.
+fn group_norm_rows(norm: &GroupNorm, x: Tensor<2>) -> Tensor<2> {
+    let [rows, c] = x.dims();
+    let (g, per) = (norm.num_groups, c / norm.num_groups);
+    let count = (rows * per) as f64;
+    // [rows, C] → the group means or variances, repeated per channel: [1, C].
+    let group_mean = |t: Tensor<2>| {
+        t.sum_dim(0)
+            .reshape([g, per])
+            .sum_dim(1)
+            .div_scalar(count)
+            .expand([g as i64, per as i64])
+            .reshape([1, c])
+    };
+    let centred = x.clone() - group_mean(x);
+    let inv_std = group_mean(centred.clone().square())
+        .add_scalar(norm.epsilon)
+        .sqrt()
+        .recip();
+    match (&norm.gamma, &norm.beta) {
+        (Some(gamma), Some(beta)) => {
+            centred * (inv_std * gamma.val().unsqueeze_dim::<2>(0)) + beta.val().unsqueeze_dim(0)
+        }
+        _ => centred * inv_std,
+    }
+}
+
+/// Abramowitz & Stegun, *Handbook of Mathematical Functions* (1964), eq. 7.1.28:
+/// `erf(x) = 1 − (1 + a₁x + … + a₆x⁶)⁻¹⁶` for x ≥ 0, |error| ≤ 3·10⁻⁷.
+const ERF_7_1_28: [f64; 6] = [
+    0.070_523_078_4,
+    0.042_282_012_3,
+    0.009_270_527_2,
+    0.000_152_014_3,
+    0.000_276_567_2,
+    0.000_043_063_8,
+];
+
+/// Beyond this |x|, GELU is `relu(x)` to within 10⁻¹⁹.
+const GELU_TAIL: f64 = 10.0;
+
+/// GELU, `x·Φ(x) = x·(1 + erf(x/√2))/2`, written as `relu(x) − |x|/2 · (1 − erf(|x|/√2))` with
+/// the erf of [`ERF_7_1_28`]: only multiplies and adds, which burn's CPU backend vectorises,
+/// where its own `gelu` calls libm's `erff` per element (30 ms vs 4.7 ms on 23k × 64 keypoint
+/// rows here). Within 1e-6 of burn's `gelu` (`tests::gelu_matches_burn`).
+/// # Shapes: any `[rows, C]`, elementwise.
+fn gelu(x: Tensor<2>) -> Tensor<2> {
+    let abs = x.clone().abs();
+    // |x| clamped to 10, where 1 − erf(10/√2) < 10⁻²²: p¹⁶ stays finite (≤ 10²⁰), so neither the
+    // value nor the gradient meets ∞ (an unclamped p¹⁶ overflows past |x| ≈ 19 and its backward
+    // pass gives 0 · ∞ = NaN: `regression_gelu_backward_nan_far_out`).
+    let t = abs.clone().clamp_max(GELU_TAIL);
+    // The polynomial in |x|/√2, its coefficients scaled by (1/√2)ⁱ.
+    let coef = |i: usize| ERF_7_1_28[i] * std::f64::consts::FRAC_1_SQRT_2.powi(i as i32 + 1);
+    let mut p = t.clone().mul_scalar(coef(5));
+    for i in (0..5).rev() {
+        p = p.add_scalar(coef(i)) * t.clone();
+    }
+    let mut p = p.add_scalar(1.0);
+    for _ in 0..4 {
+        p = p.clone() * p; // p¹⁶
+    }
+    // (x + |x|)/2 = relu(x), written so that the gradient at 0 is GELU′(0) = 1/2.
+    (x + abs - t / p).mul_scalar(0.5)
 }
 
 /// A per-point encoder: crop points (xyz + normal) and their xyz k-NN graph in, one feature
@@ -103,10 +172,16 @@ impl Encoder for Dgcnn {
         };
         let x3 = edge_conv(&[&self.e3], x2.clone(), g3);
         let local = Tensor::cat(vec![x1, x2, x3], 1); // [N, 3c]
-        let n = local.dims()[0];
         let global = self.global.forward(local.clone()).max_dim(0); // [1, g]
-        let global = global.expand([n as i64, -1]); // [N, g]
-        self.out.forward(Tensor::cat(vec![local, global], 1))
+        // The last layer on [local, global] as W_l·local + W_g·global: the global half is one
+        // row, broadcast, instead of a [N, g] copy through the matmul.
+        let w = self.out.linear.weight.val(); // [3c + g, f]
+        let [rows, f] = w.dims();
+        let c3 = local.dims()[1];
+        let w_local = w.clone().slice([0..c3, 0..f]);
+        let w_global = w.slice([c3..rows, 0..f]);
+        self.out
+            .activate(local.matmul(w_local) + global.matmul(w_global))
     }
 }
 
@@ -114,7 +189,8 @@ impl Encoder for Dgcnn {
 ///
 /// The first block's bias-free linear map is applied through the exact split
 /// `W[x_j − x_i, x_i] = W₁x_j + (W₂ − W₁)x_i`: both halves are computed once per point and then
-/// gathered, instead of once per edge.
+/// gathered, instead of once per edge. Edges are laid out neighbour-major (`[k, N]` rows), so
+/// the max over the neighbours is a few elementwise maxima of whole slabs.
 /// # Shapes: x `[N, C]`, graph `[N, k]` → `[N, C_out]`.
 fn edge_conv(blocks: &[&ConvBlock], x: Tensor<2>, graph: Tensor<2, Int>) -> Tensor<2> {
     let [n, c] = x.dims();
@@ -127,15 +203,33 @@ fn edge_conv(blocks: &[&ConvBlock], x: Tensor<2>, graph: Tensor<2, Int>) -> Tens
     let per_j = x.clone().matmul(w1.clone()); // [N, C_out]
     let per_i = x.matmul(w2 - w1); // [N, C_out]
     let gathered = per_j
-        .select(0, graph.reshape([n * k]))
-        .reshape([n, k, c_out]);
-    let e = gathered + per_i.unsqueeze_dim::<3>(1); // [N, k, C_out]
-    let mut e = first.activate(e.reshape([n * k, c_out]));
+        .select(0, graph.transpose().reshape([k * n]))
+        .reshape([k, n, c_out]); // [k, N, C_out]
+    let e = gathered + per_i.unsqueeze_dim::<3>(0);
+    let mut e = first.activate(e.reshape([k * n, c_out]));
     for b in rest {
         e = b.forward(e);
     }
-    let c_out = e.dims()[1];
-    e.reshape([n, k, c_out]).max_dim(1).squeeze_dim::<2>(1)
+    max_over_slabs(e, k)
+}
+
+/// The elementwise max of `slabs` equal row blocks, by halving.
+/// # Shapes: `[slabs · N, C]` → `[N, C]`.
+fn max_over_slabs(mut e: Tensor<2>, mut slabs: usize) -> Tensor<2> {
+    let [rows, c] = e.dims();
+    let n = rows / slabs;
+    while slabs > 1 {
+        let half = slabs / 2;
+        let low = e.clone().slice([0..half * n, 0..c]);
+        let high = e.clone().slice([half * n..2 * half * n, 0..c]);
+        let mut m = low.max_pair(high);
+        if slabs % 2 == 1 {
+            m = Tensor::cat(vec![m, e.slice([2 * half * n..slabs * n, 0..c])], 0);
+        }
+        slabs = slabs.div_ceil(2);
+        e = m;
+    }
+    e
 }
 
 /// The k nearest neighbours in feature space (the point itself included).
@@ -379,5 +473,105 @@ impl<E: Encoder> PoseNet<E> {
         let logits = self.head_out.forward(h).reshape([c]); // [C]
         lap(times.map(|t| &mut t.head));
         logits
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    /// The row-layout GroupNorm equals burn's on the transposed layout, with trained-looking
+    /// (non-unit) affine parameters, for one channel per group and for eight.
+    fn group_norm_rows_matches_burn(groups: usize, channels: usize) {
+        let device = Device::flex();
+        let mut norm = GroupNormConfig::new(groups, channels).init(&device);
+        let param = |mean| {
+            burn::module::Param::from_tensor(Tensor::<1>::random(
+                [channels],
+                Distribution::Normal(mean, 0.5),
+                &device,
+            ))
+        };
+        norm.gamma = Some(param(1.0));
+        norm.beta = Some(param(0.0));
+        let x = Tensor::<2>::random([2000, channels], Distribution::Normal(3.0, 2.0), &device);
+        let burn = norm
+            .forward(x.clone().swap_dims(0, 1).unsqueeze_dim::<3>(0))
+            .squeeze_dim::<2>(0)
+            .swap_dims(0, 1);
+        let ours = group_norm_rows(&norm, x);
+        let diff: f32 = (burn - ours).abs().max().into_scalar();
+        assert!(diff < 1e-4, "max |burn − rows| = {diff}");
+    }
+
+    #[test]
+    fn gelu_matches_burn() {
+        let device = Device::flex();
+        let x: Vec<f32> = (0..40_001).map(|i| (i as f32 - 20_000.0) * 5e-4).collect();
+        let x = Tensor::<2>::from_data(TensorData::new(x, [40_001, 1]), &device);
+        let burn = burn::tensor::activation::gelu(x.clone());
+        let diff: f32 = (burn - gelu(x)).abs().max().into_scalar();
+        assert!(diff < 1e-6, "max |burn − ours| = {diff} on [−10, 10]");
+        let far = Tensor::<2>::from_data(
+            TensorData::new(vec![-1e30f32, -80.0, 80.0, 1e30], [4, 1]),
+            &device,
+        );
+        let far = gelu(far).into_data().try_to_vec::<f32>().expect("f32");
+        let want = [0.0, 0.0, 80.0, 1e30];
+        for (got, want) in far.iter().zip(want) {
+            assert!((got - want).abs() <= 1e-6 * want.abs().max(1.0), "{far:?}");
+        }
+    }
+
+    /// Training went NaN at lr 1e-3 after ~1,000 steps: p¹⁶ overflowed to ∞ for |x| > 19 and
+    /// the backward pass multiplied 0 by ∞.
+    #[test]
+    fn regression_gelu_backward_nan_far_out() {
+        let device = Device::flex().autodiff();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(
+                vec![-1e6f32, -40.0, -19.5, -3.0, 0.0, 3.0, 19.5, 40.0, 1e6],
+                [9, 1],
+            ),
+            &device,
+        )
+        .require_grad();
+        let grads = gelu(x.clone()).sum().backward();
+        let g = x
+            .grad(&grads)
+            .expect("a gradient")
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        assert!(g.iter().all(|v| v.is_finite()), "gradient {g:?}");
+        // GELU′ → 0 far left and → 1 far right; GELU′(0) = 1/2.
+        assert!(
+            g[0].abs() < 1e-6 && (g[8] - 1.0).abs() < 1e-6 && (g[4] - 0.5).abs() < 1e-6,
+            "{g:?}"
+        );
+    }
+
+    #[test]
+    fn max_over_slabs_is_the_max_over_neighbours() {
+        let device = Device::flex();
+        for k in [1usize, 2, 3, 5, 20] {
+            let e = Tensor::<2>::random([k * 7, 4], Distribution::Normal(0.0, 1.0), &device);
+            let want = e.clone().reshape([k, 7, 4]).max_dim(0).squeeze_dim::<2>(0);
+            let got = max_over_slabs(e, k);
+            assert_eq!(got.dims(), [7, 4]);
+            let diff: f32 = (want - got).abs().max().into_scalar();
+            assert_eq!(diff, 0.0, "k = {k}");
+        }
+    }
+
+    #[test]
+    fn group_norm_rows_one_channel_per_group() {
+        group_norm_rows_matches_burn(32, 32);
+    }
+
+    #[test]
+    fn group_norm_rows_eight_channels_per_group() {
+        group_norm_rows_matches_burn(32, 256);
     }
 }
