@@ -4,7 +4,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::plot::{Figure, PlotError, save};
+use crate::plot::{Figure, PlotError, draw_legend, legend_line, save};
 
 /// One named line of `(step, value)` points.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,17 +57,9 @@ impl Figure for CurvesFigure<'_> {
             chart
                 .draw_series(LineSeries::new(c.points.clone(), colour.stroke_width(2)))?
                 .label(c.name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+                .legend(legend_line(colour));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()?;
-        Ok(())
+        draw_legend(&mut chart)
     }
 }
 

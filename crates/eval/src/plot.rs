@@ -74,6 +74,27 @@ pub(crate) trait Figure {
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>;
 }
 
+/// A line sample of `colour` for a series' legend entry.
+pub(crate) fn legend_line(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+}
+
+/// The series legend, boxed, in every opde figure's style.
+pub(crate) fn draw_legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>
+where
+    DB: DrawingBackend + 'a,
+    CT: plotters::coord::CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+}
+
 /// Renders `figure` to `path`: .svg, or .png (8-bit RGB).
 pub(crate) fn save(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(), PlotError> {
     register();
@@ -209,7 +230,7 @@ fn draw<DB: DrawingBackend>(
             "reflection 0 ({:.1} %)",
             d.reflection_mass(0) * 100.0
         ))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+        .legend(legend_line(RED));
     chart
         .draw_series(DottedLineSeries::new(series(1), 0, 4, |c| {
             Circle::new(c, 1, GREEN.filled())
@@ -218,12 +239,6 @@ fn draw<DB: DrawingBackend>(
             "reflection 1 ({:.1} %)",
             d.reflection_mass(1) * 100.0
         ))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()?;
-    Ok(())
+        .legend(legend_line(GREEN));
+    draw_legend(&mut chart)
 }
