@@ -403,17 +403,33 @@ impl<E: Encoder> PoseNet<E> {
         (logits, times)
     }
 
-    /// Scores in training (with dropout), and the dense head's per-point prediction `[N, 3]`.
-    pub fn forward_train(&self, x: &InputTensors, masks: &DropoutMasks) -> (Tensor<1>, Tensor<2>) {
-        let features = self.encoder.encode(x.points.clone(), x.xyz_graph.clone());
-        let aux = self.aux.forward(features.clone());
+    /// Scores in training (with dropout), and with `dense`, the dense head's per-point
+    /// prediction `[N, 3]`. Only what the loss uses is computed: a branch left out of the loss
+    /// would stay in the autodiff graph, unreleased, every step
+    /// (`regression_unused_encoder_branch_leaks_memory`).
+    pub fn forward_train(
+        &self,
+        x: &InputTensors,
+        masks: &DropoutMasks,
+        dense: bool,
+    ) -> (Tensor<1>, Option<Tensor<2>>) {
+        let features = (self.use_features || dense)
+            .then(|| self.encoder.encode(x.points.clone(), x.xyz_graph.clone()));
+        let aux = features
+            .as_ref()
+            .filter(|_| dense)
+            .map(|f| self.aux.forward(f.clone()));
+        let features = features.filter(|_| self.use_features);
         (self.score(features, x, Some(masks), None), aux)
     }
 
-    /// Inference: the encoder, then [`Self::score`] without dropout.
+    /// Inference: the encoder (unless the feature term is ablated), then [`Self::score`]
+    /// without dropout.
     fn forward_with(&self, x: &InputTensors, mut times: Option<&mut NetTimes>) -> Tensor<1> {
         let start = Instant::now();
-        let features = self.encoder.encode(x.points.clone(), x.xyz_graph.clone()); // [N, f]
+        let features = self
+            .use_features
+            .then(|| self.encoder.encode(x.points.clone(), x.xyz_graph.clone())); // [N, f]
         if let Some(t) = times.as_deref_mut() {
             let _ = x.points.device().sync();
             t.encoder = start.elapsed();
@@ -421,10 +437,11 @@ impl<E: Encoder> PoseNet<E> {
         self.score(features, x, None, times)
     }
 
-    /// The aggregator and the head on the encoder's features `[N, f]`.
+    /// The aggregator and the head on the encoder's features `[N, f]` (`None` when the feature
+    /// term is ablated).
     fn score(
         &self,
-        features: Tensor<2>,
+        features: Option<Tensor<2>>,
         x: &InputTensors,
         masks: Option<&DropoutMasks>,
         mut times: Option<&mut NetTimes>,
@@ -448,7 +465,7 @@ impl<E: Encoder> PoseNet<E> {
         } else {
             Tensor::zeros([ck, kw], &device)
         });
-        if self.use_features {
+        if let Some(features) = features {
             let hf = self.h_hat_f.forward(gelu(self.h_f.forward(features))); // [N, kw]
             h = h + hf.select(0, x.neighbours.clone()); // [C·K, kw]
         }

@@ -47,6 +47,10 @@ fn wgpu_logits_match_the_cpu_backend() {
         .zip(&b)
         .map(|(p, q)| (p - q).abs())
         .fold(0.0, f32::max);
+    eprintln!(
+        "wgpu vs cpu: worst |Δ logit| = {worst:.2e} over {} candidates",
+        a.len()
+    );
     assert!(
         worst < 1e-3,
         "wgpu logits differ from the CPU's by up to {worst}"

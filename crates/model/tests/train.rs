@@ -270,3 +270,41 @@ fn dense_targets_place_every_crop_point_on_the_part() {
     let after = scalar(&t.sample_loss(&s, &mut step_rng(1, 0))).expect("finite");
     assert!(after < before, "{before} → {after}");
 }
+
+/// Resident memory of this process (Linux), MB.
+#[cfg(target_os = "linux")]
+fn resident_mb() -> f64 {
+    let statm = std::fs::read_to_string("/proc/self/statm").expect("procfs");
+    let pages: f64 = statm
+        .split_whitespace()
+        .nth(1)
+        .and_then(|p| p.parse().ok())
+        .expect("resident pages");
+    pages * 4096.0 / 1e6
+}
+
+/// The `--no-features` ablation ran at 0.2 steps/s and grew by ~35 MB a step: the encoder still
+/// ran, its output reached no loss, and burn kept that unconsumed autodiff branch every step.
+#[cfg(target_os = "linux")]
+#[test]
+fn regression_unused_encoder_branch_leaks_memory() {
+    let mut cfg = ModelConfig::cpu();
+    cfg.use_features = false;
+    let spec = spec_of(&stepped_shaft());
+    let views = pool(1);
+    let mut t =
+        Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let sample = draw_sample(&views, &spec, &cfg, &t.train, &mut rng).expect("draws");
+    let mut steps = |n: usize, t: &mut Trainer| {
+        for _ in 0..n {
+            let loss = t.sample_loss(&sample, &mut rng);
+            t.apply(loss);
+        }
+    };
+    steps(3, &mut t);
+    let before = resident_mb();
+    steps(10, &mut t);
+    let grown = resident_mb() - before;
+    assert!(grown < 100.0, "10 steps grew the process by {grown:.0} MB");
+}

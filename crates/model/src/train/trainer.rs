@@ -268,11 +268,13 @@ impl Trainer {
             &self.model,
             &self.device,
         );
-        let (logits, aux) = self.net.forward_train(&t, &masks);
+        let (logits, aux) = self
+            .net
+            .forward_train(&t, &masks, self.train.aux_weight != 0.0);
         let loss = info_nce(logits, 0);
-        if self.train.aux_weight == 0.0 {
+        let Some(aux) = aux else {
             return loss;
-        }
+        };
         let n = sample.input.points_norm.len();
         let target = Tensor::<2>::from_data(
             TensorData::new(sample.aux_targets.clone(), [n, 3]),
