@@ -4,14 +4,14 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use opde_data::bop::{BopScene, depth_path};
+use opde_data::bop::{BopDataset, BopScene, depth_path};
 use opde_data::depth::read_depth_png;
 use opde_data::intrinsics::read_intrinsics;
 use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
 use opde_eval::{Outcome, Policy, plot_distribution};
 use opde_geom::PointCloud;
 use opde_geom::pose::pose_to_matrix;
-use opde_model::{Predictor, StageTimes, device_by_name};
+use opde_model::{ModelMeta, Predictor, StageTimes, check_object, device_by_name};
 use serde::Serialize;
 
 use crate::args::{PolicyArgs, PredictArgs};
@@ -169,10 +169,34 @@ pub fn numbered(path: &Path, i: usize, many: bool) -> PathBuf {
     path.with_file_name(format!("{stem}-{i:03}.{ext}"))
 }
 
+/// A BOP scene of a dataset with opde's object specs (`models/opde_objects.json` two folders
+/// up, as `opde synth` writes it) must hold the model's part: the model's obj_id there, or the
+/// dataset's only object. A plain BOP dataset without the file is not checked.
+fn check_dataset_object(scene_dir: &Path, meta: &ModelMeta) -> Result<()> {
+    let Some(root) = scene_dir.parent().and_then(Path::parent) else {
+        return Ok(());
+    };
+    let ds = BopDataset::new(root);
+    if !ds.objects_path().exists() {
+        return Ok(());
+    }
+    let (obj_id, spec) = ds.object(meta.obj_id)?;
+    check_object(meta, &spec).with_context(|| {
+        format!(
+            "{}: object {obj_id} of this dataset is not the model's part",
+            scene_dir.display()
+        )
+    })?;
+    Ok(())
+}
+
 pub fn run(a: PredictArgs) -> Result<()> {
     let s = Settings::from_args(a)?;
     let device = device_by_name(&s.device)?;
     let predictor = Predictor::load(&s.model, &device)?;
+    if let SceneSource::Bop { dir, .. } = &s.scene {
+        check_dataset_object(dir, predictor.meta())?;
+    }
     let t_load = Instant::now();
     let cloud = load_scene(&s.scene)?;
     let load = t_load.elapsed();

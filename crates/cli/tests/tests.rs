@@ -586,6 +586,21 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         other.to_str().expect("utf-8"),
     ]);
     assert_one_line_error(&o, &["trained for object", "object-2", "shaft"]);
+    // Regression: predict on a scene of another part's dataset ran and printed distributions.
+    let other_scene = other.join("test").join("000000");
+    let other_gt = other_scene.join("scene_gt.json");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        other_scene.to_str().expect("utf-8"),
+        "--image",
+        "0",
+        "--poses",
+        other_gt.to_str().expect("utf-8"),
+    ]);
+    assert_one_line_error(&o, &["not the model's part", "object-2", "shaft"]);
     let _ = std::fs::remove_dir_all(&root);
 }
 
