@@ -63,7 +63,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
     if let Some(w) = a.key_width {
         model.key_width = w;
     }
-    model.validate()?;
+    model.validate()?; // before the pool is built, not a minute later
     if a.no_offsets && a.no_features {
         bail!("--no-offsets and --no-features together leave the head nothing to score");
     }

@@ -175,11 +175,7 @@ impl Encoder for Dgcnn {
         let global = self.global.forward(local.clone()).max_dim(0); // [1, g]
         // The last layer on [local, global] as W_l·local + W_g·global: the global half is one
         // row, broadcast, instead of a [N, g] copy through the matmul.
-        let w = self.out.linear.weight.val(); // [3c + g, f]
-        let [rows, f] = w.dims();
-        let c3 = local.dims()[1];
-        let w_local = w.clone().slice([0..c3, 0..f]);
-        let w_global = w.slice([c3..rows, 0..f]);
+        let (w_local, w_global) = split_rows(self.out.linear.weight.val(), local.dims()[1]);
         self.out
             .activate(local.matmul(w_local) + global.matmul(w_global))
     }
@@ -196,10 +192,8 @@ fn edge_conv(blocks: &[&ConvBlock], x: Tensor<2>, graph: Tensor<2, Int>) -> Tens
     let [n, c] = x.dims();
     let k = graph.dims()[1];
     let (first, rest) = blocks.split_first().expect("at least one block");
-    let w = first.linear.weight.val(); // [2C, C_out]
-    let c_out = w.dims()[1];
-    let w1 = w.clone().slice([0..c, 0..c_out]);
-    let w2 = w.slice([c..2 * c, 0..c_out]);
+    let (w1, w2) = split_rows(first.linear.weight.val(), c); // [C, C_out] each
+    let c_out = w1.dims()[1];
     let per_j = x.clone().matmul(w1.clone()); // [N, C_out]
     let per_i = x.matmul(w2 - w1); // [N, C_out]
     let gathered = per_j
@@ -211,6 +205,16 @@ fn edge_conv(blocks: &[&ConvBlock], x: Tensor<2>, graph: Tensor<2, Int>) -> Tens
         e = b.forward(e);
     }
     max_over_slabs(e, k)
+}
+
+/// A weight's input rows `0..at` and `at..` (the halves of a layer applied to a concatenation).
+/// # Shapes: `[d_in, d_out]` → `[at, d_out]`, `[d_in − at, d_out]`.
+fn split_rows(w: Tensor<2>, at: usize) -> (Tensor<2>, Tensor<2>) {
+    let [rows, cols] = w.dims();
+    (
+        w.clone().slice([0..at, 0..cols]),
+        w.slice([at..rows, 0..cols]),
+    )
 }
 
 /// The elementwise max of `slabs` equal row blocks, by halving.
@@ -413,8 +417,7 @@ impl<E: Encoder> PoseNet<E> {
         masks: &DropoutMasks,
         dense: bool,
     ) -> (Tensor<1>, Option<Tensor<2>>) {
-        let features = (self.use_features || dense)
-            .then(|| self.encoder.encode(x.points.clone(), x.xyz_graph.clone()));
+        let features = (self.use_features || dense).then(|| self.features(x));
         let aux = features
             .as_ref()
             .filter(|_| dense)
@@ -427,14 +430,18 @@ impl<E: Encoder> PoseNet<E> {
     /// without dropout.
     fn forward_with(&self, x: &InputTensors, mut times: Option<&mut NetTimes>) -> Tensor<1> {
         let start = Instant::now();
-        let features = self
-            .use_features
-            .then(|| self.encoder.encode(x.points.clone(), x.xyz_graph.clone())); // [N, f]
+        let features = self.use_features.then(|| self.features(x));
         if let Some(t) = times.as_deref_mut() {
             let _ = x.points.device().sync();
             t.encoder = start.elapsed();
         }
         self.score(features, x, None, times)
+    }
+
+    /// The encoder's per-point features.
+    /// # Shapes: `[N, f]`.
+    fn features(&self, x: &InputTensors) -> Tensor<2> {
+        self.encoder.encode(x.points.clone(), x.xyz_graph.clone())
     }
 
     /// The aggregator and the head on the encoder's features `[N, f]` (`None` when the feature

@@ -49,6 +49,15 @@ fn pool(views: usize) -> Vec<PooledView> {
         .collect()
 }
 
+/// A trainer for `cfg` (64 candidates, lr 1e-3) and one sample drawn from `views` pooled views.
+fn trainer_and_sample(cfg: &ModelConfig, views: usize, seed: u64) -> (Trainer, Sample, ChaCha8Rng) {
+    let spec = spec_of(&stepped_shaft());
+    let t = Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sample = draw_sample(&pool(views), &spec, cfg, &t.train, &mut rng).expect("draws");
+    (t, sample, rng)
+}
+
 fn train_config(candidates: usize, lr: f64) -> TrainConfig {
     TrainConfig {
         lr,
@@ -95,13 +104,7 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
 
 #[test]
 fn one_step_lowers_the_loss_on_a_fixed_sample() {
-    let cfg = tiny_config();
-    let spec = spec_of(&stepped_shaft());
-    let views = pool(2);
-    let mut t =
-        Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let sample = draw_sample(&views, &spec, &cfg, &t.train, &mut rng).expect("draws");
+    let (mut t, sample, mut rng) = trainer_and_sample(&tiny_config(), 2, 3);
     let loss_of = |t: &Trainer| {
         let x = InputTensors::new(&sample.input, &t.device);
         scalar(&info_nce(t.inference_net().forward(&x), 0)).expect("finite")
@@ -290,12 +293,7 @@ fn resident_mb() -> f64 {
 fn regression_unused_encoder_branch_leaks_memory() {
     let mut cfg = ModelConfig::cpu();
     cfg.use_features = false;
-    let spec = spec_of(&stepped_shaft());
-    let views = pool(1);
-    let mut t =
-        Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let sample = draw_sample(&views, &spec, &cfg, &t.train, &mut rng).expect("draws");
+    let (mut t, sample, mut rng) = trainer_and_sample(&cfg, 1, 5);
     let mut steps = |n: usize, t: &mut Trainer| {
         for _ in 0..n {
             let loss = t.sample_loss(&sample, &mut rng);
