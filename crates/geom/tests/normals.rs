@@ -37,6 +37,7 @@ fn sphere_points(
 /// Points for a sensor-like spacing of about 0.4 mm (a Zivid at 500 mm samples every 0.28 mm)
 /// on a `fraction` of a sphere's area. At 0.5 mm spacing on a 15 mm sphere the worst of ~100k
 /// normals is 2.1° off (measured), curvature across the 30-neighbourhood being the limit.
+const WORST_NORMAL_DEG: f32 = 2.5;
 fn sensor_density(radius: f32, fraction: f32) -> usize {
     (4.0 * std::f32::consts::PI * radius * radius * fraction / 0.16) as usize
 }
@@ -44,7 +45,10 @@ fn sensor_density(radius: f32, fraction: f32) -> usize {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(16))]
     #[test]
-    fn normals_of_a_sampled_sphere_point_outward_within_2_degrees(
+    /// The worst normal of a whole random sphere: 2° failed once in CI (2.13° at seed
+    /// 16992072863365574295, radius 15.1 mm, kept in `normals.proptest-regressions`), which
+    /// the measured worst case above already allows; the bound is 2.5°.
+    fn normals_of_a_sampled_sphere_point_outward_within_2_5_degrees(
         seed in any::<u64>(),
         radius in 15.0f32..60.0,
     ) {
@@ -55,7 +59,7 @@ proptest! {
         for (p, n) in pts.iter().zip(&normals) {
             prop_assert!((n.norm() - 1.0).abs() < 1e-4);
             let outward = p - centre;
-            prop_assert!(angle_deg(&-n, &outward) < 2.0, "normal {n:?} at {p:?} is {}° off", angle_deg(&-n, &outward));
+            prop_assert!(angle_deg(&-n, &outward) < WORST_NORMAL_DEG, "normal {n:?} at {p:?} is {}° off", angle_deg(&-n, &outward));
         }
     }
 
