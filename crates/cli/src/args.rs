@@ -31,6 +31,9 @@ pub enum Command {
     Predict(PredictArgs),
     /// Coverage and precision of a model on a BOP split (the paper's Table I).
     Eval(EvalArgs),
+    /// Fit a model's temperature on a held-out split so its probabilities are honest (written
+    /// into its model.json); prints coverage and precision before and after.
+    Calibrate(CalibrateArgs),
     /// Train a model for one part on a BOP dataset (InfoNCE over the candidate grid, Adam).
     Train(TrainArgs),
     /// A fresh simulated bin of object-2, a pose estimator's errors, the shipped model's
@@ -61,15 +64,18 @@ pub struct DemoArgs {
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// BOP dataset (models/, train/, test/), e.g. from `opde synth`; train/ is noise-free and
-    /// noise is added here, test/ (written once with noise) is the validation split.
+    /// BOP dataset (models/, train/, test/, val/), e.g. from `opde synth`; train/ is noise-free
+    /// and noise is added here; val/ (written once with noise) is the validation split, or the
+    /// first instances of test/ when the dataset has no val/ (a warning says so).
     #[arg(long)]
     pub data: PathBuf,
     /// Run folder: run.json, last/ and best/ models, loss.csv, loss.png, validation.md.
     #[arg(long)]
     pub out: PathBuf,
     /// The part, checked against the dataset's models/opde_objects.json: an object spec (.json),
-    /// builtin:NAME, or a mesh. Default: the dataset's spec.
+    /// builtin:NAME, or a mesh. A spec of the same part (same mesh and axis) is used as given,
+    /// e.g. one from `opde object builtin:object-2 --axis z --cue-keypoints 16`. Default: the
+    /// dataset's spec.
     #[arg(long)]
     pub object: Option<String>,
     /// Object of the dataset (default: its only object).
@@ -120,10 +126,20 @@ pub struct TrainArgs {
     /// the part also regresses where it sits on the part (axial coordinate, azimuth).
     #[arg(long, default_value_t = 0.0)]
     pub aux_weight: f32,
+    /// Train on the plain sampled softmax: without the logQ shift of the random negatives' logits
+    /// that makes the sub-sampled loss estimate the whole grid's (runs before it: under-confident
+    /// models).
+    #[arg(long)]
+    pub no_sampling_correction: bool,
+    /// Start from this model folder's weights (e.g. models/object-2) instead of random ones: a
+    /// fine-tune with a fresh optimiser and this run's schedule. The model config comes from its
+    /// model.json; its part must be the dataset's.
+    #[arg(long, conflicts_with_all = ["resume", "config", "key_width", "no_offsets", "no_features"])]
+    pub init_from: Option<PathBuf>,
     /// Noisy copies of each training image in the pool.
     #[arg(long, default_value_t = 2)]
     pub variants: u32,
-    /// Validation instances (first of the test split), scored on the whole grid.
+    /// Validation instances (the first of the val split), scored on the whole grid.
     #[arg(long, default_value_t = 200)]
     pub val_cases: usize,
     /// Validate and save a checkpoint every this many steps.
@@ -242,6 +258,40 @@ pub struct EvalArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Model folder (model.safetensors + model.json); its model.json gets the temperature.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// BOP dataset folder holding the held-out split, e.g. from `opde synth --val-scenes N`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Held-out split: never one the model was trained on, and not the one you report on.
+    #[arg(long, default_value = "val")]
+    pub split: String,
+    /// Use at most this many instances (all by default).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Instances seen less than this share of their pixels are skipped.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_visib: f32,
+    /// Seed of the initial poses and the crops.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Certainty threshold τ of the printed tables.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
+    pub tau: f32,
+    /// Window w of the pose rule in the printed tables, degrees.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
+    pub window_deg: f32,
+    /// Print the fit and the tables, but leave model.json as it is.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+}
+
+#[derive(Debug, Args)]
 pub struct ObjectArgs {
     /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part: builtin:object-1 (screw-like),
     /// builtin:object-2 (cylinder with one square recess), builtin:shaft.
@@ -255,6 +305,11 @@ pub struct ObjectArgs {
     /// Number of farthest-point-sampled keypoints.
     #[arg(long, default_value_t = 32)]
     pub keypoints: usize,
+    /// Of the keypoints, this many farthest-point-sampled on the revolution cue (the surface
+    /// that revolving about the axis moves off itself: a recess, a tack), the rest over the
+    /// whole surface. 0: all spread evenly (a small cue then gets 1–2).
+    #[arg(long, default_value_t = 0)]
+    pub cue_keypoints: usize,
     /// Millimetres per mesh unit (1000 for a mesh in metres).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f32,
@@ -320,6 +375,11 @@ pub struct SynthArgs {
     /// Share of scenes (the last ones) that go to test/.
     #[arg(long, default_value_t = 0.1)]
     pub test_fraction: f32,
+    /// Extra scenes written to val/ (noisy like test/): the held-out split that `opde train`
+    /// validates on and `opde calibrate` fits the temperature on, so the test split stays unseen.
+    /// The train and test scenes are the same with or without them.
+    #[arg(long, default_value_t = 0)]
+    pub val_scenes: u32,
     /// Bin interior W×D×H in mm.
     #[arg(long, default_value = "200x150x80")]
     pub bin: String,

@@ -2,6 +2,7 @@
 
 mod args;
 mod builtin;
+mod calibrate_cmd;
 mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
@@ -23,6 +24,7 @@ fn main() -> ExitCode {
         args::Command::Synth(a) => synth_cmd::run(a),
         args::Command::Predict(a) => predict_cmd::run(a),
         args::Command::Eval(a) => eval_cmd::run(a),
+        args::Command::Calibrate(a) => calibrate_cmd::run(a),
         args::Command::Train(a) => train_cmd::run(a),
         args::Command::Demo(a) => demo_cmd::run(a),
     };

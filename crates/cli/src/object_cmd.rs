@@ -22,6 +22,7 @@ struct Settings {
     axis: AxisChoice,
     axis_source: AxisSource,
     keypoints: usize,
+    cue_keypoints: usize,
     name: String,
     out: Option<PathBuf>,
     json: bool,
@@ -56,6 +57,13 @@ impl Settings {
     fn from_args(a: ObjectArgs) -> Result<Self> {
         if a.keypoints == 0 {
             bail!("--keypoints must be at least 1");
+        }
+        if a.cue_keypoints > a.keypoints {
+            bail!(
+                "--cue-keypoints {} is more than --keypoints {}: the cue ones are part of the total",
+                a.cue_keypoints,
+                a.keypoints
+            );
         }
         if !(a.scale.is_finite() && a.scale > 0.0) {
             bail!(
@@ -95,6 +103,7 @@ impl Settings {
             axis,
             axis_source,
             keypoints: a.keypoints,
+            cue_keypoints: a.cue_keypoints,
             out: a.out,
             json: a.json,
             export: a.export,
@@ -112,6 +121,10 @@ pub fn run(args: ObjectArgs) -> Result<()> {
         s.axis_source,
         s.keypoints,
     )
+    .and_then(|spec| match s.cue_keypoints {
+        0 => Ok(spec),
+        n => spec.with_cue_keypoints(&s.mesh, n),
+    })
     .with_context(|| format!("cannot onboard {}", s.source))?;
     if let Some(out) = &s.out {
         spec.write(out)?;
@@ -175,8 +188,12 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
         spec.radius_mm
     );
     println!(
-        "keypoints  {} (farthest point sampling of the surface)",
-        spec.keypoints_obj.len()
+        "keypoints  {} (farthest point sampling of the surface{})",
+        spec.keypoints_obj.len(),
+        match spec.cue_keypoints {
+            0 => String::new(),
+            n => format!("; {n} of them on the revolution cue"),
+        }
     );
     println!(
         "residuals  revolution {:.3} mm max ({:.3} rms), flip {:.3} mm max ({:.3} rms)",

@@ -67,6 +67,7 @@ fn settings(a: &SynthArgs) -> Result<SynthConfig> {
     cfg.test_noise = parse_noise(&a.noise, "--noise")?;
     cfg.train_noise = parse_noise(&a.train_noise, "--train-noise")?;
     cfg.test_fraction = a.test_fraction;
+    cfg.val_scenes = a.val_scenes;
     cfg.bin = parse_bin(&a.bin)?;
     cfg.validate()?;
     Ok(cfg)
@@ -80,7 +81,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
             .build_global()
             .ok();
     }
-    let bar = ProgressBar::new(cfg.scenes as u64);
+    let bar = ProgressBar::new((cfg.scenes + cfg.val_scenes) as u64);
     bar.set_style(
         ProgressStyle::with_template(
             "{spinner} scenes {pos}/{len} [{bar:30}] {per_sec} ETA {eta} {msg}",
@@ -101,10 +102,11 @@ pub fn run(a: SynthArgs) -> Result<()> {
     }
     let secs = s.wall.as_secs_f64();
     println!(
-        "{} scenes ({} train, {} test) of {} in {}: {} instances, {} with visibility ≥ 0.5",
+        "{} scenes ({} train, {} test, {} val) of {} in {}: {} instances, {} with visibility ≥ 0.5",
         s.scenes,
         s.train_scenes,
         s.test_scenes,
+        s.val_scenes,
         cfg.object,
         a.out.display(),
         s.instances,

@@ -12,12 +12,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::ObjectSpec;
 use opde_data::bop::BopDataset;
 use opde_eval::{Curve, plot_curves};
+use opde_model::checkpoint::META_FILE;
 use opde_model::train::run::{
     RUN_FILE, RunInfo, RunState, ValidationSet, load_checkpoint, read_json, save_checkpoint,
     write_json,
 };
 use opde_model::train::{TrainConfig, Trainer, build_pool};
-use opde_model::{ModelConfig, device_by_name, save_model};
+use opde_model::{ModelConfig, ModelMeta, device_by_name, save_model};
 use opde_synth::object::SynthObject;
 
 use crate::args::TrainArgs;
@@ -45,8 +46,20 @@ fn given_spec(source: &str) -> Result<ObjectSpec> {
     Ok(SynthObject::load(source, 1)?.spec)
 }
 
+/// `val` when the dataset has one; else `test`, with a warning (old datasets).
+fn validation_split(ds: &BopDataset) -> String {
+    if ds.root.join("val").is_dir() {
+        return "val".into();
+    }
+    eprintln!(
+        "warning: {} has no val/ split: validating on the first test instances, so picking the best checkpoint sees the test split (make one with opde synth --val-scenes N)",
+        ds.root.display()
+    );
+    "test".into()
+}
+
 fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
-    let (obj_id, spec) = ds.object(a.obj_id)?;
+    let (obj_id, mut spec) = ds.object(a.obj_id)?;
     if let Some(source) = &a.object {
         let given = given_spec(source)?;
         if given.mesh.sha256 != spec.mesh.sha256 {
@@ -56,13 +69,33 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
                 spec.name
             );
         }
+        if source.ends_with(".json") {
+            // A spec of the same part, e.g. with keypoints on its cue: the run uses its keypoints.
+            if given.obj_from_sym != spec.obj_from_sym || given.radius_mm != spec.radius_mm {
+                bail!(
+                    "--object {source}: its symmetry frame or radius differs from the dataset's spec of the part; make it with the axis the dataset used (opde synth gives built-in parts --axis z)"
+                );
+            }
+            spec = given;
+        }
     }
-    let mut model = ModelConfig::by_name(&a.config)?;
-    model.use_offsets = !a.no_offsets;
-    model.use_features = !a.no_features;
-    if let Some(w) = a.key_width {
-        model.key_width = w;
-    }
+    let model = match &a.init_from {
+        // A fine-tune keeps the model's own config.
+        Some(dir) => {
+            read_json::<ModelMeta>(&dir.join(META_FILE))
+                .with_context(|| format!("--init-from {}: not a model folder", dir.display()))?
+                .config
+        }
+        None => {
+            let mut model = ModelConfig::by_name(&a.config)?;
+            model.use_offsets = !a.no_offsets;
+            model.use_features = !a.no_features;
+            if let Some(w) = a.key_width {
+                model.key_width = w;
+            }
+            model
+        }
+    };
     model.validate()?; // before the pool is built, not a minute later
     if a.no_offsets && a.no_features {
         bail!("--no-offsets and --no-features together leave the head nothing to score");
@@ -76,6 +109,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         candidates: a.candidates,
         seed: a.seed,
         aux_weight: a.aux_weight,
+        correct_sampling: !a.no_sampling_correction,
         ..TrainConfig::default()
     };
     train.validate()?;
@@ -88,9 +122,10 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         pool_variants: a.variants,
         pool_max_points: 0,
         min_visib: a.min_visib,
-        validation_split: "test".into(),
+        validation_split: validation_split(ds),
         validation_cases: a.val_cases,
         git_revision: git_revision(),
+        init_from: a.init_from.clone(),
     })
 }
 
@@ -217,12 +252,16 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let (mut trainer, mut state) = if a.resume {
         load_checkpoint(&last, &info, &device)?
     } else {
-        let t = Trainer::new(
+        let mut t = Trainer::new(
             info.model.clone(),
             info.train.clone(),
             info.object.keypoints_obj.len(),
             &device,
         )?;
+        if let Some(dir) = &info.init_from {
+            t.warm_start(dir, &info.object)
+                .with_context(|| format!("--init-from {}", dir.display()))?;
+        }
         let s = RunState {
             step: 0,
             best_validation_loss: None,
@@ -253,6 +292,15 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let elapsed_before = state.elapsed_s;
     let mut ema: Option<f32> = None;
     let mut since_val = 0u64;
+    // The loss of equal logits: over the whole grid with the sampling correction, else over
+    // the candidates scored.
+    let grid_len = opde_geom::CandidateGrid::new(info.model.grid_step_deg)?.len();
+    let uniform = if info.train.correct_sampling {
+        grid_len as f32
+    } else {
+        info.train.candidates.min(grid_len) as f32
+    }
+    .ln();
     loop {
         let done_steps = target.is_some_and(|t| trainer.step >= t);
         let out_of_time = deadline.is_some_and(|d| Instant::now() >= d);
@@ -285,9 +333,8 @@ pub fn run(a: TrainArgs) -> Result<()> {
             bar.set_length(trainer.step);
         }
         let status = format!(
-            ", loss {:.3} (uniform {:.3}), {:.2} steps/s",
+            ", loss {:.3} (uniform {uniform:.3}), {:.2} steps/s",
             ema.unwrap_or(loss),
-            (info.train.candidates.min(720) as f32).ln(),
             1.0 / dt
         );
         if bar.is_hidden() && trainer.step % LOG_EVERY == 0 {

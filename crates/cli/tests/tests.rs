@@ -387,10 +387,13 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         "2",
         "--test-fraction",
         "0.34",
+        "--val-scenes",
+        "1",
         "--out",
         d,
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("1 val"), "{}", stdout(&o));
     let o = opde(&[
         "train",
         "--data",
@@ -429,12 +432,80 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     }
     let csv = std::fs::read_to_string(run.join("loss.csv")).expect("written");
     assert_eq!(csv.lines().count(), 5, "header + 4 steps:\n{csv}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).expect("written"))
+            .expect("JSON");
+    assert_eq!(
+        info["validation_split"], "val",
+        "validates on the held-out split"
+    );
+    assert_eq!(info["train"]["correct_sampling"], true);
     // Resuming to 6 steps continues the same run; a fresh run into the same folder is refused.
     let o = opde(&["train", "--data", d, "--out", r, "--steps", "6", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("at step 6"), "{}", stdout(&o));
     let o = opde(&["train", "--data", d, "--out", r, "--steps", "2"]);
     assert_one_line_error(&o, &["already holds a run", "--resume"]);
+    // A fine-tune from that model with keypoints on the part's cue.
+    let cue = root.join("cue.json");
+    let o = opde(&[
+        "object",
+        "builtin:object-2",
+        "--axis",
+        "z",
+        "--cue-keypoints",
+        "8",
+        "--out",
+        cue.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("8 of them on the revolution cue"),
+        "{}",
+        stdout(&o)
+    );
+    let tuned = root.join("tuned");
+    let last = run.join("last");
+    let o = opde(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        tuned.to_str().expect("utf-8"),
+        "--init-from",
+        last.to_str().expect("utf-8"),
+        "--object",
+        cue.to_str().expect("utf-8"),
+        "--steps",
+        "2",
+        "--candidates",
+        "32",
+        "--val-cases",
+        "2",
+        "--variants",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tuned.join("last/model.json")).expect("written"),
+    )
+    .expect("JSON");
+    assert_eq!(
+        meta["object"]["cue_keypoints"], 8,
+        "the run used the given spec"
+    );
+    let o = opde(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        root.join("bad-init").to_str().expect("utf-8"),
+        "--init-from",
+        d,
+        "--steps",
+        "2",
+    ]);
+    assert_one_line_error(&o, &["--init-from", "not a model folder"]);
 
     // predict on the test scene with its own ground truth as the initial poses.
     let scene = data.join("test/000002");
@@ -538,6 +609,39 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         far.to_str().expect("utf-8"),
     ]);
     assert_one_line_error(&o, &["millimetres", "metres"]);
+
+    // calibrate fits a temperature on val/ and writes it into model.json; eval then uses it.
+    let calibrated = root.join("calibrated");
+    std::fs::create_dir_all(&calibrated).expect("writable");
+    for f in ["model.safetensors", "model.json"] {
+        std::fs::copy(model.join(f), calibrated.join(f)).expect("copies");
+    }
+    let c = calibrated.to_str().expect("utf-8");
+    let o = opde(&["calibrate", "--model", c, "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("calibrated (T = "), "{}", stdout(&o));
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(calibrated.join("model.json")).expect("written"),
+    )
+    .expect("JSON");
+    let t = meta["calibration"]["temperature"]
+        .as_f64()
+        .expect("a temperature");
+    assert!(t > 0.0 && meta["calibration"]["split"] == "val", "{meta}");
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--split",
+        "test",
+        "--dry-run",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("optimistic"), "{}", stderr(&o));
+    let o = opde(&["eval", "--model", c, "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
 
     // eval prints the paper's table; a model for another part is refused.
     let report = root.join("report.md");

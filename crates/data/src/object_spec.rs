@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use nalgebra::Point3;
-use opde_geom::mesh::{AxisChoice, SymmetryResiduals, analyse_mesh};
+use opde_geom::mesh::{AxisChoice, SymmetryResiduals, analyse_mesh, cue_keypoints};
 use opde_geom::pose::{pose_from_matrix, pose_to_matrix};
 use opde_geom::{GeomError, SymmetryFrame, TriMesh};
 use serde::{Deserialize, Serialize};
@@ -58,8 +58,16 @@ pub struct ObjectSpec {
     /// Object-frame bounds of the mesh, [[min x, y, z], [max x, y, z]] (mm).
     pub bounds_mm: [[f32; 3]; 2],
     pub residuals: SymmetryResiduals,
-    /// Farthest-point-sampled keypoints, object frame (mm).
+    /// Farthest-point-sampled keypoints, object frame (mm): spread over the surface, the last
+    /// `cue_keypoints` of them on the revolution cue.
     pub keypoints_obj: Vec<[f32; 3]>,
+    /// How many keypoints were placed on the revolution cue (`opde object --cue-keypoints`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cue_keypoints: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// SHA-256 of a mesh's triangle corners (independent of file format and vertex sharing).
@@ -105,7 +113,18 @@ impl ObjectSpec {
             bounds_mm: [b.min.into(), b.max.into()],
             residuals: a.residuals,
             keypoints_obj: a.keypoints_obj.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            cue_keypoints: 0,
         })
+    }
+
+    /// The same spec with its keypoints redrawn so that `on_cue` of them lie on the revolution
+    /// cue ([`cue_keypoints`]); the count stays. `mesh` is the mesh the spec was made from.
+    pub fn with_cue_keypoints(mut self, mesh: &TriMesh, on_cue: usize) -> Result<Self, GeomError> {
+        let total = self.keypoints_obj.len();
+        let (k, placed) = cue_keypoints(mesh, &self.frame(), total, on_cue, ANALYSIS_SEED)?;
+        self.keypoints_obj = k.iter().map(|p| [p.x, p.y, p.z]).collect();
+        self.cue_keypoints = placed;
+        Ok(self)
     }
 
     /// The symmetry frame (checked on load, so this cannot fail for a loaded spec).

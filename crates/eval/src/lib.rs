@@ -2,6 +2,7 @@
 //! (reflection, pose window, n-fold), and coverage/precision tables. Scores any
 //! `PoseDistribution`, whatever produced it (no dependency on the network).
 
+mod calibration;
 mod curves;
 mod distribution;
 mod error;
@@ -9,6 +10,7 @@ mod metrics;
 mod plot;
 mod policy;
 
+pub use calibration::{CalibrationCase, TEMPERATURE_RANGE, fit_temperature, mean_nll};
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};
 pub use error::EvalError;

@@ -24,6 +24,38 @@ pub struct ModelMeta {
     pub object: ObjectSpec,
     #[serde(default)]
     pub obj_id: Option<u32>,
+    /// The temperature that divides the logits, fitted on held-out data (`opde calibrate`);
+    /// none: the raw softmax.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+}
+
+/// How a model's temperature was fitted (kept in `model.json` for provenance).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    pub temperature: f32,
+    /// Dataset folder and split of the held-out cases, and how many.
+    pub data: String,
+    pub split: String,
+    pub cases: usize,
+    /// Mean −ln p(true bin) of those cases before and after.
+    pub nll_before: f64,
+    pub nll_after: f64,
+}
+
+impl ModelMeta {
+    /// The temperature the logits are divided by (1 uncalibrated).
+    pub fn temperature(&self) -> f32 {
+        self.calibration.as_ref().map_or(1.0, |c| c.temperature)
+    }
+
+    /// Writes `model.json` into a model folder (the weights stay as they are).
+    pub fn write(&self, dir: &Path) -> Result<(), ModelError> {
+        let json = serde_json::to_string_pretty(self).map_err(|e| err(dir, e.to_string()))?;
+        let meta_path = dir.join(META_FILE);
+        std::fs::write(&meta_path, json + "\n")
+            .map_err(|e| err(&meta_path, format!("cannot write: {e}")))
+    }
 }
 
 fn err(path: &Path, message: impl Into<String>) -> ModelError {
@@ -41,10 +73,7 @@ pub fn save_model(dir: &Path, net: &PoseNet, meta: &ModelMeta) -> Result<(), Mod
     let mut store = SafetensorsStore::from_file(&weights).overwrite(true);
     net.save_into(&mut store)
         .map_err(|e| err(&weights, format!("cannot write the weights: {e}")))?;
-    let json = serde_json::to_string_pretty(meta).map_err(|e| err(dir, e.to_string()))?;
-    let meta_path = dir.join(META_FILE);
-    std::fs::write(&meta_path, json + "\n")
-        .map_err(|e| err(&meta_path, format!("cannot write: {e}")))
+    meta.write(dir)
 }
 
 /// Reads a model folder: rebuilds the network from `model.json`'s config and loads the weights.
@@ -58,6 +87,15 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     })?;
     let meta: ModelMeta = serde_json::from_slice(&text)
         .map_err(|e| err(&meta_path, format!("invalid model metadata: {e}")))?;
+    if !(meta.temperature().is_finite() && meta.temperature() > 0.0) {
+        return Err(err(
+            &meta_path,
+            format!(
+                "the calibration temperature is {}: it must be positive (rerun opde calibrate)",
+                meta.temperature()
+            ),
+        ));
+    }
     if meta.format != MODEL_FORMAT {
         return Err(err(
             &meta_path,
@@ -99,14 +137,13 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     ))
 }
 
-/// Checks that `given` is the object the model was trained for (same mesh, keypoints, radius
-/// and symmetry frame).
+/// Checks that `given` is the object the model was trained for: the same mesh, radius and
+/// symmetry frame (the grid's bins are defined in it). Keypoints may differ: they are the
+/// model's (kept in its `model.json`), not the part's.
 pub fn check_object(meta: &ModelMeta, given: &ObjectSpec) -> Result<(), ModelError> {
     let m = &meta.object;
     let what = if m.mesh.sha256 != given.mesh.sha256 {
         Some("meshes")
-    } else if m.keypoints_obj != given.keypoints_obj {
-        Some("keypoints")
     } else if m.obj_from_sym != given.obj_from_sym {
         Some("symmetry frames")
     } else if m.radius_mm != given.radius_mm {

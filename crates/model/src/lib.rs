@@ -14,7 +14,7 @@ mod predict;
 pub mod train;
 
 pub use allocator::keep_freed_memory;
-pub use checkpoint::{ModelMeta, check_object, load_model, save_model};
+pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_model};
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;

@@ -11,7 +11,7 @@ use opde_geom::{CandidateGrid, PointCloud, Pose};
 
 use crate::checkpoint::{ModelMeta, load_model};
 use crate::input::prepare;
-use crate::network::{InputTensors, PoseNet};
+use crate::network::{InputTensors, NetTimes, PoseNet};
 use crate::{ModelError, PreparedInput};
 
 /// Wall time of each inference stage once the scene is loaded.
@@ -103,14 +103,24 @@ impl Predictor {
         self.score(&x)
     }
 
-    /// Scores a prepared input (the whole grid).
-    pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
+    /// The network's raw logits over the whole grid (before the temperature) and its times.
+    pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
         let tensors = InputTensors::new(x, &self.device);
         let (logits, net_times) = self.net.forward_timed(&tensors);
         let logits = logits
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| ModelError::Config(format!("logits are not f32: {e:?}")))?;
+        Ok((logits, net_times))
+    }
+
+    /// Scores a prepared input (the whole grid), with the model's calibrated temperature.
+    pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
+        let (mut logits, net_times) = self.logits(x)?;
+        let t = self.meta.temperature();
+        if t != 1.0 {
+            logits.iter_mut().for_each(|l| *l /= t);
+        }
         let distribution = PoseDistribution::from_logits(self.grid, &logits)
             .map_err(|e| ModelError::Numerics(e.to_string()))?;
         Ok(Prediction {

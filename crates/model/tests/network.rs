@@ -63,6 +63,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
         config: cfg.clone(),
         object: spec.clone(),
         obj_id: Some(1),
+        calibration: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -74,6 +75,10 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
         "bit-identical after save and load"
     );
     check_object(&back, &spec).expect("same object");
+    // Keypoints are the model's, not the part's: the same part with other keypoints passes.
+    let mut rekeyed = spec.clone();
+    rekeyed.keypoints_obj.reverse();
+    check_object(&back, &rekeyed).expect("same part, other keypoints");
     // Another part: a typed error naming both.
     let other_mesh = revolve_profile(&[(0.0, 0.0), (6.0, 0.0), (6.0, 20.0), (0.0, 20.0)], 48);
     let mut other = spec_of(&other_mesh);
@@ -93,6 +98,19 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     .expect("writable");
     let e = load_model(&dir, &device).expect_err("mismatch");
     assert!(e.to_string().contains("model.safetensors"), "{e}");
+    // A calibration temperature that is not positive is refused on load.
+    let mut hot = meta.clone();
+    hot.calibration = Some(opde_model::Calibration {
+        temperature: -1.0,
+        data: "d".into(),
+        split: "val".into(),
+        cases: 1,
+        nll_before: 1.0,
+        nll_after: 1.0,
+    });
+    hot.write(&dir).expect("writable");
+    let e = load_model(&dir, &device).expect_err("negative temperature");
+    assert!(e.to_string().contains("temperature"), "{e}");
     // Not a model folder.
     assert!(load_model(&dir.join("nope"), &device).is_err());
 }

@@ -5,7 +5,7 @@ use burn::prelude::*;
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_geom::{CandidateGrid, PoseNoise};
 use opde_model::train::candidates::training_bins;
-use opde_model::train::loss::info_nce;
+use opde_model::train::loss::{info_nce, info_nce_weighted};
 use opde_model::train::run::{RunInfo, RunState, load_checkpoint, save_checkpoint};
 use opde_model::train::trainer::{Sample, draw_sample, scalar, step_rng};
 use opde_model::train::{PooledView, TrainConfig, Trainer};
@@ -85,7 +85,7 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for truth_index in [0, 5, 359, 360, 719] {
         let truth = grid.bin(truth_index).expect("in range");
-        let bins = training_bins(&grid, truth, 64, &mut rng);
+        let bins = training_bins(&grid, truth, 64, &mut rng).bins;
         assert_eq!(bins.len(), 64);
         assert_eq!(bins[0], truth);
         let mut idx: Vec<usize> = bins.iter().map(|b| grid.index(*b)).collect();
@@ -99,7 +99,31 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
         );
     }
     let all = training_bins(&grid, grid.bin(3).expect("in range"), 5000, &mut rng);
-    assert_eq!(all.len(), 720);
+    assert_eq!(all.bins.len(), 720);
+    assert!(
+        all.log_weights.iter().all(|&w| w == 0.0),
+        "the whole grid: no correction"
+    );
+}
+
+#[test]
+fn sampled_negatives_carry_the_logq_correction() {
+    let grid = CandidateGrid::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let c = training_bins(&grid, grid.bin(100).expect("in range"), 128, &mut rng);
+    // Truth + 8 near neighbours + the flipped twin stand for themselves; the 118 random bins
+    // stand for the 710 others: ln(710 / 118) = 1.794 6.
+    assert_eq!(c.log_weights.len(), 128);
+    assert!(c.log_weights[..10].iter().all(|&w| w == 0.0));
+    assert!(
+        c.log_weights[10..]
+            .iter()
+            .all(|&w| (w - 1.794_6).abs() < 1e-4)
+    );
+    // With equal logits the corrected sampled loss is the whole grid's: ln 720 = 6.579 251.
+    let logits = Tensor::<1>::zeros([128], &Device::default());
+    let loss = scalar(&info_nce_weighted(logits, &c.log_weights)).expect("finite");
+    assert!((loss - 6.579_251).abs() < 1e-4, "{loss}");
 }
 
 #[test]
@@ -179,6 +203,7 @@ fn resume_gives_the_weights_of_an_uninterrupted_run() {
         validation_split: "test".into(),
         validation_cases: 0,
         git_revision: "test".into(),
+        init_from: None,
     };
     info.model.dropout = 0.1;
     info.model.keypoint_dropout = 0.1;
@@ -305,4 +330,46 @@ fn regression_unused_encoder_branch_leaks_memory() {
     steps(10, &mut t);
     let grown = resident_mb() - before;
     assert!(grown < 100.0, "10 steps grew the process by {grown:.0} MB");
+}
+
+#[test]
+fn warm_start_begins_from_the_model_and_trains_on() {
+    let cfg = tiny_config();
+    let spec = spec_of(&stepped_shaft());
+    let (mut a, sample, _) = trainer_and_sample(&cfg, 2, 5);
+    let views = pool(2);
+    for _ in 0..2 {
+        a.step(&views, &spec).expect("steps");
+    }
+    let dir = std::env::temp_dir().join(format!("opde-warm-{}", std::process::id()));
+    let meta = opde_model::ModelMeta {
+        format: opde_model::checkpoint::MODEL_FORMAT.into(),
+        config: cfg.clone(),
+        object: spec.clone(),
+        obj_id: Some(1),
+        calibration: None,
+    };
+    opde_model::save_model(&dir, &a.inference_net(), &meta).expect("saves");
+    let logits = |t: &Trainer| {
+        let x = InputTensors::new(&sample.input, &t.device);
+        t.inference_net()
+            .forward(&x)
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32")
+    };
+    let mut b =
+        Trainer::new(cfg.clone(), train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
+    assert_ne!(logits(&b), logits(&a), "a fresh trainer differs");
+    b.warm_start(&dir, &spec).expect("same config and part");
+    assert_eq!(logits(&b), logits(&a), "starts from the model's weights");
+    b.step(&views, &spec).expect("trains on");
+    assert_ne!(logits(&b), logits(&a), "the weights are trainable");
+    // Another model config is refused.
+    let mut wide = cfg.clone();
+    wide.key_width = 8;
+    let mut c = Trainer::new(wide, train_config(64, 1e-3), 32, &Device::flex()).expect("valid");
+    let e = c.warm_start(&dir, &spec).expect_err("other config");
+    assert!(e.to_string().contains("model config"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,9 +3,10 @@
 //! Layout (DESIGN.md): `models/obj_NNNNNN.ply`, `models/models_info.json`,
 //! `models/opde_objects.json` (opde's symmetry frames), `train/NNNNNN/`, `test/NNNNNN/`, plus
 //! `camera.json` and `opde_synth.json` (the settings, for provenance). Scene `i` of `N` goes to
-//! `test/` when `i ≥ N − round(N · test_fraction)`. Noise discipline: train scenes are written
-//! with `train_noise` (none by default: the trainer adds noise on the fly), test scenes with
-//! `test_noise` (the fixed, seeded default).
+//! `test/` when `i ≥ N − round(N · test_fraction)`; the `val_scenes` extra scenes `N, N + 1, …`
+//! go to `val/`. Noise discipline: train scenes are written with `train_noise` (none by default:
+//! the trainer adds noise on the fly), test and val scenes with `test_noise` (the fixed, seeded
+//! default).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -49,6 +50,11 @@ pub struct SynthConfig {
     pub train_noise: NoiseConfig,
     pub test_noise: NoiseConfig,
     pub test_fraction: f32,
+    /// Extra scenes after the `scenes` ones, written to `val/` with the test noise: held out
+    /// from training and from the test split, for choosing checkpoints and calibrating. The
+    /// train and test scenes do not depend on it (each scene has its own random stream).
+    #[serde(default)]
+    pub val_scenes: u32,
 }
 
 impl SynthConfig {
@@ -65,6 +71,7 @@ impl SynthConfig {
             train_noise: NoiseConfig::none(),
             test_noise: NoiseConfig::default(),
             test_fraction: 0.1,
+            val_scenes: 0,
         }
     }
 
@@ -115,7 +122,9 @@ impl SynthConfig {
     }
 
     pub fn split_of(&self, scene: u32) -> &'static str {
-        if scene >= self.scenes - self.test_scenes() {
+        if scene >= self.scenes {
+            "val"
+        } else if scene >= self.scenes - self.test_scenes() {
             "test"
         } else {
             "train"
@@ -141,6 +150,7 @@ pub struct Summary {
     pub scenes: u32,
     pub train_scenes: u32,
     pub test_scenes: u32,
+    pub val_scenes: u32,
     pub instances: usize,
     /// Instances with visibility ≥ 0.5 (the ones training and evaluation use).
     pub visible_half: usize,
@@ -163,7 +173,10 @@ fn distractor_mesh() -> opde_geom::TriMesh {
 
 /// Checks that `out` can be written and holds no dataset yet; creates it.
 fn prepare_output(out: &Path) -> Result<(), SynthError> {
-    if out.join("models").exists() || out.join("train").exists() || out.join("test").exists() {
+    if ["models", "train", "test", "val"]
+        .iter()
+        .any(|d| out.join(d).exists())
+    {
         return Err(SynthError::OutputNotEmpty(out.to_path_buf()));
     }
     std::fs::create_dir_all(out.join("models")).map_err(|source| SynthError::Unwritable {
@@ -254,7 +267,7 @@ pub fn generate(
     let distractor_physics = PhysicsPart::new(&distractor_mesh, opde_geom::nalgebra::Vector3::z());
     let with_distractors = cfg.distractors.1 > 0;
     let ds = BopDataset::new(out);
-    let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.scenes)
+    let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.scenes + cfg.val_scenes)
         .into_par_iter()
         .map(|scene| {
             let split = cfg.split_of(scene);
@@ -265,7 +278,7 @@ pub fn generate(
                 distractors: cfg.distractors,
                 bin: &cfg.bin,
                 camera: &cfg.camera,
-                noise: if split == "test" {
+                noise: if split != "train" {
                     &cfg.test_noise
                 } else {
                     &cfg.train_noise
@@ -302,9 +315,10 @@ pub fn generate(
         })
         .collect();
     let mut summary = Summary {
-        scenes: cfg.scenes,
+        scenes: cfg.scenes + cfg.val_scenes,
         train_scenes: cfg.scenes - cfg.test_scenes(),
         test_scenes: cfg.test_scenes(),
+        val_scenes: cfg.val_scenes,
         instances: 0,
         visible_half: 0,
         wall: Duration::ZERO,

@@ -106,3 +106,31 @@ fn same_seed_same_bytes_other_seed_other_bytes() {
     assert_ne!(da, dc, "different seeds, same bytes");
     assert_eq!(da, GOLDEN_DIGEST, "the generator's output changed");
 }
+
+#[test]
+fn val_scenes_leave_the_train_and_test_scenes_as_they_were() {
+    let (a, b) = (scratch("val-none"), scratch("val-one"));
+    generate(&tiny("builtin:object-2", 5), &a, &|_| {}).expect("generates");
+    let mut cfg = tiny("builtin:object-2", 5);
+    cfg.val_scenes = 1;
+    let summary = generate(&cfg, &b, &|_| {}).expect("generates");
+    assert_eq!(
+        (
+            summary.train_scenes,
+            summary.test_scenes,
+            summary.val_scenes
+        ),
+        (1, 1, 1)
+    );
+    for split in ["train", "test"] {
+        assert_eq!(
+            digest(&a.join(split)),
+            digest(&b.join(split)),
+            "{split}/ changed"
+        );
+    }
+    // The val scene comes after the others.
+    let ds = BopDataset::new(&b);
+    assert_eq!(ds.scene_ids("val").expect("val split"), vec![2]);
+    assert!(!a.join("val").exists());
+}

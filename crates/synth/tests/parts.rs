@@ -1,8 +1,8 @@
 //! The built-in parts: closed, outward, sized like real parts, symmetric apart from their cue.
 
-use opde_geom::mesh::{AxisChoice, analyse_mesh};
+use opde_geom::mesh::{AxisChoice, analyse_mesh, cue_keypoints};
 use opde_geom::nalgebra::Vector3;
-use opde_synth::parts::{BUILTIN_PARTS, builtin_part};
+use opde_synth::parts::{BUILTIN_PARTS, OBJECT_2_RECESS_OFFSET, builtin_part};
 
 fn volume(m: &opde_geom::TriMesh) -> f32 {
     (0..m.triangles.len())
@@ -85,4 +85,45 @@ fn auto_axis_of_cued_parts_is_their_true_axis() {
         assert!(off < 0.1, "{name}: axis {axis:?} is {off}° off z");
         assert!(o.x.hypot(o.y) < 0.05, "{name}: axis passes {o:?}");
     }
+}
+
+#[test]
+fn cue_keypoints_land_on_the_recess_face_and_nowhere_on_a_plain_shaft() {
+    // object-2's recess lies in its top face (z = 14 in the model frame), centred 4.5 mm off the
+    // axis; the cue is that face's band the recess sweeps under revolution, and the recess.
+    let mesh = builtin_part("object-2").expect("built in");
+    let a = analyse_mesh(&mesh, AxisChoice::Auto, 32, 0).expect("valid");
+    let near_recess_band = |p: &opde_geom::nalgebra::Point3<f32>| {
+        let r = p.x.hypot(p.y);
+        p.z > 11.0 && (r - OBJECT_2_RECESS_OFFSET).abs() < 3.6
+    };
+    let spread = a
+        .keypoints_obj
+        .iter()
+        .filter(|p| near_recess_band(p))
+        .count();
+    let (k, placed) = cue_keypoints(&mesh, &a.frame, 32, 16, 0).expect("valid");
+    assert_eq!((k.len(), placed), (32, 16));
+    assert_eq!(
+        &k[..16],
+        &a.keypoints_obj[..16],
+        "the spread ones are FPS as before"
+    );
+    let on_band = k[16..].iter().filter(|p| near_recess_band(p)).count();
+    assert_eq!(
+        on_band,
+        16,
+        "every cue keypoint on the recess band: {:?}",
+        &k[16..]
+    );
+    assert!(
+        spread <= 8,
+        "{spread} of 32 spread keypoints already on the band"
+    );
+    // No cue: all 32 spread, as plain FPS.
+    let shaft = builtin_part("shaft").expect("built in");
+    let s = analyse_mesh(&shaft, AxisChoice::Auto, 32, 0).expect("valid");
+    let (k, placed) = cue_keypoints(&shaft, &s.frame, 32, 16, 0).expect("valid");
+    assert_eq!(placed, 0);
+    assert_eq!(k, s.keypoints_obj);
 }

@@ -125,6 +125,53 @@ pub fn analyse_mesh(
     })
 }
 
+/// A surface sample is on a revolution cue when revolving it by one of the residual angles
+/// takes it at least this far from the surface.
+pub const CUE_MIN_MM: f32 = 0.3;
+
+/// Keypoints for a part with a revolution cue: `total − on_cue` farthest-point-sampled over the
+/// whole surface, then `on_cue` farthest-point-sampled among the surface samples that lie on the
+/// cue (those that revolving about the axis moves off the surface by ≥ [`CUE_MIN_MM`]: the
+/// recess and the face around it, a tack). With 32 keypoints spread evenly only 1–2 land near
+/// a small cue, and only keypoints there tell revolutions apart. Returns the keypoints (object
+/// frame) and how many lie on the cue: 0 when the part has no cue, and then all are spread.
+pub fn cue_keypoints(
+    mesh: &TriMesh,
+    frame: &SymmetryFrame,
+    total: usize,
+    on_cue: usize,
+    seed: u64,
+) -> Result<(Vec<Point3<f32>>, usize), GeomError> {
+    mesh.validate()?;
+    let distance = MeshDistance::new(mesh);
+    let pool = sample_surface(mesh, KEYPOINT_POOL.max(total), seed ^ 0x6b65_7970)?.points;
+    let revolutions: Vec<_> = RESIDUAL_ANGLES_DEG
+        .iter()
+        .map(|&a| frame.revolve_obj(a))
+        .collect();
+    let cue: Vec<Point3<f32>> = pool
+        .iter()
+        .filter(|p| {
+            revolutions
+                .iter()
+                .any(|t| distance.distance(&(t * *p)) >= CUE_MIN_MM)
+        })
+        .copied()
+        .collect();
+    let on_cue = on_cue.min(total).min(cue.len());
+    let pick = |from: &[Point3<f32>], n: usize| -> Result<Vec<Point3<f32>>, GeomError> {
+        Ok(farthest_point_sampling(from, n)?
+            .into_iter()
+            .map(|i| from[i])
+            .collect())
+    };
+    let mut keypoints = pick(&pool, total - on_cue)?;
+    if on_cue > 0 {
+        keypoints.extend(pick(&cue, on_cue)?);
+    }
+    Ok((keypoints, on_cue))
+}
+
 /// Angles (degrees) of the cheaper objective the axis refinement minimises.
 const REFINE_ANGLES_DEG: [f32; 3] = [73.0, 180.0, 307.0];
 /// Samples used by the refinement's objective.

@@ -6,7 +6,10 @@ mod closest;
 mod revolve;
 mod sample;
 
-pub use analysis::{AxisChoice, MeshAnalysis, SymmetryResiduals, analyse_mesh, symmetry_residuals};
+pub use analysis::{
+    AxisChoice, CUE_MIN_MM, MeshAnalysis, SymmetryResiduals, analyse_mesh, cue_keypoints,
+    symmetry_residuals,
+};
 pub use closest::MeshDistance;
 pub use revolve::revolve_profile;
 pub use sample::{SurfaceSamples, sample_surface};

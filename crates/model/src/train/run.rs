@@ -42,6 +42,9 @@ pub struct RunInfo {
     pub validation_split: String,
     pub validation_cases: usize,
     pub git_revision: String,
+    /// The model folder whose weights the run started from (`opde train --init-from`).
+    #[serde(default)]
+    pub init_from: Option<PathBuf>,
 }
 
 impl RunInfo {
@@ -60,6 +63,7 @@ impl RunInfo {
             config: self.model.clone(),
             object: self.object.clone(),
             obj_id: Some(self.obj_id),
+            calibration: None,
         }
     }
 }

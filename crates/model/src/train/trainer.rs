@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::input::prepare_for;
 use crate::network::{DropoutMasks, InputTensors, PoseNet};
 use crate::train::candidates::training_bins;
-use crate::train::loss::info_nce;
+use crate::train::loss::info_nce_weighted;
 use crate::train::pool::PooledView;
 use crate::{ModelConfig, ModelError};
 
@@ -43,6 +43,12 @@ pub struct TrainConfig {
     /// frame, known exactly from the ground truth.
     #[serde(default)]
     pub aux_weight: f32,
+    /// Shift each sub-sampled random negative's logit by `ln(rest / drawn)` (the logQ
+    /// correction, `crate::train::candidates`), so the sampled loss estimates the whole grid's
+    /// and the model is not under-confident over the whole grid. Runs saved before it existed
+    /// read `false` and resume as they were.
+    #[serde(default)]
+    pub correct_sampling: bool,
 }
 
 impl Default for TrainConfig {
@@ -58,6 +64,7 @@ impl Default for TrainConfig {
             pose_noise: PoseNoise::default(),
             seed: 1,
             aux_weight: 0.0,
+            correct_sampling: true,
         }
     }
 }
@@ -102,6 +109,9 @@ pub struct Sample {
     /// weights (0 off the part; the azimuth terms fade out near the axis).
     pub aux_targets: Vec<f32>,
     pub aux_weights: Vec<f32>,
+    /// Per candidate, the log of how many grid bins it stands for (all 0 without the
+    /// correction).
+    pub log_weights: Vec<f32>,
 }
 
 /// Dense targets of the crop points (norm frame) of an input whose ground truth is `gt`;
@@ -152,7 +162,7 @@ pub fn draw_sample(
         let gt = view.cam_from_obj_gt;
         let init = random_initial_pose(&gt, &frame, &train.pose_noise, rng);
         let truth = grid.ground_truth_bin(&init, &gt, &frame);
-        let bins = training_bins(&grid, truth, train.candidates, rng);
+        let candidates = training_bins(&grid, truth, train.candidates, rng);
         let centre = frame.centre_in(&gt);
         let s: [f32; 3] =
             std::array::from_fn(|_| 1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0));
@@ -169,7 +179,7 @@ pub fn draw_sample(
             })
             .collect();
         let cloud = PointCloud::with_normals(points, view.normals.clone())?;
-        match prepare_for(&cloud, spec, &init, model, &bins, rng.random()) {
+        match prepare_for(&cloud, spec, &init, model, &candidates.bins, rng.random()) {
             Ok(input) => {
                 let unjitter = |p: Point3<f32>| {
                     let d = p - centre;
@@ -180,10 +190,16 @@ pub fn draw_sample(
                     )
                 };
                 let (aux_targets, aux_weights) = aux_targets(&input, spec, &gt, unjitter);
+                let log_weights = if train.correct_sampling {
+                    candidates.log_weights
+                } else {
+                    vec![0.0; candidates.bins.len()]
+                };
                 return Ok(Sample {
                     input,
                     aux_targets,
                     aux_weights,
+                    log_weights,
                 });
             }
             // The noise moved the crop off a sparse view: draw another.
@@ -236,6 +252,28 @@ impl Trainer {
         })
     }
 
+    /// Starts from the weights of a model folder instead of the seed's (a warm start, with a fresh
+    /// optimiser and this run's schedule). The folder must hold this run's model config and
+    /// part.
+    pub fn warm_start(
+        &mut self,
+        dir: &std::path::Path,
+        spec: &ObjectSpec,
+    ) -> Result<(), ModelError> {
+        let (net, meta) = crate::load_model(dir, &self.device)?;
+        if meta.config != self.model {
+            return Err(ModelError::Config(format!(
+                "{} was made with another model config than this run's ({:?} vs {:?}; compare its model.json with the run's flags)",
+                dir.display(),
+                meta.config.name,
+                self.model.name
+            )));
+        }
+        crate::check_object(&meta, spec)?;
+        self.net = net;
+        Ok(())
+    }
+
     /// One optimisation step on `batch` fresh samples; returns the mean loss.
     pub fn step(&mut self, pool: &[PooledView], spec: &ObjectSpec) -> Result<f32, ModelError> {
         if pool.is_empty() {
@@ -257,7 +295,8 @@ impl Trainer {
         Ok(value)
     }
 
-    /// The loss of one sample (with dropout): InfoNCE with the true candidate first, plus
+    /// The loss of one sample (with dropout): InfoNCE with the true candidate first (each logit
+    /// shifted by its log-weight), plus
     /// `aux_weight` × the dense loss.
     pub fn sample_loss(&self, sample: &Sample, rng: &mut impl Rng) -> Tensor<1> {
         let t = InputTensors::new(&sample.input, &self.device);
@@ -271,7 +310,7 @@ impl Trainer {
         let (logits, aux) = self
             .net
             .forward_train(&t, &masks, self.train.aux_weight != 0.0);
-        let loss = info_nce(logits, 0);
+        let loss = info_nce_weighted(logits, &sample.log_weights);
         let Some(aux) = aux else {
             return loss;
         };

@@ -1,0 +1,133 @@
+//! `opde calibrate`: fits the temperature of a model on a held-out split (temperature scaling)
+//! and writes it into the model's `model.json`; prints coverage and precision before and after.
+
+use anyhow::{Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use opde_data::bop::BopDataset;
+use opde_eval::{CalibrationCase, Evaluation, Policy, PoseDistribution, fit_temperature, mean_nll};
+use opde_model::bop_views::split_views;
+use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name, prepare};
+
+use crate::args::CalibrateArgs;
+
+pub fn run(a: CalibrateArgs) -> Result<()> {
+    if a.split == "test" {
+        eprintln!(
+            "warning: calibrating on the test split makes its later coverage/precision optimistic: use a held-out split (opde synth --val-scenes N writes val/)"
+        );
+    }
+    let policies = vec![
+        Policy::from_name("reflection", a.tau, a.window_deg)?,
+        Policy::from_name("pose", a.tau, a.window_deg)?,
+    ];
+    let device = device_by_name(&a.device)?;
+    let predictor = Predictor::load(&a.model, &device)?;
+    let ds = BopDataset::new(&a.data);
+    let (obj_id, spec) = ds.object(predictor.meta().obj_id)?;
+    check_object(predictor.meta(), &spec)?;
+    let cases = held_out_cases(&predictor, &ds, obj_id, &a)?;
+    if cases.is_empty() {
+        bail!(
+            "{}: no usable instance of object {obj_id} in split {:?}",
+            a.data.display(),
+            a.split
+        );
+    }
+    let before = mean_nll(&cases, 1.0);
+    let t = fit_temperature(&cases)?;
+    let after = mean_nll(&cases, t as f64);
+    let table = |temperature: f32| -> Result<Evaluation> {
+        let mut eval = Evaluation::new(&spec.name, policies.clone());
+        for c in &cases {
+            let logits: Vec<f32> = c.logits.iter().map(|l| l / temperature).collect();
+            let d = PoseDistribution::from_logits(*predictor.grid(), &logits)?;
+            let truth = predictor.grid().bin(c.truth).expect("index from the grid");
+            eval.add(&d, truth)?;
+        }
+        Ok(eval)
+    };
+    println!(
+        "{} on {} split {:?}: {} cases\n",
+        a.model.display(),
+        a.data.display(),
+        a.split,
+        cases.len()
+    );
+    println!(
+        "uncalibrated (T = 1), mean −ln p(true bin) {before:.3}:\n\n{}",
+        table(1.0)?.markdown()
+    );
+    println!(
+        "calibrated (T = {t:.3}), mean −ln p(true bin) {after:.3}:\n\n{}",
+        table(t)?.markdown()
+    );
+    if a.dry_run {
+        println!("--dry-run: {} left as it was", a.model.display());
+        return Ok(());
+    }
+    let mut meta = predictor.meta().clone();
+    meta.calibration = Some(Calibration {
+        temperature: t,
+        data: a.data.display().to_string(),
+        split: a.split.clone(),
+        cases: cases.len(),
+        nll_before: before,
+        nll_after: after,
+    });
+    meta.write(&a.model)?;
+    println!(
+        "wrote temperature {t:.3} into {}/model.json",
+        a.model.display()
+    );
+    Ok(())
+}
+
+/// The raw logits (whole grid) and true bin of every usable instance of the split, one seeded
+/// initial pose each, as `opde eval` draws them.
+fn held_out_cases(
+    predictor: &Predictor,
+    ds: &BopDataset,
+    obj_id: u32,
+    a: &CalibrateArgs,
+) -> Result<Vec<CalibrationCase>> {
+    let meta = predictor.meta();
+    let frame = meta.object.frame();
+    let grid = *predictor.grid();
+    let images = split_views(ds, &a.split, obj_id, a.min_visib)?;
+    let total: usize = images.iter().map(|i| i.views.len()).sum();
+    let total = a.limit.map_or(total, |l| l.min(total));
+    let bar = ProgressBar::new(total as u64).with_style(
+        ProgressStyle::with_template(
+            "{spinner} scoring [{bar:30}] {pos}/{len} instances, ETA {eta}",
+        )?
+        .progress_chars("=> "),
+    );
+    let mut cases = Vec::with_capacity(total);
+    let mut seen = 0;
+    'images: for image in &images {
+        let cloud = image.camera.cloud(&image.read_depth()?);
+        for view in &image.views {
+            if seen == total {
+                break 'images;
+            }
+            seen += 1;
+            bar.inc(1);
+            let case = image.case(view, 0, a.seed, &frame, &grid);
+            let x = match prepare(
+                &cloud,
+                &meta.object,
+                &case.cam_from_obj_init,
+                &meta.config,
+                case.seed,
+            ) {
+                Ok(x) => x,
+                Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => continue,
+                Err(e) => return Err(e.into()),
+            };
+            let (logits, _) = predictor.logits(&x)?;
+            cases.push(CalibrationCase::new(logits, grid.index(case.truth))?);
+        }
+    }
+    bar.finish_and_clear();
+    Ok(cases)
+}
