@@ -1,10 +1,14 @@
-//! `opde calibrate`: fits the temperature of a model on a held-out split (temperature scaling)
-//! and writes it into the model's `model.json`; prints coverage and precision before and after.
+//! `opde calibrate`: fits a model's two temperatures (revolution and reflection: temperature
+//! scaling, `opde_eval::Temperatures`) on a held-out split and writes them into its
+//! `model.json`; prints coverage and precision before and after.
 
 use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
-use opde_eval::{CalibrationCase, Evaluation, Policy, PoseDistribution, fit_temperature, mean_nll};
+use opde_eval::{
+    CalibrationCase, Evaluation, Policy, PoseDistribution, Temperatures, fit_temperatures,
+    mean_nll, mean_reflection_nll,
+};
 use opde_model::bop_views::split_views;
 use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name, prepare};
 
@@ -33,14 +37,21 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             a.split
         );
     }
-    let before = mean_nll(&cases, 1.0);
-    let t = fit_temperature(&cases)?;
-    let after = mean_nll(&cases, t as f64);
-    let table = |temperature: f32| -> Result<Evaluation> {
+    let halves = 2;
+    let plain = Temperatures::default();
+    let t = fit_temperatures(&cases, halves)?;
+    let nll = |t: &Temperatures| {
+        (
+            mean_nll(&cases, halves, t),
+            mean_reflection_nll(&cases, halves, t),
+        )
+    };
+    let (before, refl_before) = nll(&plain);
+    let (after, refl_after) = nll(&t);
+    let table = |t: &Temperatures| -> Result<Evaluation> {
         let mut eval = Evaluation::new(&spec.name, policies.clone());
         for c in &cases {
-            let logits: Vec<f32> = c.logits.iter().map(|l| l / temperature).collect();
-            let d = PoseDistribution::from_logits(*predictor.grid(), &logits)?;
+            let d = PoseDistribution::from_logits(*predictor.grid(), &t.apply(&c.logits, halves))?;
             let truth = predictor.grid().bin(c.truth).expect("index from the grid");
             eval.add(&d, truth)?;
         }
@@ -54,12 +65,14 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         cases.len()
     );
     println!(
-        "uncalibrated (T = 1), mean −ln p(true bin) {before:.3}:\n\n{}",
-        table(1.0)?.markdown()
+        "uncalibrated: mean −ln p(true bin) {before:.3}, −ln p(true reflection) {refl_before:.3}\n\n{}",
+        table(&plain)?.markdown()
     );
     println!(
-        "calibrated (T = {t:.3}), mean −ln p(true bin) {after:.3}:\n\n{}",
-        table(t)?.markdown()
+        "calibrated (revolution T = {:.3}, reflection T = {:.3}): mean −ln p(true bin) {after:.3}, −ln p(true reflection) {refl_after:.3}\n\n{}",
+        t.revolution,
+        t.reflection,
+        table(&t)?.markdown()
     );
     if a.dry_run {
         println!("--dry-run: {} left as it was", a.model.display());
@@ -67,16 +80,19 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     }
     let mut meta = predictor.meta().clone();
     meta.calibration = Some(Calibration {
-        temperature: t,
+        revolution_temperature: t.revolution,
+        reflection_temperature: t.reflection,
         data: a.data.display().to_string(),
         split: a.split.clone(),
         cases: cases.len(),
         nll_before: before,
         nll_after: after,
+        reflection_nll_before: refl_before,
+        reflection_nll_after: refl_after,
     });
     meta.write(&a.model)?;
     println!(
-        "wrote temperature {t:.3} into {}/model.json",
+        "wrote the temperatures into {}/model.json",
         a.model.display()
     );
     Ok(())

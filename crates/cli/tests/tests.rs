@@ -619,12 +619,16 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     let c = calibrated.to_str().expect("utf-8");
     let o = opde(&["calibrate", "--model", c, "--data", d]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("calibrated (T = "), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("calibrated (revolution T = "),
+        "{}",
+        stdout(&o)
+    );
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(calibrated.join("model.json")).expect("written"),
     )
     .expect("JSON");
-    let t = meta["calibration"]["temperature"]
+    let t = meta["calibration"]["reflection_temperature"]
         .as_f64()
         .expect("a temperature");
     assert!(t > 0.0 && meta["calibration"]["split"] == "val", "{meta}");

@@ -1,11 +1,19 @@
 //! Temperature scaling (Guo et al., "On Calibration of Modern Neural Networks", ICML 2017,
-//! § 4.2): one scalar `T` divides every logit. Fitted on held-out cases by the mean negative
-//! log-likelihood of the true bin, it makes the probabilities honest without moving any argmax,
-//! so it changes how often a rule is certain, not what it decides.
+//! § 4.2), in two factors: the distribution over the grid is `p(r, a) = p(r) · p(a | r)`, and
+//! each factor gets its own temperature, fitted on held-out cases by the negative log-likelihood
+//! of the truth. With logits `l`:
+//!
+//! - `s = l / T` (the revolution temperature), `z_r = logsumexp_a s(r, a)`;
+//! - `ln p(a | r) = s(r, a) − z_r`, `ln p(r) = log-softmax(z / T_r)` (the reflection temperature).
+//!
+//! With `T_r = 1` this is plain temperature scaling. A second factor is needed because one
+//! temperature is fitted mostly to the revolution (hundreds of bins) and leaves the reflection,
+//! a two-way choice, as under- or over-confident as it was. Neither moves an argmax within its
+//! factor: calibration changes how often a rule is certain, not what it decides.
 
 use crate::EvalError;
 
-/// The fitted temperature lies within this range.
+/// The fitted temperatures lie within this range.
 pub const TEMPERATURE_RANGE: (f64, f64) = (0.05, 20.0);
 
 /// One held-out case: the logits over the whole grid and the index of the true bin.
@@ -13,6 +21,70 @@ pub const TEMPERATURE_RANGE: (f64, f64) = (0.05, 20.0);
 pub struct CalibrationCase {
     pub logits: Vec<f32>,
     pub truth: usize,
+}
+
+/// The two temperatures (1 and 1: the raw softmax).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Temperatures {
+    pub revolution: f32,
+    pub reflection: f32,
+}
+
+impl Default for Temperatures {
+    fn default() -> Self {
+        Self {
+            revolution: 1.0,
+            reflection: 1.0,
+        }
+    }
+}
+
+fn log_sum_exp(v: impl Iterator<Item = f64> + Clone) -> f64 {
+    let max = v.clone().fold(f64::NEG_INFINITY, f64::max);
+    max + v.map(|x| (x - max).exp()).sum::<f64>().ln()
+}
+
+/// Per half `r` of a grid of `halves × (logits.len() / halves)` bins: `(z_r, s(r, ·))`.
+fn factors(logits: &[f32], halves: usize, t: &Temperatures) -> Vec<(f64, Vec<f64>)> {
+    let per = logits.len() / halves;
+    logits
+        .chunks(per)
+        .map(|half| {
+            let s: Vec<f64> = half
+                .iter()
+                .map(|&l| l as f64 / t.revolution as f64)
+                .collect();
+            (log_sum_exp(s.iter().copied()), s)
+        })
+        .collect()
+}
+
+impl Temperatures {
+    /// Calibrated log-probabilities over the grid (index `r · B + a`, `halves` reflections), to
+    /// use as logits: their softmax is the calibrated distribution.
+    pub fn apply(&self, logits: &[f32], halves: usize) -> Vec<f32> {
+        let f = factors(logits, halves, self);
+        let tr = self.reflection as f64;
+        let norm = log_sum_exp(f.iter().map(|(z, _)| z / tr));
+        f.iter()
+            .flat_map(|(z, s)| {
+                let log_pr = z / tr - norm;
+                s.iter().map(move |x| (log_pr + x - z) as f32)
+            })
+            .collect()
+    }
+
+    /// `(−ln p(true bin), −ln p(true reflection))` of one case.
+    fn nll(&self, case: &CalibrationCase, halves: usize) -> (f64, f64) {
+        let f = factors(&case.logits, halves, self);
+        let per = case.logits.len() / halves;
+        let (r, a) = (case.truth / per, case.truth % per);
+        let tr = self.reflection as f64;
+        let norm = log_sum_exp(f.iter().map(|(z, _)| z / tr));
+        let log_pr = f[r].0 / tr - norm;
+        let log_pa = f[r].1[a] - f[r].0;
+        (-(log_pr + log_pa), -log_pr)
+    }
 }
 
 impl CalibrationCase {
@@ -28,33 +100,51 @@ impl CalibrationCase {
         }
         Ok(Self { logits, truth })
     }
+}
 
-    /// `−ln softmax(β · logits)[truth]`, in f64.
-    fn nll(&self, beta: f64) -> f64 {
-        let max = self
-            .logits
-            .iter()
-            .copied()
-            .fold(f32::NEG_INFINITY, f32::max) as f64;
-        let sum: f64 = self
-            .logits
-            .iter()
-            .map(|&l| (beta * (l as f64 - max)).exp())
-            .sum();
-        sum.ln() - beta * (self.logits[self.truth] as f64 - max)
+/// Mean `−ln p(true bin)` of the cases under the temperatures, over a grid of `halves`
+/// reflections.
+pub fn mean_nll(cases: &[CalibrationCase], halves: usize, t: &Temperatures) -> f64 {
+    cases.iter().map(|c| t.nll(c, halves).0).sum::<f64>() / cases.len().max(1) as f64
+}
+
+/// Mean `−ln p(true reflection)`.
+pub fn mean_reflection_nll(cases: &[CalibrationCase], halves: usize, t: &Temperatures) -> f64 {
+    cases.iter().map(|c| t.nll(c, halves).1).sum::<f64>() / cases.len().max(1) as f64
+}
+
+/// The minimum of a convex function of `β = 1/T` over [`TEMPERATURE_RANGE`], by golden-section
+/// search; returns `T`.
+fn golden_temperature(f: impl Fn(f64) -> f64) -> f32 {
+    let (mut lo, mut hi) = (1.0 / TEMPERATURE_RANGE.1, 1.0 / TEMPERATURE_RANGE.0);
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut a, mut b) = (hi - g * (hi - lo), lo + g * (hi - lo));
+    let (mut fa, mut fb) = (f(a), f(b));
+    while hi - lo > 1e-5 * (1.0 + lo) {
+        if fa <= fb {
+            hi = b;
+            (b, fb) = (a, fa);
+            a = hi - g * (hi - lo);
+            fa = f(a);
+        } else {
+            lo = a;
+            (a, fa) = (b, fb);
+            b = lo + g * (hi - lo);
+            fb = f(b);
+        }
     }
+    (2.0 / (lo + hi)) as f32
 }
 
-/// Mean `−ln p(true bin)` of the cases with every logit divided by `temperature`.
-pub fn mean_nll(cases: &[CalibrationCase], temperature: f64) -> f64 {
-    let beta = 1.0 / temperature;
-    cases.iter().map(|c| c.nll(beta)).sum::<f64>() / cases.len().max(1) as f64
-}
-
-/// The temperature within [`TEMPERATURE_RANGE`] that minimises [`mean_nll`]. The loss is convex
-/// in `β = 1/T` (a log-sum-exp of linear functions minus a linear one), so a golden-section
-/// search on β finds its minimum.
-pub fn fit_temperature(cases: &[CalibrationCase]) -> Result<f32, EvalError> {
+/// Fits the revolution temperature by the mean NLL of the true revolution given the true
+/// reflection, then the reflection temperature by the mean NLL of the true reflection. The NLL of
+/// the true bin is the sum of the two, so together they minimise it over both temperatures. Each
+/// loss is convex in its `β = 1/T` (a log-sum-exp of linear functions minus a linear one), so
+/// golden-section search finds each minimum.
+pub fn fit_temperatures(
+    cases: &[CalibrationCase],
+    halves: usize,
+) -> Result<Temperatures, EvalError> {
     if cases.is_empty() {
         return Err(EvalError::OutOfRange {
             what: "the number of calibration cases",
@@ -62,23 +152,29 @@ pub fn fit_temperature(cases: &[CalibrationCase]) -> Result<f32, EvalError> {
             got: 0.0,
         });
     }
-    let nll = |beta: f64| mean_nll(cases, 1.0 / beta);
-    let (mut lo, mut hi) = (1.0 / TEMPERATURE_RANGE.1, 1.0 / TEMPERATURE_RANGE.0);
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    let (mut a, mut b) = (hi - g * (hi - lo), lo + g * (hi - lo));
-    let (mut fa, mut fb) = (nll(a), nll(b));
-    while hi - lo > 1e-5 * (1.0 + lo) {
-        if fa <= fb {
-            hi = b;
-            (b, fb) = (a, fa);
-            a = hi - g * (hi - lo);
-            fa = nll(a);
-        } else {
-            lo = a;
-            (a, fa) = (b, fb);
-            b = lo + g * (hi - lo);
-            fb = nll(b);
-        }
+    if halves == 0 || cases.iter().any(|c| c.logits.len() % halves != 0) {
+        return Err(EvalError::WrongLength {
+            expected: halves,
+            got: cases[0].logits.len(),
+        });
     }
-    Ok((2.0 / (lo + hi)) as f32)
+    // −ln p(a | r) of the true half does not depend on T_r.
+    let revolution = golden_temperature(|beta| {
+        let t = Temperatures {
+            revolution: (1.0 / beta) as f32,
+            reflection: 1.0,
+        };
+        mean_nll(cases, halves, &t) - mean_reflection_nll(cases, halves, &t)
+    });
+    let reflection = golden_temperature(|beta| {
+        let t = Temperatures {
+            revolution,
+            reflection: (1.0 / beta) as f32,
+        };
+        mean_reflection_nll(cases, halves, &t)
+    });
+    Ok(Temperatures {
+        revolution,
+        reflection,
+    })
 }

@@ -10,7 +10,10 @@ mod metrics;
 mod plot;
 mod policy;
 
-pub use calibration::{CalibrationCase, TEMPERATURE_RANGE, fit_temperature, mean_nll};
+pub use calibration::{
+    CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, mean_nll,
+    mean_reflection_nll,
+};
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};
 pub use error::EvalError;

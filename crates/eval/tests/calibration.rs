@@ -1,4 +1,4 @@
-use opde_eval::{CalibrationCase, fit_temperature, mean_nll};
+use opde_eval::{CalibrationCase, Temperatures, fit_temperatures, mean_nll, mean_reflection_nll};
 
 /// A small deterministic generator (xorshift64*), so the test needs no RNG crate.
 struct Xorshift(u64);
@@ -12,55 +12,89 @@ impl Xorshift {
     }
 }
 
-/// Cases whose true bin is drawn from `softmax(logits / t_true)`: a model whose logits are right
-/// up to the temperature `t_true`.
-fn cases_with_temperature(t_true: f64, n: usize) -> Vec<CalibrationCase> {
+fn softmax(v: &[f32]) -> Vec<f64> {
+    let max = v.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let e: Vec<f64> = v.iter().map(|&x| (x as f64 - max).exp()).collect();
+    let s: f64 = e.iter().sum();
+    e.iter().map(|x| x / s).collect()
+}
+
+/// Cases over 2 × 20 bins whose true bin is drawn from the distribution the logits give under
+/// `truth`: a model that is right up to those temperatures.
+fn cases_made_with(truth: Temperatures, n: usize) -> Vec<CalibrationCase> {
     let mut rng = Xorshift(0x9E37_79B9_7F4A_7C15);
     (0..n)
         .map(|_| {
-            let logits: Vec<f32> = (0..40).map(|_| (4.0 * rng.uniform()) as f32).collect();
-            let w: Vec<f64> = logits.iter().map(|&l| (l as f64 / t_true).exp()).collect();
-            let total: f64 = w.iter().sum();
-            let mut u = rng.uniform() * total;
-            let truth = w
+            // One half a little likelier, so the reflection is neither sure nor a coin toss.
+            let tilt = 3.0 * rng.uniform() - 1.5;
+            let logits: Vec<f32> = (0..40)
+                .map(|i| (4.0 * rng.uniform() + if i < 20 { tilt } else { 0.0 }) as f32)
+                .collect();
+            let p = softmax(&truth.apply(&logits, 2));
+            let mut u = rng.uniform();
+            let index = p
                 .iter()
                 .position(|&x| {
                     u -= x;
                     u <= 0.0
                 })
-                .unwrap_or(w.len() - 1);
-            CalibrationCase::new(logits, truth).expect("valid")
+                .unwrap_or(p.len() - 1);
+            CalibrationCase::new(logits, index).expect("valid")
         })
         .collect()
 }
 
 #[test]
-fn mean_nll_matches_a_hand_computed_value() {
-    // softmax([0, ln 3]) = [1/4, 3/4]: −ln(3/4) = 0.287 682; at T = 1/2 the logits double:
-    // softmax([0, ln 9]) = [1/10, 9/10]: −ln(0.9) = 0.105 361.
-    let c = CalibrationCase::new(vec![0.0, 3f32.ln()], 1).expect("valid");
-    assert!((mean_nll(std::slice::from_ref(&c), 1.0) - 0.287_682).abs() < 1e-6);
-    assert!((mean_nll(&[c], 0.5) - 0.105_361).abs() < 1e-6);
+fn nll_matches_hand_computed_values() {
+    // Logits [0, ln 3 | ln 2, ln 2] over 2 × 2 bins: softmax = [1, 3, 2, 2] / 8.
+    let logits = vec![0.0, 3f32.ln(), 2f32.ln(), 2f32.ln()];
+    let c = CalibrationCase::new(logits.clone(), 1).expect("valid");
+    let plain = Temperatures::default();
+    let cases = std::slice::from_ref(&c);
+    // −ln(3/8) = 0.980 829; the true reflection (half 0) holds 4/8: −ln 0.5 = ln 2.
+    assert!((mean_nll(cases, 2, &plain) - 0.980_829).abs() < 1e-6);
+    assert!((mean_reflection_nll(cases, 2, &plain) - std::f64::consts::LN_2).abs() < 1e-6);
+    // T_r = 1 is plain temperature scaling: at T = 1/2 the weights square: [1, 9, 4, 4] / 18.
+    let half = Temperatures {
+        revolution: 0.5,
+        reflection: 1.0,
+    };
+    assert!((mean_nll(cases, 2, &half) - (18f64 / 9.0).ln()).abs() < 1e-6);
+    // The reflection temperature leaves p(a | r) alone and sharpens p(r): z = [ln 4, ln 4] is
+    // even, so any T_r keeps 1/2; calibrated log-probabilities still sum to one.
+    let sharp = Temperatures {
+        revolution: 1.0,
+        reflection: 0.25,
+    };
+    assert!((mean_reflection_nll(cases, 2, &sharp) - std::f64::consts::LN_2).abs() < 1e-6);
+    let total: f64 = softmax(&sharp.apply(&logits, 2)).iter().sum();
+    assert!((total - 1.0).abs() < 1e-9);
 }
 
 #[test]
-fn fit_temperature_recovers_the_temperature_of_the_data() {
-    for t_true in [0.5, 1.0, 2.0] {
-        let cases = cases_with_temperature(t_true, 4000);
-        let t = fit_temperature(&cases).expect("cases") as f64;
+fn fit_recovers_the_temperatures_of_the_data() {
+    for (rev, refl) in [(1.0, 1.0), (0.5, 1.0), (1.0, 0.4), (2.0, 0.5)] {
+        let truth = Temperatures {
+            revolution: rev,
+            reflection: refl,
+        };
+        let cases = cases_made_with(truth, 6000);
+        let t = fit_temperatures(&cases, 2).expect("cases");
         assert!(
-            (t / t_true - 1.0).abs() < 0.08,
-            "fitted {t}, data made at {t_true}"
+            (t.revolution / rev - 1.0).abs() < 0.1 && (t.reflection / refl - 1.0).abs() < 0.15,
+            "fitted {t:?}, data made at {truth:?}"
         );
-        // It is the minimum: nudging it either way costs.
-        let best = mean_nll(&cases, t);
-        assert!(best <= mean_nll(&cases, t * 1.1) && best <= mean_nll(&cases, t / 1.1));
     }
 }
 
 #[test]
-fn fit_temperature_refuses_no_cases_and_bad_logits() {
-    assert!(fit_temperature(&[]).is_err());
+fn fit_refuses_no_cases_and_bad_logits() {
+    assert!(fit_temperatures(&[], 2).is_err());
+    let odd = CalibrationCase::new(vec![0.0, 1.0, 2.0], 0).expect("valid");
+    assert!(
+        fit_temperatures(&[odd], 2).is_err(),
+        "3 bins are not 2 halves"
+    );
     assert!(CalibrationCase::new(vec![0.0, f32::NAN], 0).is_err());
     assert!(CalibrationCase::new(vec![0.0, 1.0], 2).is_err());
 }

@@ -7,6 +7,7 @@ use std::path::Path;
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
 use opde_data::ObjectSpec;
+use opde_eval::Temperatures;
 use serde::{Deserialize, Serialize};
 
 use crate::network::PoseNet;
@@ -24,29 +25,38 @@ pub struct ModelMeta {
     pub object: ObjectSpec,
     #[serde(default)]
     pub obj_id: Option<u32>,
-    /// The temperature that divides the logits, fitted on held-out data (`opde calibrate`);
+    /// The temperatures that calibrate the logits, fitted on held-out data (`opde calibrate`);
     /// none: the raw softmax.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
 }
 
-/// How a model's temperature was fitted (kept in `model.json` for provenance).
+/// How a model's temperatures were fitted (kept in `model.json` for provenance); see
+/// `opde_eval::Temperatures` for what each divides.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
-    pub temperature: f32,
+    pub revolution_temperature: f32,
+    pub reflection_temperature: f32,
     /// Dataset folder and split of the held-out cases, and how many.
     pub data: String,
     pub split: String,
     pub cases: usize,
-    /// Mean −ln p(true bin) of those cases before and after.
+    /// Mean −ln p(true bin) and −ln p(true reflection) of those cases, before and after.
     pub nll_before: f64,
     pub nll_after: f64,
+    pub reflection_nll_before: f64,
+    pub reflection_nll_after: f64,
 }
 
 impl ModelMeta {
-    /// The temperature the logits are divided by (1 uncalibrated).
-    pub fn temperature(&self) -> f32 {
-        self.calibration.as_ref().map_or(1.0, |c| c.temperature)
+    /// The temperatures the logits are calibrated with (1 and 1 uncalibrated).
+    pub fn temperatures(&self) -> Temperatures {
+        self.calibration
+            .as_ref()
+            .map_or(Temperatures::default(), |c| Temperatures {
+                revolution: c.revolution_temperature,
+                reflection: c.reflection_temperature,
+            })
     }
 
     /// Writes `model.json` into a model folder (the weights stay as they are).
@@ -87,12 +97,16 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     })?;
     let meta: ModelMeta = serde_json::from_slice(&text)
         .map_err(|e| err(&meta_path, format!("invalid model metadata: {e}")))?;
-    if !(meta.temperature().is_finite() && meta.temperature() > 0.0) {
+    let t = meta.temperatures();
+    if ![t.revolution, t.reflection]
+        .iter()
+        .all(|t| t.is_finite() && *t > 0.0)
+    {
         return Err(err(
             &meta_path,
             format!(
-                "the calibration temperature is {}: it must be positive (rerun opde calibrate)",
-                meta.temperature()
+                "the calibration temperatures are {} and {}: they must be positive (rerun opde calibrate)",
+                t.revolution, t.reflection
             ),
         ));
     }

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use burn::prelude::*;
-use opde_eval::PoseDistribution;
+use opde_eval::{PoseDistribution, Temperatures};
 use opde_geom::nalgebra::Point3;
 use opde_geom::{CandidateGrid, PointCloud, Pose};
 
@@ -103,7 +103,7 @@ impl Predictor {
         self.score(&x)
     }
 
-    /// The network's raw logits over the whole grid (before the temperature) and its times.
+    /// The network's raw logits over the whole grid (before calibration) and its times.
     pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
         let tensors = InputTensors::new(x, &self.device);
         let (logits, net_times) = self.net.forward_timed(&tensors);
@@ -114,12 +114,12 @@ impl Predictor {
         Ok((logits, net_times))
     }
 
-    /// Scores a prepared input (the whole grid), with the model's calibrated temperature.
+    /// Scores a prepared input (the whole grid), with the model's calibrated temperatures.
     pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
         let (mut logits, net_times) = self.logits(x)?;
-        let t = self.meta.temperature();
-        if t != 1.0 {
-            logits.iter_mut().for_each(|l| *l /= t);
+        let t = self.meta.temperatures();
+        if t != Temperatures::default() {
+            logits = t.apply(&logits, 2);
         }
         let distribution = PoseDistribution::from_logits(self.grid, &logits)
             .map_err(|e| ModelError::Numerics(e.to_string()))?;

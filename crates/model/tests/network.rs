@@ -101,16 +101,19 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     // A calibration temperature that is not positive is refused on load.
     let mut hot = meta.clone();
     hot.calibration = Some(opde_model::Calibration {
-        temperature: -1.0,
+        revolution_temperature: 1.0,
+        reflection_temperature: -1.0,
         data: "d".into(),
         split: "val".into(),
         cases: 1,
         nll_before: 1.0,
         nll_after: 1.0,
+        reflection_nll_before: 0.5,
+        reflection_nll_after: 0.5,
     });
     hot.write(&dir).expect("writable");
     let e = load_model(&dir, &device).expect_err("negative temperature");
-    assert!(e.to_string().contains("temperature"), "{e}");
+    assert!(e.to_string().contains("temperatures"), "{e}");
     // Not a model folder.
     assert!(load_model(&dir.join("nope"), &device).is_err());
 }
