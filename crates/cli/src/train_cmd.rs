@@ -28,15 +28,8 @@ const VALIDATION_SEED: u64 = 0x005E_ED0F_7E57;
 /// Without a terminal (a log file), a status line every this many steps.
 const LOG_EVERY: u64 = 100;
 
-fn git_revision() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short=12", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
-}
+/// The commit the binary was built from (build.rs), "-dirty" with uncommitted changes.
+const GIT_REVISION: &str = env!("OPDE_GIT_REVISION");
 
 /// The part given on the command line, to check against the dataset's spec.
 fn given_spec(source: &str) -> Result<ObjectSpec> {
@@ -124,7 +117,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         min_visib: a.min_visib,
         validation_split: validation_split(ds),
         validation_cases: a.val_cases,
-        git_revision: git_revision(),
+        git_revision: GIT_REVISION.into(),
         init_from: a.init_from.clone(),
     })
 }

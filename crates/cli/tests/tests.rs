@@ -440,6 +440,9 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         "validates on the held-out split"
     );
     assert_eq!(info["train"]["correct_sampling"], true);
+    // Regression: the revision was looked up from the working directory, so a run started
+    // outside the checkout recorded "unknown"; it is the binary's own now.
+    assert_eq!(info["git_revision"], env!("OPDE_GIT_REVISION"));
     // Resuming to 6 steps continues the same run; a fresh run into the same folder is refused.
     let o = opde(&["train", "--data", d, "--out", r, "--steps", "6", "--resume"]);
     assert!(o.status.success(), "{}", stderr(&o));
