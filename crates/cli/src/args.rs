@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use opde_geom::PoseNoise;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -126,6 +127,16 @@ pub struct TrainArgs {
     /// the part also regresses where it sits on the part (axial coordinate, azimuth).
     #[arg(long, default_value_t = 0.0)]
     pub aux_weight: f32,
+    /// Revolution offsets (bins, both signs) of the near negatives every sample scores besides
+    /// the random ones, comma-separated (e.g. 1,2,4,8,12,16,24,32 to also teach the 15° window's
+    /// shoulders).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,4,8")]
+    pub near_negatives: Vec<u32>,
+    /// The error added to the truth to make each sample's initial pose: σ of translation per
+    /// axis (mm), tilt and twist (degrees); the paper's 1 mm, 3°, 0.5° by default. The model
+    /// learns to be as unsure as this noise makes it: match it to the estimator it will serve.
+    #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
+    pub pose_noise: PoseNoise,
     /// Train on the plain sampled softmax: without the logQ shift of the random negatives' logits
     /// that makes the sub-sampled loss estimate the whole grid's (runs before it: under-confident
     /// models).
@@ -243,6 +254,10 @@ pub struct EvalArgs {
     /// Extra n-fold rules to tabulate, e.g. 4-fold.
     #[arg(long)]
     pub also: Vec<String>,
+    /// The initial poses' error: σ of translation per axis (mm), tilt and twist (degrees); the
+    /// paper's 1 mm, 3°, 0.5° by default. Set it to your pose estimator's to see its coverage.
+    #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
+    pub pose_noise: PoseNoise,
     /// Seed of the initial poses and the crops.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -283,6 +298,10 @@ pub struct CalibrateArgs {
     /// Window w of the pose rule in the printed tables, degrees.
     #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
     pub window_deg: f32,
+    /// The initial poses' error: σ of translation per axis (mm), tilt and twist (degrees); the
+    /// paper's 1 mm, 3°, 0.5° by default. Set it to your pose estimator's to see its coverage.
+    #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
+    pub pose_noise: PoseNoise,
     /// Print the fit and the tables, but leave model.json as it is.
     #[arg(long)]
     pub dry_run: bool,
@@ -386,4 +405,25 @@ pub struct SynthArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+}
+
+/// `--pose-noise MM,DEG,DEG`: the initial pose's error, σ of the translation per camera axis
+/// (mm), of the tilt about each axis perpendicular to the symmetry axis and of the twist about
+/// it (degrees).
+pub fn parse_pose_noise(text: &str) -> Result<PoseNoise, String> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{text:?}: {e}; expected MM,DEG,DEG such as 1,3,0.5"))?;
+    match v[..] {
+        [t, tilt, twist] if v.iter().all(|x| x.is_finite() && *x >= 0.0) => Ok(PoseNoise {
+            translation_mm: t,
+            tilt_deg: tilt,
+            twist_deg: twist,
+        }),
+        _ => Err(format!(
+            "{text:?}: expected three non-negative numbers MM,DEG,DEG such as 1,3,0.5 (the paper's)"
+        )),
+    }
 }

@@ -128,7 +128,7 @@ fn held_out_cases(
             }
             seen += 1;
             bar.inc(1);
-            let case = image.case(view, 0, a.seed, &frame, &grid);
+            let case = image.case(view, 0, a.seed, &frame, &grid, &a.pose_noise);
             let x = match prepare(
                 &cloud,
                 &meta.object,

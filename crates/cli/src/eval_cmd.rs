@@ -46,8 +46,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
             a.min_visib
         );
     }
-    let summary =
-        serde_json::json!({"data": a.data, "split": a.split, "obj_id": obj_id, "seed": a.seed});
+    let n = a.pose_noise;
+    let noise = format!(
+        "initial-pose noise σ {} mm, {}° tilt, {}° twist",
+        n.translation_mm, n.tilt_deg, n.twist_deg
+    );
+    let summary = serde_json::json!({"data": a.data, "split": a.split, "obj_id": obj_id, "seed": a.seed,
+        "pose_noise": {"translation_mm": n.translation_mm, "tilt_deg": n.tilt_deg, "twist_deg": n.twist_deg}});
     let result = evaluate(&predictor, &images, &policies, &a, total)?;
     let eval = result.0;
     if a.json {
@@ -62,7 +67,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{} on {} split {:?}, object {obj_id}: {total} cases, {:.0} ms each\n",
+            "{} on {} split {:?}, object {obj_id}: {total} cases ({noise}), {:.0} ms each\n",
             a.model.display(),
             a.data.display(),
             a.split,
@@ -72,7 +77,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     }
     if let Some(path) = &a.report {
         let text = format!(
-            "# opde eval\n\nmodel `{}`, data `{}`, split `{}`, object {obj_id}, seed {}, {} case(s) per instance, τ = {}, w = {}°\n\n{}",
+            "# opde eval\n\nmodel `{}`, data `{}`, split `{}`, object {obj_id}, seed {}, {} case(s) per instance, {noise}, τ = {}, w = {}°\n\n{}",
             a.model.display(),
             a.data.display(),
             a.split,
@@ -118,7 +123,7 @@ fn evaluate(
                 if done == total {
                     break 'images;
                 }
-                let case = image.case(view, draw, a.seed, &frame, &grid);
+                let case = image.case(view, draw, a.seed, &frame, &grid, &a.pose_noise);
                 match predictor.predict(&cloud, &case.cam_from_obj_init, case.seed) {
                     Ok(p) => eval.add(&p.distribution, case.truth)?,
                     Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {

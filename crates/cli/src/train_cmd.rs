@@ -103,6 +103,8 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         seed: a.seed,
         aux_weight: a.aux_weight,
         correct_sampling: !a.no_sampling_correction,
+        near_negatives: a.near_negatives.clone(),
+        pose_noise: a.pose_noise,
         ..TrainConfig::default()
     };
     train.validate()?;

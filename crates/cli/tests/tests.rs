@@ -647,8 +647,23 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("optimistic"), "{}", stderr(&o));
-    let o = opde(&["eval", "--model", c, "--data", d]);
+    let o = opde(&[
+        "eval",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--pose-noise",
+        "0.25,1,0.5",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("σ 0.25 mm, 1° tilt"), "{}", stdout(&o));
+    let o = opde(&["eval", "--model", c, "--data", d, "--pose-noise", "1,3"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("MM,DEG,DEG"),
+        "{}",
+        stderr(&o)
+    );
 
     // eval prints the paper's table; a model for another part is refused.
     let report = root.join("report.md");

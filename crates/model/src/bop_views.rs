@@ -97,7 +97,8 @@ pub fn case_seed(seed: u64, scene_id: u32, image_id: u32, index: usize, draw: u3
 }
 
 /// One evaluation case: the seed of (scene, image, instance, draw), the initial pose drawn from
-/// it (the truth with a random reflection and revolution plus the paper's noise) and the true bin.
+/// it (the truth with a random reflection and revolution plus the given noise; the paper's is
+/// `PoseNoise::default()`) and the true bin.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Case {
     pub seed: u64,
@@ -113,10 +114,11 @@ impl ImageViews {
         run_seed: u64,
         frame: &SymmetryFrame,
         grid: &CandidateGrid,
+        noise: &PoseNoise,
     ) -> Case {
         let seed = case_seed(run_seed, self.scene_id, self.image_id, view.index, draw);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let init = random_initial_pose(&view.cam_from_obj, frame, &PoseNoise::default(), &mut rng);
+        let init = random_initial_pose(&view.cam_from_obj, frame, noise, &mut rng);
         Case {
             seed,
             cam_from_obj_init: init,

@@ -4,7 +4,7 @@
 use burn::prelude::*;
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_geom::{CandidateGrid, PoseNoise};
-use opde_model::train::candidates::training_bins;
+use opde_model::train::candidates::{DEFAULT_NEAR, training_bins};
 use opde_model::train::loss::{info_nce, info_nce_weighted};
 use opde_model::train::run::{RunInfo, RunState, load_checkpoint, save_checkpoint};
 use opde_model::train::trainer::{Sample, draw_sample, scalar, step_rng};
@@ -85,7 +85,7 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     for truth_index in [0, 5, 359, 360, 719] {
         let truth = grid.bin(truth_index).expect("in range");
-        let bins = training_bins(&grid, truth, 64, &mut rng).bins;
+        let bins = training_bins(&grid, truth, 64, &DEFAULT_NEAR, &mut rng).bins;
         assert_eq!(bins.len(), 64);
         assert_eq!(bins[0], truth);
         let mut idx: Vec<usize> = bins.iter().map(|b| grid.index(*b)).collect();
@@ -98,7 +98,13 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
                 .any(|b| b.reflection != truth.reflection && b.revolution == truth.revolution)
         );
     }
-    let all = training_bins(&grid, grid.bin(3).expect("in range"), 5000, &mut rng);
+    let all = training_bins(
+        &grid,
+        grid.bin(3).expect("in range"),
+        5000,
+        &DEFAULT_NEAR,
+        &mut rng,
+    );
     assert_eq!(all.bins.len(), 720);
     assert!(
         all.log_weights.iter().all(|&w| w == 0.0),
@@ -110,7 +116,13 @@ fn training_bins_put_the_truth_first_and_are_distinct() {
 fn sampled_negatives_carry_the_logq_correction() {
     let grid = CandidateGrid::default();
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let c = training_bins(&grid, grid.bin(100).expect("in range"), 128, &mut rng);
+    let c = training_bins(
+        &grid,
+        grid.bin(100).expect("in range"),
+        128,
+        &DEFAULT_NEAR,
+        &mut rng,
+    );
     // Truth + 8 near neighbours + the flipped twin stand for themselves; the 118 random bins
     // stand for the 710 others: ln(710 / 118) = 1.794 6.
     assert_eq!(c.log_weights.len(), 128);
@@ -372,4 +384,25 @@ fn warm_start_begins_from_the_model_and_trains_on() {
     let e = c.warm_start(&dir, &spec).expect_err("other config");
     assert!(e.to_string().contains("model config"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn near_negatives_follow_the_run_and_zero_is_refused() {
+    let grid = CandidateGrid::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let truth = grid.bin(358).expect("in range");
+    let near = [1, 2, 4, 8, 12, 16, 24, 32];
+    let c = training_bins(&grid, truth, 128, &near, &mut rng);
+    // Truth, 16 neighbours (wrapping past 359°), the flipped twin: all weight 0.
+    let revs: Vec<u32> = c.bins[1..17].iter().map(|b| b.revolution).collect();
+    for d in near {
+        assert!(revs.contains(&((358 + d) % 360)) && revs.contains(&(358 - d)));
+    }
+    assert!(c.log_weights[..18].iter().all(|&w| w == 0.0));
+    assert!((c.log_weights[18] - (702.0f32 / 110.0).ln()).abs() < 1e-5);
+    let bad = TrainConfig {
+        near_negatives: vec![0, 4],
+        ..TrainConfig::default()
+    };
+    assert!(bad.validate().is_err());
 }

@@ -12,8 +12,8 @@
 use opde_geom::{Bin, CandidateGrid};
 use rand::Rng;
 
-/// Revolution offsets (bins) of the near negatives, both signs.
-const NEAR: [u32; 4] = [1, 2, 4, 8];
+/// Revolution offsets (bins) of the near negatives, both signs, unless a run sets its own.
+pub const DEFAULT_NEAR: [u32; 4] = [1, 2, 4, 8];
 
 /// The candidates of one training sample and the log-weight of each.
 #[derive(Debug, Clone, PartialEq)]
@@ -25,12 +25,13 @@ pub struct TrainingBins {
     pub log_weights: Vec<f32>,
 }
 
-/// `count` distinct bins, the truth first. With `count ≥ grid.len()` the whole grid (truth
-/// first, every log-weight 0).
+/// `count` distinct bins, the truth first, then the truth's revolution neighbours at `near` bins
+/// (both signs). With `count ≥ grid.len()` the whole grid (truth first, every log-weight 0).
 pub fn training_bins(
     grid: &CandidateGrid,
     truth: Bin,
     count: usize,
+    near: &[u32],
     rng: &mut impl Rng,
 ) -> TrainingBins {
     let n = grid.revolutions();
@@ -44,7 +45,7 @@ pub fn training_bins(
         }
     };
     push(truth, &mut out);
-    for d in NEAR {
+    for &d in near {
         for a in [
             (truth.revolution + d) % n,
             (truth.revolution + n - d % n) % n,

@@ -174,7 +174,7 @@ impl ValidationSet {
                 if cases.len() == info.validation_cases {
                     break 'images;
                 }
-                let case = image.case(view, 0, seed, &frame, &grid);
+                let case = image.case(view, 0, seed, &frame, &grid, &info.train.pose_noise);
                 let init = &case.cam_from_obj_init;
                 match prepare(&cloud, &info.object, init, &info.model, case.seed) {
                     Ok(x) => cases.push((x, case.truth)),

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::input::prepare_for;
 use crate::network::{DropoutMasks, InputTensors, PoseNet};
-use crate::train::candidates::training_bins;
+use crate::train::candidates::{DEFAULT_NEAR, training_bins};
 use crate::train::loss::info_nce_weighted;
 use crate::train::pool::PooledView;
 use crate::{ModelConfig, ModelError};
@@ -49,6 +49,13 @@ pub struct TrainConfig {
     /// read `false` and resume as they were.
     #[serde(default)]
     pub correct_sampling: bool,
+    /// Revolution offsets (bins, both signs) of the near negatives every sample scores.
+    #[serde(default = "default_near")]
+    pub near_negatives: Vec<u32>,
+}
+
+fn default_near() -> Vec<u32> {
+    DEFAULT_NEAR.to_vec()
 }
 
 impl Default for TrainConfig {
@@ -65,6 +72,7 @@ impl Default for TrainConfig {
             seed: 1,
             aux_weight: 0.0,
             correct_sampling: true,
+            near_negatives: default_near(),
         }
     }
 }
@@ -94,6 +102,9 @@ impl TrainConfig {
         }
         if self.batch == 0 || self.candidates < 2 {
             return bad("batch must be ≥ 1 and candidates ≥ 2".into());
+        }
+        if self.near_negatives.contains(&0) {
+            return bad("near negatives are revolution offsets ≥ 1 bin (0 is the truth)".into());
         }
         if !(0.0..1.0).contains(&self.scale_jitter) || !(0.0..=1.0).contains(&self.lr_floor) {
             return bad("scale_jitter must be in [0, 1) and lr_floor in [0, 1]".into());
@@ -162,7 +173,7 @@ pub fn draw_sample(
         let gt = view.cam_from_obj_gt;
         let init = random_initial_pose(&gt, &frame, &train.pose_noise, rng);
         let truth = grid.ground_truth_bin(&init, &gt, &frame);
-        let candidates = training_bins(&grid, truth, train.candidates, rng);
+        let candidates = training_bins(&grid, truth, train.candidates, &train.near_negatives, rng);
         let centre = frame.centre_in(&gt);
         let s: [f32; 3] =
             std::array::from_fn(|_| 1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0));
