@@ -98,14 +98,15 @@ pub fn run(a: DemoArgs) -> Result<()> {
     };
     let cloud = cam.cloud(&depth);
     println!(
-        "a bin of {} × {} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}",
+        "a bin of {} × {} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}, {}",
         a.instances,
         object.spec.name,
         camera.width,
         camera.height,
         a.seed,
         cloud.len(),
-        model.display()
+        model.display(),
+        predictor.meta().calibration_note()
     );
 
     let frame = object.spec.frame();

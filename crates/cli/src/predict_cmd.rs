@@ -154,6 +154,7 @@ impl From<StageTimes> for Timings {
 struct Report {
     model: PathBuf,
     object: String,
+    calibration: String,
     policy: Policy,
     load_ms: Option<f64>,
     poses: Vec<PoseReport>,
@@ -257,6 +258,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
     let report = Report {
         model: s.model.clone(),
         object: predictor.meta().object.name.clone(),
+        calibration: predictor.meta().calibration_note(),
         policy: s.policy,
         load_ms: s.timings.then(|| ms(load)),
         poses: reports,
@@ -277,7 +279,12 @@ fn window_of(policy: &Policy) -> f32 {
 }
 
 fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
-    println!("model {} ({}), policy {label}", r.model.display(), r.object);
+    println!(
+        "model {} ({}; {}), policy {label}",
+        r.model.display(),
+        r.object,
+        r.calibration
+    );
     println!(
         "{:>4}  {:>7}  {:>18}  {:>24}  decision",
         "pose", "points", "reflection", "best window"

@@ -59,6 +59,17 @@ impl ModelMeta {
             })
     }
 
+    /// One line on the calibration, for output headers.
+    pub fn calibration_note(&self) -> String {
+        match &self.calibration {
+            Some(c) => format!(
+                "calibrated on {}/{}: T {:.2} revolution, {:.2} reflection",
+                c.data, c.split, c.revolution_temperature, c.reflection_temperature
+            ),
+            None => "uncalibrated".into(),
+        }
+    }
+
     /// Writes `model.json` into a model folder (the weights stay as they are).
     pub fn write(&self, dir: &Path) -> Result<(), ModelError> {
         let json = serde_json::to_string_pretty(self).map_err(|e| err(dir, e.to_string()))?;
