@@ -102,11 +102,14 @@ pub fn run(a: SynthArgs) -> Result<()> {
     }
     let secs = s.wall.as_secs_f64();
     println!(
-        "{} scenes ({} train, {} test, {} val) of {} in {}: {} instances, {} with visibility ≥ 0.5",
+        "{} scenes ({} train, {} test{}) of {} in {}: {} instances, {} with visibility ≥ 0.5",
         s.scenes,
         s.train_scenes,
         s.test_scenes,
-        s.val_scenes,
+        match s.val_scenes {
+            0 => String::new(),
+            n => format!(", {n} val"),
+        },
         cfg.object,
         a.out.display(),
         s.instances,
