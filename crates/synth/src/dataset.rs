@@ -53,8 +53,13 @@ pub struct SynthConfig {
     /// Extra scenes after the `scenes` ones, written to `val/` with the test noise: held out
     /// from training and from the test split, for choosing checkpoints and calibrating. The
     /// train and test scenes do not depend on it (each scene has its own random stream).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub val_scenes: u32,
+}
+
+/// Settings files of datasets without val scenes stay as they were before the field existed.
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 impl SynthConfig {
