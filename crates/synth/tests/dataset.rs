@@ -129,6 +129,10 @@ fn val_scenes_leave_the_train_and_test_scenes_as_they_were() {
             "{split}/ changed"
         );
     }
+    // Regression: the settings file gained "val_scenes": 0 and changed every dataset's bytes;
+    // it is written only when there are val scenes.
+    let settings = |d: &Path| std::fs::read_to_string(d.join("opde_synth.json")).expect("written");
+    assert!(!settings(&a).contains("val_scenes") && settings(&b).contains("\"val_scenes\": 1"));
     // The val scene comes after the others.
     let ds = BopDataset::new(&b);
     assert_eq!(ds.scene_ids("val").expect("val split"), vec![2]);
