@@ -9,7 +9,7 @@ use opde_eval::{
     CalibrationCase, Evaluation, Policy, PoseDistribution, Temperatures, fit_temperatures,
     mean_nll, mean_reflection_nll,
 };
-use opde_model::bop_views::split_views;
+use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name, prepare};
 
 use crate::args::CalibrateArgs;
@@ -119,31 +119,27 @@ fn held_out_cases(
         .progress_chars("=> "),
     );
     let mut cases = Vec::with_capacity(total);
-    let mut seen = 0;
-    'images: for image in &images {
-        let cloud = image.camera.cloud(&image.read_depth()?);
-        for view in &image.views {
-            if seen == total {
-                break 'images;
+    let draw = CaseDraw {
+        seed: a.seed,
+        per_instance: 1,
+        frame: &frame,
+        grid: &grid,
+        noise: &a.pose_noise,
+    };
+    draw.for_each(&images, total, |cloud, case| -> Result<bool> {
+        bar.inc(1);
+        let init = &case.cam_from_obj_init;
+        match prepare(cloud, &meta.object, init, &meta.config, case.seed) {
+            Ok(x) => {
+                let (logits, _) = predictor.logits(&x)?;
+                cases.push(CalibrationCase::new(logits, grid.index(case.truth))?);
             }
-            seen += 1;
-            bar.inc(1);
-            let case = image.case(view, 0, a.seed, &frame, &grid, &a.pose_noise);
-            let x = match prepare(
-                &cloud,
-                &meta.object,
-                &case.cam_from_obj_init,
-                &meta.config,
-                case.seed,
-            ) {
-                Ok(x) => x,
-                Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => continue,
-                Err(e) => return Err(e.into()),
-            };
-            let (logits, _) = predictor.logits(&x)?;
-            cases.push(CalibrationCase::new(logits, grid.index(case.truth))?);
+            // Too few points to judge: the case is seen, and nothing is learnt from it.
+            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
+            Err(e) => return Err(e.into()),
         }
-    }
+        Ok(true)
+    })?;
     bar.finish_and_clear();
     Ok(cases)
 }

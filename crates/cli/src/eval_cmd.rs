@@ -6,7 +6,7 @@ use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
 use opde_eval::{Evaluation, Policy};
-use opde_model::bop_views::split_views;
+use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{ModelError, Predictor, check_object, device_by_name};
 
 use crate::args::EvalArgs;
@@ -115,27 +115,24 @@ fn evaluate(
         .progress_chars("=> "),
     );
     let started = Instant::now();
-    let mut done = 0;
-    'images: for image in images {
-        let cloud = image.camera.cloud(&image.read_depth()?);
-        for view in &image.views {
-            for draw in 0..a.poses_per_instance {
-                if done == total {
-                    break 'images;
-                }
-                let case = image.case(view, draw, a.seed, &frame, &grid, &a.pose_noise);
-                match predictor.predict(&cloud, &case.cam_from_obj_init, case.seed) {
-                    Ok(p) => eval.add(&p.distribution, case.truth)?,
-                    Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
-                        eval.add_without_distribution()
-                    }
-                    Err(e) => return Err(e.into()),
-                }
-                done += 1;
-                bar.inc(1);
+    let draw = CaseDraw {
+        seed: a.seed,
+        per_instance: a.poses_per_instance,
+        frame: &frame,
+        grid: &grid,
+        noise: &a.pose_noise,
+    };
+    let done = draw.for_each(images, total, |cloud, case| -> Result<bool> {
+        match predictor.predict(cloud, &case.cam_from_obj_init, case.seed) {
+            Ok(p) => eval.add(&p.distribution, case.truth)?,
+            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
+                eval.add_without_distribution()
             }
+            Err(e) => return Err(e.into()),
         }
-    }
+        bar.inc(1);
+        Ok(true)
+    })?;
     bar.finish_and_clear();
     let ms = started.elapsed().as_secs_f64() * 1e3 / done.max(1) as f64;
     Ok((eval, ms))

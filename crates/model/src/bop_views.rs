@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use opde_data::bop::{BopDataset, BopScene, SceneCamera, depth_path};
 use opde_data::depth::{DepthImage, read_depth_png};
 use opde_data::{DataError, Result};
-use opde_geom::{Bin, CandidateGrid, Pose, PoseNoise, SymmetryFrame, random_initial_pose};
+use opde_geom::{
+    Bin, CandidateGrid, PointCloud, Pose, PoseNoise, SymmetryFrame, random_initial_pose,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -124,5 +126,47 @@ impl ImageViews {
             cam_from_obj_init: init,
             truth: grid.ground_truth_bin(&init, &view.cam_from_obj, frame),
         }
+    }
+}
+
+/// How the evaluation cases of a split are drawn: the run's seed, initial poses per instance,
+/// and the grid, frame and noise they are made with.
+#[derive(Debug, Clone, Copy)]
+pub struct CaseDraw<'a> {
+    pub seed: u64,
+    pub per_instance: u32,
+    pub frame: &'a SymmetryFrame,
+    pub grid: &'a CandidateGrid,
+    pub noise: &'a PoseNoise,
+}
+
+impl CaseDraw<'_> {
+    /// Calls `f` with each image's scene cloud and each of its cases (`per_instance` per
+    /// instance, in order) until `limit` calls have returned `true` (`f` says whether a case
+    /// counts); returns how many counted. Evaluation, calibration and the training's validation
+    /// set all walk a split this way.
+    pub fn for_each<E: From<DataError>>(
+        &self,
+        images: &[ImageViews],
+        limit: usize,
+        mut f: impl FnMut(&PointCloud, &Case) -> Result<bool, E>,
+    ) -> Result<usize, E> {
+        let mut counted = 0;
+        for image in images {
+            if counted == limit {
+                break;
+            }
+            let cloud = image.camera.cloud(&image.read_depth()?);
+            for view in &image.views {
+                for draw in 0..self.per_instance {
+                    if counted == limit {
+                        return Ok(counted);
+                    }
+                    let case = image.case(view, draw, self.seed, self.frame, self.grid, self.noise);
+                    counted += usize::from(f(&cloud, &case)?);
+                }
+            }
+        }
+        Ok(counted)
     }
 }

@@ -11,7 +11,7 @@ use opde_eval::{Evaluation, Policy, PoseDistribution};
 use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
 
-use crate::bop_views::split_views;
+use crate::bop_views::{CaseDraw, split_views};
 use burn::store::{BurnpackStore, ModuleSnapshot};
 
 use crate::checkpoint::{MODEL_FORMAT, ModelMeta, save_model};
@@ -167,22 +167,25 @@ impl ValidationSet {
         let grid = CandidateGrid::new(info.model.grid_step_deg)?;
         let frame = info.object.frame();
         let mut cases = Vec::new();
-        'images: for image in split_views(ds, &info.validation_split, info.obj_id, info.min_visib)?
-        {
-            let cloud = image.camera.cloud(&image.read_depth()?);
-            for view in &image.views {
-                if cases.len() == info.validation_cases {
-                    break 'images;
+        let images = split_views(ds, &info.validation_split, info.obj_id, info.min_visib)?;
+        let draw = CaseDraw {
+            seed,
+            per_instance: 1,
+            frame: &frame,
+            grid: &grid,
+            noise: &info.train.pose_noise,
+        };
+        draw.for_each(&images, info.validation_cases, |cloud, case| {
+            let init = &case.cam_from_obj_init;
+            match prepare(cloud, &info.object, init, &info.model, case.seed) {
+                Ok(x) => cases.push((x, case.truth)),
+                Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
+                    return Ok(false);
                 }
-                let case = image.case(view, 0, seed, &frame, &grid, &info.train.pose_noise);
-                let init = &case.cam_from_obj_init;
-                match prepare(&cloud, &info.object, init, &info.model, case.seed) {
-                    Ok(x) => cases.push((x, case.truth)),
-                    Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
-                    Err(e) => return Err(e),
-                }
+                Err(e) => return Err(e),
             }
-        }
+            Ok(true)
+        })?;
         Ok(Self { cases })
     }
 
