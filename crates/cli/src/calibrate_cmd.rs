@@ -7,10 +7,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
 use opde_eval::{
     CalibrationCase, Evaluation, Policy, PoseDistribution, Temperatures, fit_temperatures,
-    mean_nll, mean_reflection_nll,
+    mean_nlls,
 };
 use opde_model::bop_views::{CaseDraw, split_views};
-use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name, prepare};
+use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name};
 
 use crate::args::CalibrateArgs;
 
@@ -40,14 +40,8 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
     let halves = 2;
     let plain = Temperatures::default();
     let t = fit_temperatures(&cases, halves)?;
-    let nll = |t: &Temperatures| {
-        (
-            mean_nll(&cases, halves, t),
-            mean_reflection_nll(&cases, halves, t),
-        )
-    };
-    let (before, refl_before) = nll(&plain);
-    let (after, refl_after) = nll(&t);
+    let (before, refl_before) = mean_nlls(&cases, halves, &plain);
+    let (after, refl_after) = mean_nlls(&cases, halves, &t);
     let table = |t: &Temperatures| -> Result<Evaluation> {
         let mut eval = Evaluation::new(&spec.name, policies.clone());
         for c in &cases {
@@ -106,8 +100,7 @@ fn held_out_cases(
     obj_id: u32,
     a: &CalibrateArgs,
 ) -> Result<Vec<CalibrationCase>> {
-    let meta = predictor.meta();
-    let frame = meta.object.frame();
+    let frame = predictor.meta().object.frame();
     let grid = *predictor.grid();
     let images = split_views(ds, &a.split, obj_id, a.min_visib)?;
     let total: usize = images.iter().map(|i| i.views.len()).sum();
@@ -128,8 +121,7 @@ fn held_out_cases(
     };
     draw.for_each(&images, total, |cloud, case| -> Result<bool> {
         bar.inc(1);
-        let init = &case.cam_from_obj_init;
-        match prepare(cloud, &meta.object, init, &meta.config, case.seed) {
+        match predictor.prepare(cloud, &case.cam_from_obj_init, case.seed) {
             Ok(x) => {
                 let (logits, _) = predictor.logits(&x)?;
                 cases.push(CalibrationCase::new(logits, grid.index(case.truth))?);

@@ -102,15 +102,25 @@ impl CalibrationCase {
     }
 }
 
-/// Mean `−ln p(true bin)` of the cases under the temperatures, over a grid of `halves`
-/// reflections.
+/// Mean `−ln p(true bin)` and mean `−ln p(true reflection)` of the cases under the
+/// temperatures, over a grid of `halves` reflections, in one pass.
+pub fn mean_nlls(cases: &[CalibrationCase], halves: usize, t: &Temperatures) -> (f64, f64) {
+    let (bin, reflection) = cases.iter().fold((0.0, 0.0), |(b, r), c| {
+        let (nb, nr) = t.nll(c, halves);
+        (b + nb, r + nr)
+    });
+    let n = cases.len().max(1) as f64;
+    (bin / n, reflection / n)
+}
+
+/// Mean `−ln p(true bin)`.
 pub fn mean_nll(cases: &[CalibrationCase], halves: usize, t: &Temperatures) -> f64 {
-    cases.iter().map(|c| t.nll(c, halves).0).sum::<f64>() / cases.len().max(1) as f64
+    mean_nlls(cases, halves, t).0
 }
 
 /// Mean `−ln p(true reflection)`.
 pub fn mean_reflection_nll(cases: &[CalibrationCase], halves: usize, t: &Temperatures) -> f64 {
-    cases.iter().map(|c| t.nll(c, halves).1).sum::<f64>() / cases.len().max(1) as f64
+    mean_nlls(cases, halves, t).1
 }
 
 /// The minimum of a convex function of `β = 1/T` over [`TEMPERATURE_RANGE`], by golden-section
@@ -164,7 +174,8 @@ pub fn fit_temperatures(
             revolution: (1.0 / beta) as f32,
             reflection: 1.0,
         };
-        mean_nll(cases, halves, &t) - mean_reflection_nll(cases, halves, &t)
+        let (bin, reflection) = mean_nlls(cases, halves, &t);
+        bin - reflection
     });
     let reflection = golden_temperature(|beta| {
         let t = Temperatures {

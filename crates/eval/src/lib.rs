@@ -11,7 +11,7 @@ mod plot;
 mod policy;
 
 pub use calibration::{
-    CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, mean_nll,
+    CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, mean_nll, mean_nlls,
     mean_reflection_nll,
 };
 pub use curves::{Curve, plot_curves};

@@ -93,14 +93,23 @@ impl Predictor {
         cam_from_obj_init: &Pose,
         seed: u64,
     ) -> Result<Prediction, ModelError> {
-        let x = prepare(
+        self.score(&self.prepare(cloud, cam_from_obj_init, seed)?)
+    }
+
+    /// The network's input for one initial pose: the model's crop, keypoints and offsets.
+    pub fn prepare(
+        &self,
+        cloud: &PointCloud,
+        cam_from_obj_init: &Pose,
+        seed: u64,
+    ) -> Result<PreparedInput, ModelError> {
+        prepare(
             cloud,
             &self.meta.object,
             cam_from_obj_init,
             &self.meta.config,
             seed,
-        )?;
-        self.score(&x)
+        )
     }
 
     /// The network's raw logits over the whole grid (before calibration) and its times.

@@ -109,11 +109,7 @@ pub fn analyse_mesh(
             (lo.min(p.z), hi.max(p.z))
         });
 
-    let pool = sample_surface(mesh, KEYPOINT_POOL.max(keypoints), seed ^ 0x6b65_7970)?.points;
-    let keypoints_obj = farthest_point_sampling(&pool, keypoints)?
-        .into_iter()
-        .map(|i| pool[i])
-        .collect();
+    let keypoints_obj = fps_points(&keypoint_pool(mesh, keypoints, seed)?, keypoints)?;
 
     Ok(MeshAnalysis {
         frame,
@@ -144,11 +140,8 @@ pub fn cue_keypoints(
 ) -> Result<(Vec<Point3<f32>>, usize), GeomError> {
     mesh.validate()?;
     let distance = MeshDistance::new(mesh);
-    let pool = sample_surface(mesh, KEYPOINT_POOL.max(total), seed ^ 0x6b65_7970)?.points;
-    let revolutions: Vec<_> = RESIDUAL_ANGLES_DEG
-        .iter()
-        .map(|&a| frame.revolve_obj(a))
-        .collect();
+    let pool = keypoint_pool(mesh, total, seed)?;
+    let revolutions = residual_revolutions(frame);
     let cue: Vec<Point3<f32>> = pool
         .iter()
         .filter(|p| {
@@ -159,17 +152,34 @@ pub fn cue_keypoints(
         .copied()
         .collect();
     let on_cue = on_cue.min(total).min(cue.len());
-    let pick = |from: &[Point3<f32>], n: usize| -> Result<Vec<Point3<f32>>, GeomError> {
-        Ok(farthest_point_sampling(from, n)?
-            .into_iter()
-            .map(|i| from[i])
-            .collect())
-    };
-    let mut keypoints = pick(&pool, total - on_cue)?;
-    if on_cue > 0 {
-        keypoints.extend(pick(&cue, on_cue)?);
-    }
+    let mut keypoints = fps_points(&pool, total - on_cue)?;
+    keypoints.extend(fps_points(&cue, on_cue)?);
     Ok((keypoints, on_cue))
+}
+
+/// The seeded surface samples keypoints are drawn from.
+fn keypoint_pool(
+    mesh: &TriMesh,
+    keypoints: usize,
+    seed: u64,
+) -> Result<Vec<Point3<f32>>, GeomError> {
+    Ok(sample_surface(mesh, KEYPOINT_POOL.max(keypoints), seed ^ 0x6b65_7970)?.points)
+}
+
+/// `n` of `from` by farthest point sampling.
+fn fps_points(from: &[Point3<f32>], n: usize) -> Result<Vec<Point3<f32>>, GeomError> {
+    Ok(farthest_point_sampling(from, n)?
+        .into_iter()
+        .map(|i| from[i])
+        .collect())
+}
+
+/// The revolutions the residual (and the cue test) move the surface by.
+fn residual_revolutions(frame: &SymmetryFrame) -> Vec<crate::Pose> {
+    RESIDUAL_ANGLES_DEG
+        .iter()
+        .map(|&a| frame.revolve_obj(a))
+        .collect()
 }
 
 /// Angles (degrees) of the cheaper objective the axis refinement minimises.
@@ -264,10 +274,7 @@ pub fn symmetry_residuals(
         }
         (((sum2 / n.max(1) as f64).sqrt()) as f32, max)
     };
-    let revolutions: Vec<_> = RESIDUAL_ANGLES_DEG
-        .iter()
-        .map(|&a| frame.revolve_obj(a))
-        .collect();
+    let revolutions = residual_revolutions(frame);
     let (revolution_rms_mm, revolution_max_mm) = stats(
         &mut revolutions
             .iter()

@@ -307,8 +307,7 @@ impl Trainer {
     }
 
     /// The loss of one sample (with dropout): InfoNCE with the true candidate first (each logit
-    /// shifted by its log-weight), plus
-    /// `aux_weight` × the dense loss.
+    /// shifted by its log-weight), plus `aux_weight` × the dense loss.
     pub fn sample_loss(&self, sample: &Sample, rng: &mut impl Rng) -> Tensor<1> {
         let t = InputTensors::new(&sample.input, &self.device);
         let masks = DropoutMasks::sample(
