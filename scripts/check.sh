@@ -12,3 +12,7 @@ cargo clippy --release --workspace --all-targets --locked -- -D warnings
 
 echo "== tests (the README's test command)"
 cargo test --release --workspace
+
+echo "== a short fuzz run (90 s of mutated inputs; any panic, hang or memory blow-up fails)"
+cargo run --release --locked -q -p opde-fuzz -- run --seconds 90 --seed "${OPDE_FUZZ_SEED:-14}" \
+  --out target/fuzz-ci --fail-on-finding

@@ -13,6 +13,7 @@ use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name};
 
 use crate::args::CalibrateArgs;
+use crate::out::outln;
 
 pub fn run(a: CalibrateArgs) -> Result<()> {
     if a.split == "test" {
@@ -51,25 +52,25 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         }
         Ok(eval)
     };
-    println!(
+    outln!(
         "{} on {} split {:?}: {} cases\n",
         a.model.display(),
         a.data.display(),
         a.split,
         cases.len()
     );
-    println!(
+    outln!(
         "uncalibrated: mean −ln p(true bin) {before:.3}, −ln p(true reflection) {refl_before:.3}\n\n{}",
         table(&plain)?.markdown()
     );
-    println!(
+    outln!(
         "calibrated (revolution T = {:.3}, reflection T = {:.3}): mean −ln p(true bin) {after:.3}, −ln p(true reflection) {refl_after:.3}\n\n{}",
         t.revolution,
         t.reflection,
         table(&t)?.markdown()
     );
     if a.dry_run {
-        println!("--dry-run: {} left as it was", a.model.display());
+        outln!("--dry-run: {} left as it was", a.model.display());
         return Ok(());
     }
     let mut meta = predictor.meta().clone();
@@ -85,7 +86,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         reflection_nll_after: refl_after,
     });
     meta.write(&a.model)?;
-    println!(
+    outln!(
         "wrote the temperatures into {}/model.json",
         a.model.display()
     );

@@ -24,6 +24,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::args::DemoArgs;
+use crate::out::outln;
 use crate::predict_cmd::policy_of;
 
 const PART: &str = "builtin:object-2";
@@ -96,8 +97,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
         cam_r_w2c: None,
         cam_t_w2c: None,
     };
-    let cloud = cam.cloud(&depth);
-    println!(
+    let cloud = cam.cloud(&depth).map_err(anyhow::Error::msg)?;
+    outln!(
         "a bin of {} × {} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}, {}",
         a.instances,
         object.spec.name,
@@ -190,24 +191,24 @@ pub fn run(a: DemoArgs) -> Result<()> {
             ))
         )
     };
-    println!();
-    println!("{label} task (τ = {}): {}", a.policy.tau, pct(&pose_tally));
-    println!(
+    outln!();
+    outln!("{label} task (τ = {}): {}", a.policy.tau, pct(&pose_tally));
+    outln!(
         "reflection task (τ = {}): {}",
         a.policy.tau,
         pct(&refl_tally)
     );
-    println!(
+    outln!(
         "plots: {}/part-NN.png (one per judged part); {} (green: act and right, red: a certain decision that is wrong, blue: re-orient but the reflection is sure and right, amber: re-orient, grey: not judged)",
         a.out.display(),
         image.display()
     );
-    println!("done in {:.1} s", started.elapsed().as_secs_f64());
+    outln!("done in {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
 }
 
 fn print_table(rows: &[Row], label: &str, window_deg: f32) {
-    println!(
+    outln!(
         "{:>4}  {:>6}  {:>10}  {:>20}  {:<28}  right?",
         "part",
         "visib",
@@ -217,7 +218,7 @@ fn print_table(rows: &[Row], label: &str, window_deg: f32) {
     );
     for r in rows {
         let Some(j) = &r.judged else {
-            println!(
+            outln!(
                 "{:>4}  {:>5.0}%  {:>10}  {:>20}  {:<28}  -",
                 r.id,
                 100.0 * r.visib,
@@ -239,7 +240,7 @@ fn print_table(rows: &[Row], label: &str, window_deg: f32) {
             (None, Some(false)) => "reflection: NO",
             (None, None) => "-",
         };
-        println!(
+        outln!(
             "{:>4}  {:>5.0}%  {:>9.1}%  {:>20}  {:<28}  {right}",
             r.id,
             100.0 * r.visib,

@@ -10,6 +10,7 @@ use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{ModelError, Predictor, check_object, device_by_name};
 
 use crate::args::EvalArgs;
+use crate::out::outln;
 
 pub fn run(a: EvalArgs) -> Result<()> {
     if !(0.0..=1.0).contains(&a.min_visib) {
@@ -64,16 +65,16 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "evaluation": eval,
             "ms_per_instance": result.1,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!(
+        outln!(
             "{} on {} split {:?}, object {obj_id}: {total} cases ({noise}), {:.0} ms each\n",
             a.model.display(),
             a.data.display(),
             a.split,
             result.1
         );
-        print!("{}", eval.markdown());
+        crate::out::write_out(format_args!("{}", eval.markdown()));
     }
     if let Some(path) = &a.report {
         let text = format!(
@@ -90,7 +91,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         std::fs::write(path, text)
             .map_err(|e| anyhow::anyhow!("{}: cannot write the report: {e}", path.display()))?;
         if !a.json {
-            println!("report: {}", path.display());
+            outln!("report: {}", path.display());
         }
     }
     Ok(())

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use opde_data::intrinsics::read_intrinsics;
+use opde_data::intrinsics::{check_depth_scale, read_intrinsics};
 use opde_data::mesh_io::extension;
 use opde_data::ply::read_ply;
 use opde_data::{DepthOptions, LoadedCloud, read_cloud, read_mesh_unchecked};
@@ -11,6 +11,7 @@ use opde_geom::{Bounds, TriMesh};
 use serde::Serialize;
 
 use crate::args::InfoArgs;
+use crate::out::outln;
 
 /// Data spanning less than this (in file units) are almost surely metres, not millimetres.
 const METRES_SUSPECT_BELOW: f32 = 5.0;
@@ -122,10 +123,8 @@ fn cloud_report(file: PathBuf, loaded: &LoadedCloud) -> Report {
 }
 
 pub fn run(a: InfoArgs) -> Result<()> {
-    if let Some(s) = a.depth_scale
-        && !(s.is_finite() && s > 0.0)
-    {
-        bail!("--depth-scale must be a positive number of mm per depth unit, got {s}");
+    if let Some(s) = a.depth_scale {
+        check_depth_scale(s).map_err(|m| anyhow::anyhow!("--depth-scale: {m}"))?;
     }
     let file = a.file.clone();
     let report = match extension(&a.file).as_str() {
@@ -150,7 +149,7 @@ pub fn run(a: InfoArgs) -> Result<()> {
         }
     };
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_report(&report);
     }
@@ -177,13 +176,13 @@ fn print_report(r: &Report) {
             let org = organised.map_or(String::new(), |[w, h]| {
                 format!(", organised {w} × {h} ({dropped_invalid} pixels without depth)")
             });
-            println!("{}: point cloud, {points} points{org}", file.display());
+            outln!("{}: point cloud, {points} points{org}", file.display());
             let normals = match (has_normals, unit_normals) {
                 (false, _) => "none".to_string(),
                 (true, Some(true)) => "yes, unit length".to_string(),
                 (true, _) => "yes, not all unit length".to_string(),
             };
-            println!("normals    {normals}");
+            outln!("normals    {normals}");
             (bounds, warnings)
         }
         Report::Mesh {
@@ -195,11 +194,11 @@ fn print_report(r: &Report) {
             bounds,
             warnings,
         } => {
-            println!(
+            outln!(
                 "{}: mesh, {vertices} vertices, {triangles} triangles",
                 file.display()
             );
-            println!(
+            outln!(
                 "surface    {area_mm2:.4} mm², {}",
                 if *watertight {
                     "watertight"
@@ -210,13 +209,13 @@ fn print_report(r: &Report) {
             (bounds, warnings)
         }
     };
-    println!(
+    outln!(
         "bounds     min ({}) max ({}) mm",
         fmt3(bounds.min_mm),
         fmt3(bounds.max_mm)
     );
-    println!("extent     {} mm", fmt3(bounds.extent_mm));
+    outln!("extent     {} mm", fmt3(bounds.extent_mm));
     for w in warnings {
-        println!("warning    {w}");
+        outln!("warning    {w}");
     }
 }

@@ -7,6 +7,7 @@ mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
 mod object_cmd;
+mod out;
 mod predict_cmd;
 mod synth_cmd;
 mod train_cmd;
@@ -16,6 +17,12 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    // Like other Unix tools, end quietly when the reader of our output goes away
+    // (`opde … | head`): Rust ignores SIGPIPE, which makes every later write fail instead.
+    // SAFETY: restoring a signal's default disposition before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     opde_model::keep_freed_memory();
     let cli = args::Cli::parse();
     let result = match cli.command {

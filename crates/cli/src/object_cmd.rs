@@ -11,6 +11,7 @@ use opde_geom::{GeomError, TriMesh};
 
 use crate::args::ObjectArgs;
 use crate::builtin::{builtin_mesh, default_name};
+use crate::out::outln;
 
 /// A surface that moves less than this under revolution (or flip) counts as symmetric (mm).
 const SYMMETRIC_BELOW_MM: f32 = 0.5;
@@ -140,7 +141,7 @@ pub fn run(args: ObjectArgs) -> Result<()> {
         }
     }
     if s.json {
-        println!("{}", serde_json::to_string_pretty(&spec)?);
+        outln!("{}", serde_json::to_string_pretty(&spec)?);
     } else {
         print_summary(&spec, s.out.as_deref(), s.export.as_deref());
     }
@@ -164,14 +165,14 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
     let off_deg = axis[nearest].abs().min(1.0).acos().to_degrees();
     let r = &spec.residuals;
     let [lo, hi] = spec.axis_extent_mm;
-    println!(
+    outln!(
         "object     {} ({}, {} triangles, sha256 {}…)",
         spec.name,
         spec.mesh.source,
         spec.mesh.triangles,
         &spec.mesh.sha256[..12]
     );
-    println!(
+    outln!(
         "axis       ({:.4}, {:.4}, {:.4}) through ({:.2}, {:.2}, {:.2}) mm [{how}], {off_deg:.2}° from the mesh's {} axis",
         axis.x,
         axis.y,
@@ -181,13 +182,13 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
         origin.z,
         ["x", "y", "z"][nearest]
     );
-    println!(
+    outln!(
         "size       {:.2} mm along the axis ({lo:.2} to {hi:.2}), {:.2} mm from it at most; radius {:.2} mm",
         hi - lo,
         spec.axis_radius_mm,
         spec.radius_mm
     );
-    println!(
+    outln!(
         "keypoints  {} (farthest point sampling of the surface{})",
         spec.keypoints_obj.len(),
         match spec.cue_keypoints {
@@ -195,37 +196,40 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
             n => format!("; {n} of them on the revolution cue"),
         }
     );
-    println!(
+    outln!(
         "residuals  revolution {:.3} mm max ({:.3} rms), flip {:.3} mm max ({:.3} rms)",
-        r.revolution_max_mm, r.revolution_rms_mm, r.reflection_max_mm, r.reflection_rms_mm
+        r.revolution_max_mm,
+        r.revolution_rms_mm,
+        r.reflection_max_mm,
+        r.reflection_rms_mm
     );
     if r.revolution_max_mm < SYMMETRIC_BELOW_MM {
-        println!(
+        outln!(
             "           revolution-symmetric surface: rotation about the axis changes it by {:.2} mm",
             r.revolution_max_mm
         );
     } else {
-        println!(
+        outln!(
             "           not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm (a cue, or an n-fold part)",
             r.revolution_max_mm
         );
     }
     if r.reflection_max_mm < SYMMETRIC_BELOW_MM {
-        println!(
+        outln!(
             "           reflection-symmetric surface: the flip changes it by only {:.2} mm, so shape alone cannot tell the ends apart",
             r.reflection_max_mm
         );
     } else {
-        println!(
+        outln!(
             "           the ends differ: the flip changes the surface by up to {:.2} mm",
             r.reflection_max_mm
         );
     }
     match out {
-        Some(p) => println!("saved      {}", p.display()),
-        None => println!("(not saved; pass --out object.json to write the spec)"),
+        Some(p) => outln!("saved      {}", p.display()),
+        None => outln!("(not saved; pass --out object.json to write the spec)"),
     }
     if let Some(p) = export {
-        println!("mesh       {}", p.display());
+        outln!("mesh       {}", p.display());
     }
 }

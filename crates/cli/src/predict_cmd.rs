@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use opde_data::bop::{BopDataset, BopScene, depth_path};
 use opde_data::depth::read_depth_png;
-use opde_data::intrinsics::read_intrinsics;
+use opde_data::intrinsics::{check_depth_scale, read_intrinsics};
 use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
 use opde_eval::{Outcome, Policy, plot_distribution};
 use opde_geom::PointCloud;
@@ -15,6 +15,7 @@ use opde_model::{ModelMeta, Predictor, StageTimes, check_object, device_by_name}
 use serde::Serialize;
 
 use crate::args::{PolicyArgs, PredictArgs};
+use crate::out::outln;
 
 /// Clouds spanning less than this (mm) are almost surely in metres.
 const METRES_SUSPECT_BELOW_MM: f32 = 5.0;
@@ -48,6 +49,9 @@ impl Settings {
     fn from_args(a: PredictArgs) -> Result<Self> {
         let scene = match (a.cloud, a.bop) {
             (Some(path), None) => {
+                if let Some(s) = a.depth_scale {
+                    check_depth_scale(s).map_err(|m| anyhow::anyhow!("--depth-scale: {m}"))?;
+                }
                 let camera = a.intrinsics.as_deref().map(read_intrinsics).transpose()?;
                 SceneSource::Cloud {
                     path,
@@ -81,14 +85,33 @@ impl Settings {
 /// Reads the scene cloud (camera frame, mm) and checks its units.
 fn load_scene(source: &SceneSource) -> Result<PointCloud> {
     let cloud = match source {
-        SceneSource::Cloud { path, depth } => read_cloud(path, depth)?.cloud,
+        SceneSource::Cloud { path, depth } => {
+            let loaded = read_cloud(path, depth)?;
+            if loaded.bad_normals > 0 {
+                eprintln!(
+                    "warning: {}: {} normals are zero or not finite; all normals are re-estimated from the points",
+                    path.display(),
+                    loaded.bad_normals
+                );
+            }
+            loaded.cloud
+        }
         SceneSource::Bop { dir, image } => {
             let scene = BopScene::read(dir, false)?;
             let camera = scene.camera(dir, *image)?;
-            camera.cloud(&read_depth_png(&depth_path(dir, *image))?)
+            let depth_file = depth_path(dir, *image);
+            camera
+                .cloud(&read_depth_png(&depth_file)?)
+                .map_err(|m| anyhow::anyhow!("{}: {m}", depth_file.display()))?
         }
     };
     let diagonal = cloud.bounds().map_or(0.0, |b| b.diagonal());
+    if diagonal == 0.0 {
+        bail!(
+            "all {} scene points lie at one place: there is no shape to judge (a stuck sensor or a damaged file?)",
+            cloud.len()
+        );
+    }
     if diagonal < METRES_SUSPECT_BELOW_MM {
         bail!(
             "the scene spans only {diagonal:.4} units: opde expects millimetres; if the cloud is in metres, scale it by 1000"
@@ -264,7 +287,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
         poses: reports,
     };
     if s.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_table(&report, &label, predictor.grid());
     }
@@ -279,15 +302,18 @@ fn window_of(policy: &Policy) -> f32 {
 }
 
 fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
-    println!(
+    outln!(
         "model {} ({}; {}), policy {label}",
         r.model.display(),
         r.object,
         r.calibration
     );
-    println!(
+    outln!(
         "{:>4}  {:>7}  {:>18}  {:>24}  decision",
-        "pose", "points", "reflection", "best window"
+        "pose",
+        "points",
+        "reflection",
+        "best window"
     );
     for p in &r.poses {
         match (&p.result, &p.no_decision) {
@@ -300,7 +326,7 @@ fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
                     Outcome::Certain(_) => "act".to_string(),
                     Outcome::Uncertain { reason, .. } => format!("re-orient ({reason})"),
                 };
-                println!(
+                outln!(
                     "{:>4}  {:>7}  {:>18}  {:>24}  {decision}",
                     p.pose,
                     res.points_in_crop,
@@ -313,16 +339,20 @@ fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
                     ),
                 );
                 if let Some(plot) = &res.plot {
-                    println!("      plot: {}", plot.display());
+                    outln!("      plot: {}", plot.display());
                 }
                 if let Some(t) = &res.times_ms {
-                    println!(
+                    outln!(
                         "      ms: crop + normals {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}",
-                        t.crop_normals, t.encoder, t.nearest_neighbours, t.aggregator, t.head
+                        t.crop_normals,
+                        t.encoder,
+                        t.nearest_neighbours,
+                        t.aggregator,
+                        t.head
                     );
                 }
             }
-            (None, reason) => println!(
+            (None, reason) => outln!(
                 "{:>4}  {:>7}  {:>18}  {:>24}  no decision: {}",
                 p.pose,
                 "-",
@@ -333,6 +363,6 @@ fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
         }
     }
     if let Some(load) = r.load_ms {
-        println!("load (read the scene): {load:.1} ms");
+        outln!("load (read the scene): {load:.1} ms");
     }
 }

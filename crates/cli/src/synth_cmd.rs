@@ -10,6 +10,7 @@ use opde_synth::noise::NoiseConfig;
 use opde_synth::{SynthConfig, generate};
 
 use crate::args::SynthArgs;
+use crate::out::outln;
 
 /// `N` or `LO..HI` (inclusive).
 fn parse_range(text: &str, flag: &str) -> Result<(usize, usize)> {
@@ -101,7 +102,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
         eprintln!("warning: {w}");
     }
     let secs = s.wall.as_secs_f64();
-    println!(
+    outln!(
         "{} scenes ({} train, {} test{}) of {} in {}: {} instances, {} with visibility ≥ 0.5",
         s.scenes,
         s.train_scenes,
@@ -115,7 +116,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
         s.instances,
         s.visible_half
     );
-    println!(
+    outln!(
         "{secs:.1} s, {:.2} scenes/s ({} threads); collider: {} convex pieces; {} piles dropped again",
         s.scenes as f64 / secs,
         rayon::current_num_threads(),
@@ -123,14 +124,14 @@ pub fn run(a: SynthArgs) -> Result<()> {
         s.redropped
     );
     let per = |d: std::time::Duration| d.as_secs_f64() * 1000.0 / s.scenes as f64;
-    println!(
+    outln!(
         "per scene: physics {:.0} ms, render {:.0} ms, noise {:.0} ms, write {:.0} ms",
         per(s.times.physics),
         per(s.times.render),
         per(s.times.noise),
         per(s.times.write)
     );
-    println!(
+    outln!(
         "preview: {}",
         opde_synth::writer::preview_path(&opde_synth::dataset::scene_dir(&a.out, &cfg, 0))
             .display()

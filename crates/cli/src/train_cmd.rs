@@ -22,6 +22,7 @@ use opde_model::{ModelConfig, ModelMeta, device_by_name, save_model};
 use opde_synth::object::SynthObject;
 
 use crate::args::TrainArgs;
+use crate::out::outln;
 
 /// Seed offset of the validation cases' initial poses (independent of the training stream).
 const VALIDATION_SEED: u64 = 0x005E_ED0F_7E57;
@@ -316,11 +317,21 @@ pub fn run(a: TrainArgs) -> Result<()> {
         since_val += 1;
         append(
             &a.out.join("loss.csv"),
-            "step,loss,lr,step_s",
+            "step,loss,lr",
             &format!(
-                "{},{loss:.5},{:.3e},{dt:.4}",
+                "{},{loss:.5},{:.3e}",
                 trainer.step,
                 info.train.lr_at(trainer.step - 1)
+            ),
+        )?;
+        // Wall times apart from the losses, so that two runs of one seed write identical files.
+        append(
+            &a.out.join("timings.csv"),
+            "step,step_s,elapsed_s",
+            &format!(
+                "{},{dt:.4},{:.1}",
+                trainer.step,
+                elapsed_before + session.elapsed().as_secs_f64()
             ),
         )?;
         bar.set_position(trainer.step);
@@ -343,7 +354,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     } else {
         ""
     };
-    println!(
+    outln!(
         "{how}run {} at step {}: {:.1} min of training in all; best validation loss {}; models in {}/last and {}/best",
         a.out.display(),
         state.step,
@@ -390,23 +401,21 @@ fn checkpoint(
     };
     append(
         &out.join("validation.csv"),
-        "step,val_loss,reflection_recall,reflection_coverage,reflection_precision,pose_coverage,pose_precision,elapsed_s",
+        "step,val_loss,reflection_recall,reflection_coverage,reflection_precision,pose_coverage,pose_precision",
         &format!(
-            "{},{val_loss:.5},{:.4},{},{},{:.1}",
+            "{},{val_loss:.5},{:.4},{},{}",
             state.step,
             eval.reflection_recall(),
             cell(0),
-            cell(1),
-            state.elapsed_s
+            cell(1)
         ),
     )?;
     append(
         &out.join("validation.md"),
         "# Validation at each checkpoint (whole grid, τ = 0.99, w = 15°)\n",
         &format!(
-            "## step {} ({:.1} min), validation loss {val_loss:.3}\n\n{}",
+            "## step {}, validation loss {val_loss:.3}\n\n{}",
             state.step,
-            state.elapsed_s / 60.0,
             eval.markdown()
         ),
     )?;

@@ -1,5 +1,7 @@
 //! End-to-end tests of the `opde` binary, run as a user would.
 
+mod catalogue;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -413,6 +415,46 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("at step 4"), "{}", stdout(&o));
+    // Reproducible training (issue 14): the same seed, data and thread count give identical
+    // weights (with their parameter ids), metadata and tables; wall times live in their own
+    // files. (optimizer.bpk holds the same moments in the order of burn's hash map.)
+    let run2 = root.join("run2");
+    let o = opde(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        run2.to_str().expect("utf-8"),
+        "--steps",
+        "4",
+        "--validate-every",
+        "2",
+        "--candidates",
+        "32",
+        "--val-cases",
+        "3",
+        "--variants",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "last/model.safetensors",
+        "last/model.json",
+        "last/train-weights.bpk",
+        "last/state.json",
+        "best/model.safetensors",
+        "best/model.json",
+        "loss.csv",
+        "validation.csv",
+        "validation.md",
+    ] {
+        let read = |dir: &Path| std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(
+            read(&run) == read(&run2),
+            "{f} differs between two runs of one seed"
+        );
+    }
+    assert!(run.join("timings.csv").exists() && run.join("last/timing.json").exists());
     for f in [
         "run.json",
         "loss.csv",

@@ -7,7 +7,7 @@ use opde_geom::PointCloud;
 
 use crate::depth::{DepthImage, depth_to_cloud, read_depth_png};
 use crate::error::{DataError, DataErrorKind, Result};
-use crate::intrinsics::CameraFile;
+use crate::intrinsics::{CameraFile, check_depth_scale};
 use crate::mesh_io::extension;
 use crate::{npy, pcd, ply};
 
@@ -25,8 +25,11 @@ pub struct DepthOptions {
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoadedCloud {
     pub cloud: PointCloud,
-    /// Points dropped because a coordinate (or normal) was NaN or infinite, or a depth was 0.
+    /// Points dropped because a coordinate was NaN or infinite, or a depth was 0.
     pub dropped: usize,
+    /// Normals the file gave that were zero or non-finite: when there are any, the file's
+    /// normals are all discarded and re-estimated from the points (say so to the user).
+    pub bad_normals: usize,
     /// (width, height) for depth images.
     pub organised: Option<(u32, u32)>,
 }
@@ -57,11 +60,30 @@ pub fn read_cloud(path: &Path, depth: &DepthOptions) -> Result<LoadedCloud> {
 impl LoadedCloud {
     /// Drops non-finite points of a cloud read from `path`; an all-invalid cloud is an error.
     /// `organised` is the image size of a depth image, whose invalid pixels count as dropped.
-    pub fn from_raw(path: &Path, raw: PointCloud, organised: Option<(u32, u32)>) -> Result<Self> {
+    pub fn from_raw(
+        path: &Path,
+        mut raw: PointCloud,
+        organised: Option<(u32, u32)>,
+    ) -> Result<Self> {
         let total = match organised {
-            Some((w, h)) => (w * h) as usize,
+            Some((w, h)) => w as usize * h as usize,
             None => raw.len(),
         };
+        // Normals are optional: bad ones are dropped (and re-estimated later), never the points.
+        let mut bad_normals = 0;
+        if let Some(normals) = &raw.normals {
+            bad_normals = normals
+                .iter()
+                .zip(&raw.points)
+                .filter(|(n, p)| {
+                    p.iter().all(|c| c.is_finite())
+                        && !(n.iter().all(|c| c.is_finite()) && n.norm() > 1e-6)
+                })
+                .count();
+            if bad_normals > 0 || normals.len() != raw.points.len() {
+                raw.normals = None;
+            }
+        }
         let (cloud, _) = raw.into_finite().map_err(|e| match e {
             opde_geom::GeomError::NoFinitePoints { .. } => {
                 DataError::geometry(path, opde_geom::GeomError::NoFinitePoints { total })
@@ -70,6 +92,7 @@ impl LoadedCloud {
         })?;
         Ok(Self {
             dropped: total - cloud.len(),
+            bad_normals,
             cloud,
             organised,
         })
@@ -95,5 +118,10 @@ fn depth_image_cloud(path: &Path, image: &DepthImage, opts: &DepthOptions) -> Re
         ));
     }
     let scale = opts.depth_scale.or(camera.depth_scale).unwrap_or(1.0);
+    check_depth_scale(scale).map_err(|m| DataError::invalid(path, m))?;
+    camera
+        .intrinsics
+        .check_for_image(image.width, image.height)
+        .map_err(|m| DataError::invalid(path, m))?;
     Ok(depth_to_cloud(image, &camera.intrinsics, scale).to_cloud())
 }

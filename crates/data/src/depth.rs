@@ -11,6 +11,8 @@ use crate::error::{DataError, Result, read_bytes, write_bytes};
 use crate::intrinsics::Intrinsics;
 
 const FORMAT: &str = "depth PNG";
+/// The largest depth image read: 64 Mpx (a Zivid 2+ is 5 Mpx), 128 MiB of 16-bit data.
+pub const MAX_DEPTH_PIXELS: u64 = 64 << 20;
 
 /// A 16-bit depth image, row-major.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -61,7 +63,7 @@ pub fn parse_depth_png(path: &Path, bytes: &[u8]) -> Result<DepthImage> {
     let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     let mut reader = decoder.read_info().map_err(|e| bad(e.to_string()))?;
     let info = reader.info();
-    let (width, height) = (info.width, info.height);
+    let (width, height, interlaced) = (info.width, info.height, info.interlaced);
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
         return Err(DataError::unsupported(
             path,
@@ -72,20 +74,50 @@ pub fn parse_depth_png(path: &Path, bytes: &[u8]) -> Result<DepthImage> {
             ),
         ));
     }
-    let mut buf = vec![
-        0u8;
-        reader
-            .output_buffer_size()
-            .ok_or_else(|| bad("the image is too large".into()))?
-    ];
-    let frame = reader.next_frame(&mut buf).map_err(|e| match e {
+    let pixels = width as u64 * height as u64;
+    if pixels > MAX_DEPTH_PIXELS {
+        return Err(DataError::unsupported(
+            path,
+            FORMAT,
+            format!(
+                "a {width}×{height} image ({pixels} pixels) is larger than any depth sensor's ({MAX_DEPTH_PIXELS} at most)"
+            ),
+        ));
+    }
+    let short = |e: png::DecodingError| match e {
         png::DecodingError::IoError(io) => DataError::truncated(path, io.to_string()),
         other => bad(other.to_string()),
-    })?;
-    let data = buf[..frame.buffer_size()]
-        .chunks_exact(2)
-        .map(|b| u16::from_be_bytes([b[0], b[1]]))
-        .collect();
+    };
+    let mut data: Vec<u16> = Vec::new();
+    if interlaced {
+        let mut buf = vec![
+            0u8;
+            reader
+                .output_buffer_size()
+                .ok_or_else(|| bad("the image is too large".into()))?
+        ];
+        let frame = reader.next_frame(&mut buf).map_err(short)?;
+        data.extend(
+            buf[..frame.buffer_size()]
+                .chunks_exact(2)
+                .map(|b| u16::from_be_bytes([b[0], b[1]])),
+        );
+    } else {
+        // Row by row: memory grows with the rows the file really holds, not with its header.
+        while let Some(row) = reader.next_row().map_err(short)? {
+            data.extend(
+                row.data()
+                    .chunks_exact(2)
+                    .map(|b| u16::from_be_bytes([b[0], b[1]])),
+            );
+        }
+    }
+    if data.len() as u64 != pixels {
+        return Err(DataError::truncated(
+            path,
+            format!("the image holds {} of its {pixels} pixels", data.len()),
+        ));
+    }
     Ok(DepthImage {
         width,
         height,

@@ -33,13 +33,69 @@ impl Intrinsics {
         }
     }
 
-    fn is_valid(&self) -> bool {
-        [self.fx, self.fy, self.cx, self.cy]
+    /// What every camera must satisfy: finite entries and positive focal lengths (a negative
+    /// one would mirror the scene, zero would put every point at infinity).
+    pub fn check(&self) -> Result<(), String> {
+        if ![self.fx, self.fy, self.cx, self.cy]
             .iter()
             .all(|v| v.is_finite())
-            && self.fx > 0.0
-            && self.fy > 0.0
+        {
+            return Err("the camera matrix holds a NaN or infinite number".into());
+        }
+        if !(self.fx > 0.0 && self.fy > 0.0) {
+            return Err(format!(
+                "the focal lengths fx = {}, fy = {} must be positive (pixels); a negative one mirrors the scene",
+                self.fx, self.fy
+            ));
+        }
+        Ok(())
     }
+
+    /// [`Intrinsics::check`], and the principal point must lie inside a `width × height` image
+    /// (a camera matrix for another resolution or a swapped cx/cy otherwise goes unnoticed).
+    pub fn check_for_image(&self, width: u32, height: u32) -> Result<(), String> {
+        self.check()?;
+        if !(0.0..=width as f32).contains(&self.cx) || !(0.0..=height as f32).contains(&self.cy) {
+            return Err(format!(
+                "the principal point ({}, {}) lies outside the {width}×{height} image: \
+                 the intrinsics are for another image size (or cx and cy are swapped)",
+                self.cx, self.cy
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A row-major 3×3 camera matrix opde's pinhole model can use: `[fx 0 cx; 0 fy cy; 0 0 1]` with
+/// finite entries and positive focal lengths.
+pub fn check_cam_k(k: &[f32; 9]) -> Result<(), String> {
+    let intrinsics = Intrinsics::from_cam_k(k);
+    intrinsics.check()?;
+    if !k.iter().all(|v| v.is_finite()) {
+        return Err("the camera matrix holds a NaN or infinite number".into());
+    }
+    if k[1].abs() > 1e-6 * k[0] || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
+        return Err(format!(
+            "the camera matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (row-major, no skew), got {k:?}"
+        ));
+    }
+    Ok(())
+}
+
+/// Plausible depth scales, mm per depth unit: 1e-4 (a 16-bit image 6.5 mm deep) to 100 (6.5 km).
+pub const DEPTH_SCALE_RANGE: std::ops::RangeInclusive<f32> = 1e-4..=100.0;
+
+/// A depth scale must be a positive, finite, plausible number of mm per depth unit.
+pub fn check_depth_scale(scale: f32) -> Result<(), String> {
+    if !(scale.is_finite() && DEPTH_SCALE_RANGE.contains(&scale)) {
+        return Err(format!(
+            "depth_scale {scale} is not a plausible number of mm per depth unit (expected {} to {}; \
+             BOP's default is 1, a Zivid image's 0.1)",
+            DEPTH_SCALE_RANGE.start(),
+            DEPTH_SCALE_RANGE.end()
+        ));
+    }
+    Ok(())
 }
 
 /// What an intrinsics file says.
@@ -87,26 +143,42 @@ pub fn parse_intrinsics(path: &Path, value: &Value) -> Result<CameraFile> {
         .and_then(numbers)
         .filter(|k| k.len() == 9)
         .ok_or_else(|| bad("the camera matrix must hold 9 numbers (3×3)"))?;
-    let intrinsics = Intrinsics::from_cam_k(&k.try_into().expect("9 numbers"));
-    if !intrinsics.is_valid() {
-        return Err(bad(
-            "the camera matrix has non-positive or non-finite focal lengths",
-        ));
-    }
-    let depth_scale = obj
-        .get("depth_scale")
-        .and_then(Value::as_f64)
-        .map(|s| s as f32);
-    if depth_scale.is_some_and(|s| !(s.is_finite() && s > 0.0)) {
-        return Err(bad(
-            "depth_scale must be a positive number (mm per depth unit)",
-        ));
-    }
-    let image_size = obj
-        .get("image_size")
-        .and_then(numbers)
-        .filter(|s| s.len() == 2)
-        .map(|s| (s[0] as u32, s[1] as u32));
+    let k: [f32; 9] = k.try_into().expect("9 numbers");
+    check_cam_k(&k).map_err(|m| bad(&m))?;
+    let intrinsics = Intrinsics::from_cam_k(&k);
+    let depth_scale = match obj.get("depth_scale") {
+        None => None,
+        Some(v) => {
+            let s = v
+                .as_f64()
+                .ok_or_else(|| bad(&format!("depth_scale must be a number, got {v}")))?
+                as f32;
+            check_depth_scale(s).map_err(|m| bad(&m))?;
+            Some(s)
+        }
+    };
+    let image_size = match obj.get("image_size") {
+        None => None,
+        Some(v) => {
+            let size = v
+                .as_array()
+                .filter(|a| a.len() == 2)
+                .and_then(|a| {
+                    let w = a[0].as_u64().filter(|&w| w > 0 && w <= u32::MAX as u64)?;
+                    let h = a[1].as_u64().filter(|&h| h > 0 && h <= u32::MAX as u64)?;
+                    Some((w as u32, h as u32))
+                })
+                .ok_or_else(|| {
+                    bad(&format!(
+                        "image_size must be [width, height] in whole pixels, got {v}"
+                    ))
+                })?;
+            intrinsics
+                .check_for_image(size.0, size.1)
+                .map_err(|m| bad(&m))?;
+            Some(size)
+        }
+    };
     Ok(CameraFile {
         intrinsics,
         depth_scale,

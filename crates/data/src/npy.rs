@@ -89,12 +89,14 @@ pub fn parse_npy(path: &Path, bytes: &[u8]) -> Result<PointCloud> {
     };
     let data = &bytes[hstart + hlen..];
     let size = ty.size();
-    if data.len() < n * k * size {
+    let need = n
+        .checked_mul(k * size)
+        .ok_or_else(|| bad(format!("shape ({n}, {k}) is more data than any file holds")))?;
+    if data.len() < need {
         return Err(DataError::truncated(
             path,
             format!(
-                "shape ({n}, {k}) needs {} bytes but the data holds {}",
-                n * k * size,
+                "shape ({n}, {k}) needs {need} bytes but the data holds {}",
                 data.len()
             ),
         ));

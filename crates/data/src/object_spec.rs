@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use nalgebra::Point3;
+use opde_geom::mesh::MAX_PART_DIAGONAL_MM;
 use opde_geom::mesh::{AxisChoice, SymmetryResiduals, analyse_mesh, cue_keypoints};
 use opde_geom::pose::{pose_from_matrix, pose_to_matrix};
 use opde_geom::{GeomError, SymmetryFrame, TriMesh};
@@ -14,6 +15,8 @@ use crate::error::{DataError, Result, read_json, write_json};
 
 pub const OBJECT_FORMAT: &str = "opde-object/1";
 pub const DEFAULT_KEYPOINTS: usize = 32;
+/// The most keypoints a spec may hold: every candidate scores each, so 720 × this rows.
+pub const MAX_KEYPOINTS: usize = 1_024;
 /// Seed of the surface samples behind keypoints and residuals (fixed: a spec is reproducible).
 const ANALYSIS_SEED: u64 = 0x6f70_6465;
 
@@ -93,6 +96,14 @@ impl ObjectSpec {
         axis_source: AxisSource,
         keypoints: usize,
     ) -> Result<Self, GeomError> {
+        if !(1..=MAX_KEYPOINTS).contains(&keypoints) {
+            return Err(GeomError::OutOfRange {
+                what: "the number of keypoints",
+                value: keypoints,
+                min: 1,
+                max: MAX_KEYPOINTS,
+            });
+        }
         let a = analyse_mesh(mesh, axis, keypoints, ANALYSIS_SEED)?;
         let b = mesh.bounds().ok_or(GeomError::EmptyMesh)?;
         Ok(Self {
@@ -127,7 +138,9 @@ impl ObjectSpec {
         Ok(self)
     }
 
-    /// The symmetry frame (checked on load, so this cannot fail for a loaded spec).
+    /// The symmetry frame. Every way a spec enters opde checks it ([`ObjectSpec::validate`]:
+    /// `read`, a model folder's load, a dataset's `opde_objects.json`), so this holds for any
+    /// spec opde uses; an unchecked, non-rigid one gives the identity.
     pub fn frame(&self) -> SymmetryFrame {
         SymmetryFrame::from_obj_from_sym(pose_from_matrix(&self.obj_from_sym).unwrap_or_default())
     }
@@ -163,22 +176,33 @@ impl ObjectSpec {
                 self.units
             ));
         }
-        if pose_from_matrix(&self.obj_from_sym).is_none() {
-            return Err(
-                "obj_from_sym is not a rigid transform (orthonormal rotation, last row 0 0 0 1)"
-                    .into(),
-            );
-        }
-        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0) {
+        if let Err(e) = pose_from_matrix(&self.obj_from_sym) {
             return Err(format!(
-                "radius_mm must be positive, got {}",
+                "obj_from_sym is {e} (it must be an orthonormal rotation with det +1, finite, last row 0 0 0 1)"
+            ));
+        }
+        let max_radius = MAX_PART_DIAGONAL_MM / 2.0;
+        if !(self.radius_mm > 0.0 && self.radius_mm <= max_radius) {
+            return Err(format!(
+                "radius_mm must be positive and at most {max_radius} mm, got {} (re-create the spec with opde object)",
                 self.radius_mm
             ));
         }
         if self.keypoints_obj.is_empty()
+            || self.keypoints_obj.len() > MAX_KEYPOINTS
             || self.keypoints_obj.iter().flatten().any(|v| !v.is_finite())
         {
-            return Err("keypoints_obj must be a non-empty list of finite [x, y, z]".into());
+            return Err(format!(
+                "keypoints_obj must be a list of 1 to {MAX_KEYPOINTS} finite [x, y, z], got {}",
+                self.keypoints_obj.len()
+            ));
+        }
+        if self.cue_keypoints > self.keypoints_obj.len() {
+            return Err(format!(
+                "cue_keypoints ({}) is more than the {} keypoints",
+                self.cue_keypoints,
+                self.keypoints_obj.len()
+            ));
         }
         Ok(())
     }

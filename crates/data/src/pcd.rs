@@ -11,6 +11,9 @@ use crate::error::{DataError, Result, read_bytes, write_bytes};
 use crate::scalar::Scalar;
 
 const FORMAT: &str = "PCD";
+/// Values per field (PCL's COUNT): 1 for x, y, z and normals, 33 for an FPFH histogram, 308 for
+/// VFH; more is not a point cloud field.
+const MAX_FIELD_COUNT: usize = 1024;
 
 /// How to encode the data section when writing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -150,6 +153,12 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                             )));
                         }
                     };
+                    if !(1..=MAX_FIELD_COUNT).contains(&counts[i]) {
+                        return Err(bad(format!(
+                            "field {} has COUNT {}: a field holds 1 to {MAX_FIELD_COUNT} values",
+                            names[i], counts[i]
+                        )));
+                    }
                     fields.push(Field {
                         name: names[i].clone(),
                         ty,
@@ -157,11 +166,15 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                     });
                 }
                 let (w, h) = (width.unwrap_or(0), height.unwrap_or(1));
-                let points = points.unwrap_or(w * h);
-                if width.is_some() && w * h != points {
+                let wh = w.checked_mul(h).ok_or_else(|| {
+                    bad(format!(
+                        "WIDTH × HEIGHT = {w} × {h} is more points than any file holds"
+                    ))
+                })?;
+                let points = points.unwrap_or(wh);
+                if width.is_some() && wh != points {
                     return Err(bad(format!(
-                        "WIDTH × HEIGHT = {w} × {h} = {} but POINTS says {points}",
-                        w * h
+                        "WIDTH × HEIGHT = {w} × {h} = {wh} but POINTS says {points}"
                     )));
                 }
                 return Ok(Header {
@@ -179,13 +192,31 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
 /// Per field, the first value of each point, as f32.
 type Columns = Vec<Vec<f32>>;
 
+/// Bytes per point, and for all points, checked: a header cannot promise more than memory holds.
+fn data_size(path: &Path, h: &Header) -> Result<(usize, usize)> {
+    let stride: usize = h.fields.iter().map(|f| f.ty.size() * f.count).sum();
+    let total = stride.checked_mul(h.points).ok_or_else(|| {
+        DataError::malformed(
+            path,
+            FORMAT,
+            format!(
+                "POINTS {} of {stride} bytes is more data than any file holds",
+                h.points
+            ),
+        )
+    })?;
+    Ok((stride, total))
+}
+
 fn ascii_columns(path: &Path, h: &Header, body: &[u8]) -> Result<Columns> {
     let text = std::str::from_utf8(body)
         .map_err(|_| DataError::malformed(path, FORMAT, "ascii data is not text"))?;
+    // Each value takes at least two bytes of text: never reserve past the data.
+    let capacity = h.points.min(body.len() / 2);
     let mut cols: Columns = h
         .fields
         .iter()
-        .map(|_| Vec::with_capacity(h.points))
+        .map(|_| Vec::with_capacity(capacity))
         .collect();
     let mut tokens = text.split_ascii_whitespace();
     for i in 0..h.points {
@@ -221,14 +252,13 @@ fn ascii_columns(path: &Path, h: &Header, body: &[u8]) -> Result<Columns> {
 }
 
 fn binary_columns(path: &Path, h: &Header, body: &[u8]) -> Result<Columns> {
-    let stride: usize = h.fields.iter().map(|f| f.ty.size() * f.count).sum();
-    if body.len() < stride * h.points {
+    let (stride, need) = data_size(path, h)?;
+    if body.len() < need {
         return Err(DataError::truncated(
             path,
             format!(
-                "the header promises {} points ({} bytes) but the data holds {} bytes ({} points)",
+                "the header promises {} points ({need} bytes) but the data holds {} bytes ({} points)",
                 h.points,
-                stride * h.points,
                 body.len(),
                 body.len() / stride.max(1)
             ),
@@ -267,14 +297,18 @@ fn compressed_columns(path: &Path, h: &Header, body: &[u8]) -> Result<Columns> {
             ),
         ));
     }
+    let (_, need) = data_size(path, h)?;
+    if raw_size < need {
+        return Err(DataError::truncated(
+            path,
+            format!(
+                "the header promises {} points ({need} bytes) but the compressed data unpacks to {raw_size} bytes",
+                h.points
+            ),
+        ));
+    }
     let raw = lzf_decompress(&body[8..8 + compressed], raw_size)
         .map_err(|m| DataError::malformed(path, FORMAT, format!("binary_compressed data: {m}")))?;
-    let need: usize = h
-        .fields
-        .iter()
-        .map(|f| f.ty.size() * f.count)
-        .sum::<usize>()
-        * h.points;
     if raw.len() < need {
         return Err(DataError::truncated(
             path,
@@ -302,6 +336,14 @@ fn compressed_columns(path: &Path, h: &Header, body: &[u8]) -> Result<Columns> {
 
 /// LZF decompression (the format of liblzf, used by PCL's binary_compressed).
 pub(crate) fn lzf_decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, String> {
+    // One LZF byte unpacks to at most 88 (a 3-byte back-reference copies up to 264): a size word
+    // promising more is refused before anything is allocated.
+    if expected > input.len().saturating_mul(88) {
+        return Err(format!(
+            "{} compressed bytes cannot unpack to the {expected} bytes promised",
+            input.len()
+        ));
+    }
     let mut out = Vec::with_capacity(expected);
     let mut i = 0;
     while i < input.len() {

@@ -328,7 +328,16 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
                     Property::List { .. } => 0,
                 })
                 .sum();
-            let need = stride * element.count;
+            let need = stride.checked_mul(element.count).ok_or_else(|| {
+                DataError::malformed(
+                    path,
+                    FORMAT,
+                    format!(
+                        "element vertex promises {} vertices of {stride} bytes: more than any file holds",
+                        element.count
+                    ),
+                )
+            })?;
             if body.len() - at < need {
                 let have = (body.len() - at) / stride.max(1);
                 return Err(short("vertex", have, element.count));
@@ -351,7 +360,8 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
             at += need;
         } else if element.name == "face" && face_list(element).is_some() {
             let list = face_list(element).expect("checked");
-            b.triangles.reserve(element.count);
+            // At least one byte per face (its list count): never reserve past the data.
+            b.triangles.reserve(element.count.min(body.len() - at));
             let mut indices = Vec::with_capacity(4);
             for f in 0..element.count {
                 for (pi, p) in element.properties.iter().enumerate() {
@@ -366,23 +376,16 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
                             if at + count.size() > body.len() {
                                 return Err(short("face", f, element.count));
                             }
-                            let n = count.read(&body[at..], big) as usize;
+                            let n = list_len(path, count.read(&body[at..], big), f)?;
                             at += count.size();
-                            if at + n * item.size() > body.len() {
+                            if n.saturating_mul(item.size()) > body.len() - at {
                                 return Err(short("face", f, element.count));
                             }
                             if pi == list {
                                 indices.clear();
                                 for k in 0..n {
                                     let v = item.read(&body[at + k * item.size()..], big);
-                                    if v < 0.0 {
-                                        return Err(DataError::malformed(
-                                            path,
-                                            FORMAT,
-                                            format!("face {f} has a negative vertex index"),
-                                        ));
-                                    }
-                                    indices.push(v as u32);
+                                    indices.push(vertex_index(path, v, f)?);
                                 }
                             }
                             at += n * item.size();
@@ -391,6 +394,8 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
                 }
                 push_polygon(path, f, &indices, &mut b.triangles)?;
             }
+        } else if element.properties.is_empty() {
+            // An element without properties takes no bytes, however many it counts.
         } else {
             // Skip an element we do not interpret.
             for i in 0..element.count {
@@ -401,9 +406,13 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
                             if at + count.size() > body.len() {
                                 return Err(short(&element.name, i, element.count));
                             }
-                            count.size() + count.read(&body[at..], big) as usize * item.size()
+                            let n = list_len(path, count.read(&body[at..], big), i)?;
+                            count.size().saturating_add(n.saturating_mul(item.size()))
                         }
                     };
+                    if step > body.len() - at {
+                        return Err(short(&element.name, i, element.count));
+                    }
                     at += step;
                     if at > body.len() {
                         return Err(short(&element.name, i, element.count));
@@ -412,7 +421,46 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
             }
         }
     }
+    // A body longer than the header says is not what the header describes (an ascii body under
+    // a binary format line, a wrong count): refuse rather than read garbage. A trailing newline
+    // or two is tolerated.
+    let rest = &body[at..];
+    if rest.len() > 2 || rest.iter().any(|b| !b.is_ascii_whitespace()) {
+        return Err(DataError::malformed(
+            path,
+            FORMAT,
+            format!(
+                "{} bytes follow the last element the header declares: the body does not match the header (ascii data under a binary format line, or a wrong element count?)",
+                rest.len()
+            ),
+        ));
+    }
     b.finish(path)
+}
+
+/// A list length read from the file: a whole, non-negative number.
+fn list_len(path: &Path, v: f64, row: usize) -> Result<usize> {
+    if !(v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64) {
+        return Err(DataError::malformed(
+            path,
+            FORMAT,
+            format!("row {row}: a list length of {v} is not a whole non-negative number"),
+        ));
+    }
+    Ok(v as usize)
+}
+
+/// A vertex index read from the file: a whole number within u32 (negative or fractional ones
+/// are refused, never rounded to another vertex).
+fn vertex_index(path: &Path, v: f64, face: usize) -> Result<u32> {
+    if !(v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64) {
+        return Err(DataError::malformed(
+            path,
+            FORMAT,
+            format!("face {face} has the vertex index {v}: indices are whole numbers ≥ 0"),
+        ));
+    }
+    Ok(v as u32)
 }
 
 fn read_ascii_body(path: &Path, header: &Header, body: &[u8]) -> Result<PlyContents> {
@@ -444,6 +492,10 @@ fn read_ascii_body(path: &Path, header: &Header, body: &[u8]) -> Result<PlyConte
         let list = (element.name == "face")
             .then(|| face_list(element))
             .flatten();
+        if element.properties.is_empty() {
+            // Takes no tokens, however many it counts.
+            continue;
+        }
         let mut values = vec![0.0f64; element.properties.len()];
         let mut indices = Vec::new();
         for i in 0..element.count {
@@ -451,12 +503,12 @@ fn read_ascii_body(path: &Path, header: &Header, body: &[u8]) -> Result<PlyConte
                 match p {
                     Property::Scalar { .. } => values[pi] = next(&element.name, i, element.count)?,
                     Property::List { .. } => {
-                        let n = next(&element.name, i, element.count)? as usize;
+                        let n = list_len(path, next(&element.name, i, element.count)?, i)?;
                         indices.clear();
                         for _ in 0..n {
                             let v = next(&element.name, i, element.count)?;
                             if Some(pi) == list {
-                                indices.push(v as u32);
+                                indices.push(vertex_index(path, v, i)?);
                             }
                         }
                     }
@@ -480,6 +532,15 @@ fn read_ascii_body(path: &Path, header: &Header, body: &[u8]) -> Result<PlyConte
                 push_polygon(path, i, &indices, &mut b.triangles)?;
             }
         }
+    }
+    if let Some(tok) = tokens.next() {
+        return Err(DataError::malformed(
+            path,
+            FORMAT,
+            format!(
+                "the body goes on after the last element the header declares (next: {tok:?}): a wrong element count?"
+            ),
+        ));
     }
     b.finish(path)
 }

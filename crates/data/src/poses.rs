@@ -9,14 +9,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use opde_geom::Pose;
-use opde_geom::nalgebra::Matrix3;
 use opde_geom::pose::{pose_from_matrix, pose_from_rt};
 use serde::Deserialize;
 
 use crate::error::{DataError, Result, read_bytes};
-
-/// Largest `‖RᵀR − I‖` (Frobenius) accepted for a rotation read from a file.
-pub const ORTHONORMAL_TOLERANCE: f32 = 1e-3;
 
 #[derive(Debug, Deserialize)]
 #[serde(untagged)]
@@ -51,18 +47,14 @@ pub struct InitialPose {
 }
 
 /// Reads the poses of a poses file; for a per-image map `image` picks the list (it may be
-/// omitted when the map holds one image). Every rotation must be orthonormal with det +1.
+/// omitted when the map holds one image). Every rotation must be orthonormal with det +1 and
+/// every number finite.
 pub fn read_poses(path: &Path, image: Option<u32>) -> Result<Vec<InitialPose>> {
     let bytes = read_bytes(path)?;
-    let file: PosesFile = serde_json::from_slice(&bytes).map_err(|e| {
-        DataError::invalid(
-            path,
-            format!(
-                "not a poses file ({e}): expected a list of {{cam_R_m2c, cam_t_m2c}} or \
-                 {{cam_from_obj: 4×4}} entries in mm, or a scene_gt.json-style map of them"
-            ),
-        )
-    })?;
+    let value: serde_json::Value = serde_json::from_slice(&bytes)
+        .map_err(|e| DataError::invalid(path, format!("not JSON: {e}")))?;
+    let file: PosesFile = serde_json::from_value(value.clone())
+        .map_err(|_| DataError::invalid(path, explain_layout(&value)))?;
     let entries = match file {
         PosesFile::List(list) => list,
         PosesFile::PerImage(mut map) => {
@@ -95,50 +87,82 @@ pub fn read_poses(path: &Path, image: Option<u32>) -> Result<Vec<InitialPose>> {
         .collect()
 }
 
+const LAYOUTS: &str = "expected a list of {cam_R_m2c: 9 numbers, cam_t_m2c: 3 numbers} or \
+                       {cam_from_obj: 4×4} entries in mm, or a scene_gt.json-style map of them";
+
+/// Says which entry of a file that is not a poses file is wrong, and how.
+fn explain_layout(value: &serde_json::Value) -> String {
+    let entries: Vec<(String, &serde_json::Value)> = match value {
+        serde_json::Value::Array(list) => list
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (format!("pose {i}"), e))
+            .collect(),
+        serde_json::Value::Object(map) => map
+            .iter()
+            .flat_map(|(image, list)| match list.as_array() {
+                Some(l) => l
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| (format!("image {image}, pose {i}"), e))
+                    .collect::<Vec<_>>(),
+                None => vec![(format!("key {image:?}"), list)],
+            })
+            .collect(),
+        _ => return format!("not a poses file: {LAYOUTS}"),
+    };
+    for (name, e) in entries {
+        if serde_json::from_value::<Entry>(e.clone()).is_ok() {
+            continue;
+        }
+        let Some(obj) = e.as_object() else {
+            return format!("not a poses file: {name} holds {e}, not a pose; {LAYOUTS}");
+        };
+        let count = |v: &serde_json::Value| -> Option<usize> {
+            let a = v.as_array()?;
+            let mut n = 0;
+            for x in a {
+                match x.as_array() {
+                    Some(row) if row.iter().all(serde_json::Value::is_number) => n += row.len(),
+                    None if x.is_number() => n += 1,
+                    _ => return None,
+                }
+            }
+            Some(n)
+        };
+        for (key, want) in [("cam_R_m2c", 9), ("cam_t_m2c", 3), ("cam_from_obj", 16)] {
+            if let Some(v) = obj.get(key) {
+                return match count(v) {
+                    Some(n) if n != want => {
+                        format!("{name}: {key} must hold {want} numbers, found {n}")
+                    }
+                    Some(_) => format!(
+                        "{name}: {key} has the wrong nesting or a number out of range: {LAYOUTS}"
+                    ),
+                    None => format!(
+                        "{name}: {key} must hold numbers only (found a string, null or a nested list)"
+                    ),
+                };
+            }
+        }
+        return format!("{name} has none of cam_R_m2c, cam_from_obj: {LAYOUTS}");
+    }
+    format!("not a poses file: {LAYOUTS}")
+}
+
 fn entry_pose(entry: Entry) -> std::result::Result<InitialPose, String> {
     let (cam_from_obj, obj_id) = match entry {
-        Entry::Rt { r, t, obj_id } => {
-            check_finite(&r, &t)?;
-            check_rotation(&Matrix3::from_row_slice(&r))?;
-            (pose_from_rt(&r, &t), obj_id)
-        }
+        Entry::Rt { r, t, obj_id } => (pose_from_rt(&r, &t).map_err(|e| e.to_string())?, obj_id),
         Entry::Matrix {
             cam_from_obj,
             obj_id,
-        } => {
-            let flat: Vec<f32> = cam_from_obj.iter().flatten().copied().collect();
-            check_finite(&flat, &[])?;
-            let r = Matrix3::from_fn(|i, j| cam_from_obj[i][j]);
-            check_rotation(&r)?;
-            let pose = pose_from_matrix(&cam_from_obj)
-                .ok_or("cam_from_obj is not rigid: its bottom row must be 0 0 0 1")?;
-            (pose, obj_id)
-        }
+        } => (
+            pose_from_matrix(&cam_from_obj).map_err(|e| e.to_string())?,
+            obj_id,
+        ),
     };
     Ok(InitialPose {
         cam_from_obj,
         obj_id,
     })
-}
-
-fn check_finite(a: &[f32], b: &[f32]) -> std::result::Result<(), String> {
-    if a.iter().chain(b).all(|v| v.is_finite()) {
-        Ok(())
-    } else {
-        Err("holds a NaN or infinite number".into())
-    }
-}
-
-fn check_rotation(r: &Matrix3<f32>) -> std::result::Result<(), String> {
-    let err = (r.transpose() * r - Matrix3::identity()).norm();
-    if err > ORTHONORMAL_TOLERANCE {
-        return Err(format!(
-            "the rotation is not orthonormal (‖RᵀR − I‖ = {err:.4} > {ORTHONORMAL_TOLERANCE}): \
-             give a rotation matrix (row-major), not a scaled or sheared one"
-        ));
-    }
-    if r.determinant() < 0.0 {
-        return Err("the rotation is a reflection (det −1): check the handedness".into());
-    }
-    Ok(())
 }

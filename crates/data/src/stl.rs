@@ -95,6 +95,26 @@ fn ascii(path: &Path, bytes: &[u8]) -> Result<TriMesh> {
             format!("{} vertices do not make whole triangles", vertices.len()),
         ));
     }
+    // A complete ascii STL closes every facet and ends with `endsolid`: a file cut at a facet
+    // boundary would otherwise onboard part of a part.
+    let facets_closed = text
+        .lines()
+        .filter(|l| l.trim_start().starts_with("endfacet"))
+        .count();
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("");
+    if !last.trim_start().starts_with("endsolid") || facets_closed != vertices.len() / 3 {
+        return Err(DataError::truncated(
+            path,
+            format!(
+                "the ascii STL does not end with a closed facet and an endsolid line ({} triangles read, {facets_closed} closed)",
+                vertices.len() / 3
+            ),
+        ));
+    }
     let triangles = (0..(vertices.len() / 3) as u32)
         .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
         .collect();

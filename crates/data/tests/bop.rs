@@ -64,8 +64,8 @@ fn scene_json_round_trips() {
     assert_eq!(back, s);
     assert_eq!(ds.scene_ids("test").expect("lists"), vec![3]);
     // Poses survive the row-major rotation encoding.
-    let p = s.gt[&0][0].cam_from_obj();
-    let q = back.gt[&0][0].cam_from_obj();
+    let p = s.gt[&0][0].cam_from_obj().expect("rigid");
+    let q = back.gt[&0][0].cam_from_obj().expect("rigid");
     assert!(p.rotation.angle_to(&q.rotation) < 1e-6);
     // An image that is not there is a clear error.
     let e = back.camera(&dir, 5).expect_err("no image 5");

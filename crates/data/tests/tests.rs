@@ -7,4 +7,5 @@ mod depth;
 mod object_spec;
 mod poses;
 mod real_data;
+mod regressions;
 mod round_trips;

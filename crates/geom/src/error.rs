@@ -38,6 +38,19 @@ pub enum GeomError {
     BadAxis { axis: [f32; 3] },
     #[error("{what} must be positive and finite, got {value}")]
     NotPositive { what: &'static str, value: f32 },
+    #[error("{what} must be within {min}..={max}, got {value}")]
+    OutOfRange {
+        what: &'static str,
+        value: usize,
+        min: usize,
+        max: usize,
+    },
+    #[error("not a rigid transform: {0}")]
+    NotRigid(String),
+    #[error(
+        "the mesh is {extent_mm:.0} mm across, more than the {limit_mm:.0} mm a part for bin picking can be: check its units (a mesh in µm?) and for stray vertices"
+    )]
+    MeshTooLarge { extent_mm: f32, limit_mm: f32 },
     #[error("asked for {asked} {what} but only {available} are available")]
     TooFew {
         what: &'static str,

@@ -3,19 +3,57 @@
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion, Vector3};
 
+use crate::GeomError;
+
 /// A rigid transform in millimetres.
 pub type Pose = Isometry3<f32>;
 
-/// Builds a pose from a row-major 3×3 rotation (as BOP's `cam_R_m2c`) and a translation in mm.
-///
-/// The rotation is re-orthonormalised, since files store it rounded.
-pub fn pose_from_rt(r_row_major: &[f32; 9], t: &[f32; 3]) -> Pose {
-    let m = Matrix3::from_row_slice(r_row_major);
-    let rot = Rotation3::from_matrix(&m);
-    Isometry3::from_parts(
+/// How far `RᵀR` may be from the identity (Frobenius norm) for a rotation read from a file,
+/// which stores it rounded; the rotation is re-orthonormalised after the check.
+pub const ORTHONORMAL_TOLERANCE: f32 = 1e-3;
+
+/// A rotation from a 3×3 matrix that must already be one: every entry finite, `RᵀR = I` within
+/// [`ORTHONORMAL_TOLERANCE`], det +1. The small rounding error of a file is then removed by a
+/// bounded number of iterations, so no input can make this loop forever (nalgebra's
+/// `Rotation3::from_matrix` iterates until it converges, which NaN or 1e39 never does).
+pub fn rotation_from_matrix(r: &Matrix3<f32>) -> Result<UnitQuaternion<f32>, GeomError> {
+    if !r.iter().all(|v| v.is_finite()) {
+        return Err(GeomError::NotRigid(
+            "the rotation holds a NaN or infinite number".into(),
+        ));
+    }
+    let err = (r.transpose() * r - Matrix3::identity()).norm();
+    if err.is_nan() || err > ORTHONORMAL_TOLERANCE {
+        return Err(GeomError::NotRigid(format!(
+            "the rotation is not orthonormal (‖RᵀR − I‖ = {err:.4} > {ORTHONORMAL_TOLERANCE}): \
+             give a rotation matrix (row-major), not a scaled or sheared one"
+        )));
+    }
+    if r.determinant() < 0.0 {
+        return Err(GeomError::NotRigid(
+            "the rotation is a reflection (det −1): check the handedness".into(),
+        ));
+    }
+    // Start from the closed-form quaternion of the (nearly orthonormal) matrix, so that a few
+    // iterations reach the nearest rotation.
+    let guess = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let rot = Rotation3::from_matrix_eps(r, 1e-7, 32, guess.to_rotation_matrix());
+    Ok(UnitQuaternion::from_rotation_matrix(&rot))
+}
+
+/// Builds a pose from a row-major 3×3 rotation (as BOP's `cam_R_m2c`) and a translation in mm;
+/// the rotation must be one ([`rotation_from_matrix`]) and the translation finite.
+pub fn pose_from_rt(r_row_major: &[f32; 9], t: &[f32; 3]) -> Result<Pose, GeomError> {
+    if !t.iter().all(|v| v.is_finite()) {
+        return Err(GeomError::NotRigid(
+            "the translation holds a NaN or infinite number".into(),
+        ));
+    }
+    let rot = rotation_from_matrix(&Matrix3::from_row_slice(r_row_major))?;
+    Ok(Isometry3::from_parts(
         Translation3::new(t[0], t[1], t[2]),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    )
+        rot,
+    ))
 }
 
 /// The row-major rotation and translation of a pose, as BOP writes them.
@@ -31,19 +69,25 @@ pub fn pose_to_rt(pose: &Pose) -> ([f32; 9], [f32; 3]) {
     (r, [t.x, t.y, t.z])
 }
 
-/// A pose from a 4×4 homogeneous matrix (row-major rows), or `None` when it is not rigid
-/// (rotation not orthonormal within 1e-3, or bottom row not `0 0 0 1`).
-pub fn pose_from_matrix(rows: &[[f32; 4]; 4]) -> Option<Pose> {
+/// A pose from a 4×4 homogeneous matrix (row-major rows); an error when it is not rigid
+/// (a non-finite entry, a rotation that is not one, or a bottom row other than `0 0 0 1`).
+pub fn pose_from_matrix(rows: &[[f32; 4]; 4]) -> Result<Pose, GeomError> {
     let m = Matrix4::from_fn(|r, c| rows[r][c]);
-    if (m.fixed_view::<1, 4>(3, 0) - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).norm() > 1e-5 {
-        return None;
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(GeomError::NotRigid(
+            "the matrix holds a NaN or infinite number".into(),
+        ));
+    }
+    let bottom =
+        (m.fixed_view::<1, 4>(3, 0) - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).norm();
+    if bottom.is_nan() || bottom > 1e-5 {
+        return Err(GeomError::NotRigid(
+            "the bottom row of a 4×4 pose must be 0 0 0 1".into(),
+        ));
     }
     let r: Matrix3<f32> = m.fixed_view::<3, 3>(0, 0).into();
-    if (r.transpose() * r - Matrix3::identity()).norm() > 1e-3 || r.determinant() < 0.0 {
-        return None;
-    }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&r));
-    Some(Isometry3::from_parts(
+    let rot = rotation_from_matrix(&r)?;
+    Ok(Isometry3::from_parts(
         Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
         rot,
     ))

@@ -198,6 +198,15 @@ fn bad_meshes_give_typed_errors() {
     let mut nan = stepped_shaft();
     nan.vertices[3].x = f32::NAN;
     assert_eq!(nan.validate(), Err(GeomError::NonFiniteVertex { index: 3 }));
+    // Regression (issue 14): one stray vertex at 10¹² mm made the axis search run 40–50 s and
+    // then onboard a 10¹² mm "part".
+    let mut far = stepped_shaft();
+    far.vertices[3].x = 1e12;
+    assert!(matches!(
+        far.validate(),
+        Err(GeomError::MeshTooLarge { .. })
+    ));
+    assert!(analyse_mesh(&far, AxisChoice::Auto, 8, 0).is_err());
     let flat = TriMesh::new(
         vec![
             Point3::origin(),

@@ -27,7 +27,7 @@ proptest! {
     #[test]
     fn bop_rt_and_matrix_round_trip(cam_from_obj in camera_pose()) {
         let (r, t) = pose_to_rt(&cam_from_obj);
-        let back = pose_from_rt(&r, &t);
+        let back = pose_from_rt(&r, &t).expect("rigid");
         prop_assert!(back.rotation.angle_to(&cam_from_obj.rotation) < 1e-3);
         prop_assert!((back.translation.vector - cam_from_obj.translation.vector).norm() < 1e-3);
         let m = pose_from_matrix(&pose_to_matrix(&cam_from_obj)).expect("rigid");
@@ -45,8 +45,39 @@ proptest! {
 fn a_non_rigid_matrix_is_rejected() {
     let mut m = pose_to_matrix(&opde_geom::Pose::identity());
     m[0][0] = 2.0;
-    assert!(pose_from_matrix(&m).is_none());
+    assert!(pose_from_matrix(&m).is_err());
     let mut m = pose_to_matrix(&opde_geom::Pose::identity());
     m[3][0] = 1.0;
-    assert!(pose_from_matrix(&m).is_none());
+    assert!(pose_from_matrix(&m).is_err());
+}
+
+/// Regression (issue 14, cause 1): a NaN or 1e39 in a rotation passed the orthonormality test
+/// (`norm > tol` is false for NaN) and nalgebra's `Rotation3::from_matrix` then never returned.
+#[test]
+fn regression_non_finite_rotation_hangs() {
+    for bad in [f32::NAN, f32::MAX, f32::INFINITY, -1e30] {
+        let mut m = pose_to_matrix(&opde_geom::Pose::identity());
+        m[1][2] = bad;
+        let e = pose_from_matrix(&m).expect_err("refused");
+        assert!(e.to_string().contains("rigid"), "{e}");
+        let mut r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        r[4] = bad;
+        assert!(pose_from_rt(&r, &[0.0; 3]).is_err());
+    }
+    for bad in [f32::NAN, f32::INFINITY] {
+        assert!(
+            pose_from_rt(
+                &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                &[0.0, bad, 0.0]
+            )
+            .is_err()
+        );
+    }
+    // A reflection and a scaled matrix name their cause.
+    let e = pose_from_rt(&[-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[0.0; 3])
+        .expect_err("det −1");
+    assert!(e.to_string().contains("reflection"), "{e}");
+    let e = pose_from_rt(&[2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[0.0; 3])
+        .expect_err("scaled");
+    assert!(e.to_string().contains("orthonormal"), "{e}");
 }

@@ -36,6 +36,17 @@ impl ImageViews {
     pub fn read_depth(&self) -> Result<DepthImage> {
         read_depth_png(&depth_path(&self.scene_dir, self.image_id))
     }
+
+    /// The camera-frame cloud of `depth` (this image's depth, or a noisy copy of it); an error
+    /// naming the depth file when the camera does not fit the image.
+    pub fn cloud_of(&self, depth: &DepthImage) -> Result<PointCloud> {
+        self.camera.cloud(depth).map_err(|m| {
+            DataError::new(
+                depth_path(&self.scene_dir, self.image_id),
+                opde_data::DataErrorKind::Invalid(m),
+            )
+        })
+    }
 }
 
 /// Every image of `split` with its instances of `obj_id` seen at least `min_visib`; images
@@ -64,10 +75,13 @@ pub fn split_views(
                 .zip(info.get(&image_id).map_or(&[][..], Vec::as_slice))
                 .enumerate()
                 .filter(|(_, (gt, i))| gt.obj_id == obj_id && i.visib_fract >= min_visib)
-                .map(|(index, (gt, i))| GtView {
-                    index,
-                    cam_from_obj: gt.cam_from_obj(),
-                    visib_fract: i.visib_fract,
+                .filter_map(|(index, (gt, i))| {
+                    // BopScene::read has checked every pose, so none is skipped here.
+                    gt.cam_from_obj().ok().map(|cam_from_obj| GtView {
+                        index,
+                        cam_from_obj,
+                        visib_fract: i.visib_fract,
+                    })
                 })
                 .collect();
             if views.is_empty() {
@@ -156,7 +170,7 @@ impl CaseDraw<'_> {
             if counted == limit {
                 break;
             }
-            let cloud = image.camera.cloud(&image.read_depth()?);
+            let cloud = image.cloud_of(&image.read_depth()?)?;
             for view in &image.views {
                 for draw in 0..self.per_instance {
                     if counted == limit {

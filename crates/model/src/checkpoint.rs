@@ -94,7 +94,27 @@ pub fn save_model(dir: &Path, net: &PoseNet, meta: &ModelMeta) -> Result<(), Mod
     let mut store = SafetensorsStore::from_file(&weights).overwrite(true);
     net.save_into(&mut store)
         .map_err(|e| err(&weights, format!("cannot write the weights: {e}")))?;
+    sort_weights_header(&weights)?;
     meta.write(dir)
+}
+
+/// Rewrites a safetensors header with its keys in sorted order (burn writes its metadata from a
+/// hash map, so two saves of the same weights differed in their header bytes). The data and
+/// the header's length stay as they are.
+fn sort_weights_header(path: &Path) -> Result<(), ModelError> {
+    let mut bytes =
+        std::fs::read(path).map_err(|e| err(path, format!("cannot read the weights back: {e}")))?;
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n])
+        .map_err(|e| err(path, format!("burn wrote an unreadable header: {e}")))?;
+    // serde_json's map is ordered by key; pad with spaces to the same length.
+    let mut sorted = serde_json::to_vec(&header).map_err(|e| err(path, e.to_string()))?;
+    if sorted.len() > n {
+        return Err(err(path, "the sorted header is longer than burn's"));
+    }
+    sorted.resize(n, b' ');
+    bytes[8..8 + n].copy_from_slice(&sorted);
+    std::fs::write(path, bytes).map_err(|e| err(path, format!("cannot write the weights: {e}")))
 }
 
 /// Reads a model folder: rebuilds the network from `model.json`'s config and loads the weights.
@@ -109,14 +129,15 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     let meta: ModelMeta = serde_json::from_slice(&text)
         .map_err(|e| err(&meta_path, format!("invalid model metadata: {e}")))?;
     let t = meta.temperatures();
+    let (lo, hi) = opde_eval::TEMPERATURE_RANGE;
     if ![t.revolution, t.reflection]
         .iter()
-        .all(|t| t.is_finite() && *t > 0.0)
+        .all(|&t| (lo..=hi).contains(&(t as f64)))
     {
         return Err(err(
             &meta_path,
             format!(
-                "the calibration temperatures are {} and {}: they must be positive (rerun opde calibrate)",
+                "the calibration temperatures are {} (revolution) and {} (reflection): opde calibrate fits them within {lo} to {hi}; rerun opde calibrate",
                 t.revolution, t.reflection
             ),
         ));
@@ -130,11 +151,18 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
             ),
         ));
     }
+    meta.config
+        .validate()
+        .map_err(|e| err(&meta_path, e.to_string()))?;
+    meta.object
+        .validate()
+        .map_err(|m| err(&meta_path, format!("object: {m}")))?;
     let mut net = meta.config.init(meta.object.keypoints_obj.len(), device)?;
     let weights = dir.join(WEIGHTS_FILE);
     if !weights.exists() {
         return Err(err(&weights, "the weights file is missing"));
     }
+    check_weights_file(&weights)?;
     let mut store = SafetensorsStore::from_file(&weights).allow_partial(true);
     let result = net
         .load_from(&mut store)
@@ -160,6 +188,85 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
         net.ablated(meta.config.use_offsets, meta.config.use_features),
         meta,
     ))
+}
+
+/// The largest safetensors header read (the shipped models' is 3 KiB).
+const MAX_WEIGHTS_HEADER: u64 = 16 << 20;
+
+/// Checks a safetensors file before burn reads it: the header length fits the file, the header
+/// is JSON, every tensor is F32 with a shape whose size matches its byte range inside the data,
+/// and every weight is finite (NaN weights would quietly turn every pose into "no decision").
+pub fn check_weights_file(path: &Path) -> Result<(), ModelError> {
+    let bytes =
+        std::fs::read(path).map_err(|e| err(path, format!("cannot read the weights: {e}")))?;
+    let bad = |m: String| err(path, format!("not a usable safetensors file: {m}"));
+    let Some(head) = bytes.get(..8) else {
+        return Err(bad(format!(
+            "{} bytes is shorter than the 8-byte header length",
+            bytes.len()
+        )));
+    };
+    let n = u64::from_le_bytes(head.try_into().expect("8 bytes"));
+    if n > MAX_WEIGHTS_HEADER || n > bytes.len() as u64 - 8 {
+        return Err(bad(format!(
+            "the header length {n} runs past the file's {} bytes (truncated or damaged)",
+            bytes.len()
+        )));
+    }
+    let header: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..8 + n as usize])
+            .map_err(|e| bad(format!("the header is not a JSON object: {e}")))?;
+    let data = &bytes[8 + n as usize..];
+    for (name, t) in &header {
+        if name == "__metadata__" {
+            continue;
+        }
+        let dtype = t.get("dtype").and_then(|d| d.as_str()).unwrap_or("");
+        if dtype != "F32" {
+            return Err(bad(format!(
+                "tensor {name} has dtype {dtype:?}; opde's weights are F32"
+            )));
+        }
+        let shape: Option<Vec<u64>> = t
+            .get("shape")
+            .and_then(|s| s.as_array())
+            .and_then(|s| s.iter().map(|d| d.as_u64()).collect());
+        let elements = shape
+            .as_deref()
+            .and_then(|s| s.iter().try_fold(1u64, |a, &d| a.checked_mul(d)));
+        let range: Option<Vec<u64>> = t
+            .get("data_offsets")
+            .and_then(|s| s.as_array())
+            .and_then(|s| s.iter().map(|d| d.as_u64()).collect());
+        let (Some(elements), Some([begin, end])) = (
+            elements,
+            range.as_deref().and_then(|r| <[u64; 2]>::try_from(r).ok()),
+        ) else {
+            return Err(bad(format!(
+                "tensor {name} lacks a whole shape or data_offsets"
+            )));
+        };
+        if begin > end || end > data.len() as u64 || elements.checked_mul(4) != Some(end - begin) {
+            return Err(bad(format!(
+                "tensor {name}: shape {:?} and bytes {begin}..{end} of {} do not agree",
+                shape.unwrap_or_default(),
+                data.len()
+            )));
+        }
+        let values = &data[begin as usize..end as usize];
+        if let Some(i) = values
+            .chunks_exact(4)
+            .position(|b| !f32::from_le_bytes(b.try_into().expect("4 bytes")).is_finite())
+        {
+            return Err(err(
+                path,
+                format!(
+                    "tensor {name} holds a NaN or infinite weight (element {i}): the training diverged or the file is damaged; retrain or restore the model"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Checks that `given` is the object the model was trained for: the same mesh, radius and

@@ -48,6 +48,13 @@ pub struct ModelConfig {
     pub use_features: bool,
 }
 
+/// Largest crop (the paper's is 4,096 points).
+pub const MAX_POINTS: usize = 16_384;
+/// Largest EdgeConv neighbourhood (the paper's is 20).
+pub const MAX_K: usize = 64;
+/// Largest feature, keypoint or head width (the paper's largest is 512).
+pub const MAX_WIDTH: usize = 2_048;
+
 fn yes() -> bool {
     true
 }
@@ -127,6 +134,32 @@ impl ModelConfig {
         }
         if self.features == 0 || self.key_width == 0 || self.head_width == 0 {
             return bad("features, key_width and head_width must be positive".into());
+        }
+        // Bounds well above the paper's sizes: a model.json asking for more is damaged or
+        // hostile, and would make inference allocate gigabytes.
+        for (name, value, max) in [
+            ("points", self.points, MAX_POINTS),
+            ("k", self.k, MAX_K),
+            ("features", self.features, MAX_WIDTH),
+            ("key_width", self.key_width, MAX_WIDTH),
+            ("head_width", self.head_width, MAX_WIDTH),
+        ] {
+            if value > max {
+                return bad(format!("{name} is {value}; at most {max} is supported"));
+            }
+        }
+        // The encoder's last block is GroupNorm(32) over `features` channels.
+        if self.features > 32 && !self.features.is_multiple_of(32) {
+            return bad(format!(
+                "features is {}: above 32 it must be a multiple of 32 (GroupNorm's 32 groups)",
+                self.features
+            ));
+        }
+        if !(self.crop_factor <= 10.0 && self.offset_scale <= 1e4) {
+            return bad(format!(
+                "crop_factor {} (at most 10) or offset_scale {} (at most 10⁴) is out of range",
+                self.crop_factor, self.offset_scale
+            ));
         }
         for (name, p) in [
             ("dropout", self.dropout),

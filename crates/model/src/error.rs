@@ -15,6 +15,10 @@ pub enum ModelError {
         needed: usize,
         radius_mm: f32,
     },
+    #[error(
+        "degenerate crop: only {distinct} distinct points near the initial pose, at least {needed} are needed (copies of one point hold no shape)"
+    )]
+    DegenerateCrop { distinct: usize, needed: usize },
     #[error("{0}")]
     Geometry(#[from] GeomError),
     #[error("the network produced unusable scores: {0} (damaged weights?)")]

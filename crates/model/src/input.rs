@@ -55,6 +55,19 @@ pub struct PreparedInput {
     pub times: InputTimes,
 }
 
+/// How many distinct points `indices` holds, counting up to `enough` (then it stops).
+fn distinct_points(cloud: &PointCloud, indices: &[usize], enough: usize) -> usize {
+    let mut seen = std::collections::HashSet::new();
+    for &i in indices {
+        let p = cloud.points[i];
+        seen.insert([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]);
+        if seen.len() >= enough {
+            break;
+        }
+    }
+    seen.len()
+}
+
 /// Keypoint `k` of every candidate `c` in the camera frame (mm), candidate-major `[C · K]`:
 /// `cam_from_obj_init · obj_from_sym · S(r, a) · sym_from_obj · keypoint`.
 pub fn candidate_keypoints(
@@ -127,6 +140,15 @@ pub fn prepare_for(
             found: inside.len(),
             needed: cfg.min_points,
             radius_mm: crop_mm,
+        });
+    }
+    // Copies of a few points (a stuck sensor, a hostile file) hold no shape: neighbourhoods,
+    // normals and the xyz graph need at least k distinct points.
+    let distinct = distinct_points(cloud, &inside, cfg.k);
+    if distinct < cfg.k {
+        return Err(ModelError::DegenerateCrop {
+            distinct,
+            needed: cfg.k,
         });
     }
     let picked: Vec<usize> = resample_indices(inside.len(), cfg.points, seed)?

@@ -117,3 +117,89 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     // Not a model folder.
     assert!(load_model(&dir.join("nope"), &device).is_err());
 }
+
+/// Regression (issue 14, causes 1 and 4): a model folder was not validated on load. A non-rigid
+/// `obj_from_sym` was replaced by the identity (or, holding 1e39, hung the rotation fit), a
+/// reflection temperature of 1e-30 made the reflection policy act on the wrong end, NaN weights
+/// turned every pose into "no decision", and a huge `points` allocated gigabytes.
+#[test]
+fn regression_model_folder_is_not_validated_on_load() {
+    use opde_model::{ModelMeta, load_model, save_model};
+    let cfg = ModelConfig::cpu();
+    let device = Device::flex();
+    let spec = spec_of(&stepped_shaft());
+    let net = cfg.init(spec.keypoints_obj.len(), &device).expect("valid");
+    let meta = ModelMeta {
+        format: opde_model::checkpoint::MODEL_FORMAT.into(),
+        config: cfg.clone(),
+        object: spec,
+        obj_id: Some(1),
+        calibration: None,
+    };
+    let dir = std::env::temp_dir().join(format!("opde-model-hostile-{}", std::process::id()));
+    save_model(&dir, &net, &meta).expect("saves");
+    load_model(&dir, &device).expect("the valid folder loads");
+    let refuses = |edit: &dyn Fn(&mut ModelMeta), says: &str| {
+        let mut m = meta.clone();
+        edit(&mut m);
+        m.write(&dir).expect("writable");
+        let t = std::time::Instant::now();
+        let e = load_model(&dir, &device).expect_err(says);
+        assert!(e.to_string().contains(says), "{e}");
+        assert!(t.elapsed().as_secs() < 5, "took {:?}", t.elapsed());
+    };
+    refuses(&|m| m.object.obj_from_sym[0][1] = 0.5, "obj_from_sym");
+    refuses(&|m| m.object.obj_from_sym[0][0] = 1e30, "obj_from_sym");
+    refuses(&|m| m.object.radius_mm = 0.0, "radius_mm");
+    refuses(&|m| m.config.points = 1_000_000_000, "at most");
+    refuses(
+        &|m| {
+            m.calibration = Some(opde_model::Calibration {
+                revolution_temperature: 1.0,
+                reflection_temperature: 1e-30,
+                data: "d".into(),
+                split: "val".into(),
+                cases: 1,
+                nll_before: 1.0,
+                nll_after: 1.0,
+                reflection_nll_before: 0.5,
+                reflection_nll_after: 0.5,
+            })
+        },
+        "temperatures",
+    );
+    meta.write(&dir).expect("writable");
+    let weights = dir.join("model.safetensors");
+    let mut w = std::fs::read(&weights).expect("saved");
+    let at = 8 + u64::from_le_bytes(w[..8].try_into().expect("8 bytes")) as usize;
+    w[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&weights, &w).expect("writable");
+    let e = load_model(&dir, &device).expect_err("NaN weights");
+    assert!(e.to_string().contains("NaN or infinite weight"), "{e}");
+    std::fs::write(&weights, &w[..w.len() / 3]).expect("writable");
+    let e = load_model(&dir, &device).expect_err("truncated weights");
+    assert!(e.to_string().contains("safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Regression (issue 14): a crop of 2,000 copies of one point got a full distribution.
+#[test]
+fn regression_crop_of_copies_of_one_point_gets_a_distribution() {
+    let cfg = ModelConfig::cpu();
+    let spec = spec_of(&stepped_shaft());
+    let init = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 480.0),
+        UnitQuaternion::identity(),
+    );
+    let centre = spec.frame().centre_in(&init);
+    let cloud = opde_geom::PointCloud::new(vec![centre; 2000]);
+    let e = prepare(&cloud, &spec, &init, &cfg, 1).expect_err("degenerate");
+    assert!(
+        matches!(
+            e,
+            opde_model::ModelError::DegenerateCrop { distinct: 1, .. }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().starts_with("degenerate crop"), "{e}");
+}

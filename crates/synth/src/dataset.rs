@@ -34,6 +34,10 @@ const SYMMETRIC_BELOW_MM: f32 = 0.5;
 /// Depth PNGs store 0.1 mm per unit (up to 6.5 m), as the Zivid data.
 pub const DEPTH_SCALE: f32 = 0.1;
 
+/// The most parts one bin is dropped with (the paper's bins hold about 20; physics and rendering
+/// grow with the count, and 100,000 would run for days).
+pub const MAX_PARTS_PER_SCENE: usize = 500;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SynthConfig {
     /// `builtin:NAME` or a mesh path.
@@ -98,6 +102,18 @@ impl SynthConfig {
         }
         if lo > hi {
             return Err(SynthError::BadRange { lo, hi });
+        }
+        for (what, got) in [
+            ("the number of instances per scene", hi),
+            ("the number of distractors per scene", self.distractors.1),
+        ] {
+            if got > MAX_PARTS_PER_SCENE {
+                return Err(SynthError::TooMany {
+                    what,
+                    max: MAX_PARTS_PER_SCENE,
+                    got,
+                });
+            }
         }
         if lo == 0 {
             return Err(SynthError::TooFew {

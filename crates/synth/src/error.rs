@@ -26,6 +26,12 @@ pub enum SynthError {
         min: usize,
         got: usize,
     },
+    #[error("{what} must be at most {max}, got {got}")]
+    TooMany {
+        what: &'static str,
+        max: usize,
+        got: usize,
+    },
     #[error("the instance range {lo}..{hi} is empty: the lower bound must not exceed the upper")]
     BadRange { lo: usize, hi: usize },
     #[error("{what} must be within {range}, got {got}")]

@@ -11,7 +11,8 @@ use opde_geom::PointCloud;
 
 use crate::depth::{DepthImage, depth_to_cloud};
 use crate::error::{DataError, Result, read_json, write_json};
-use crate::intrinsics::Intrinsics;
+use crate::intrinsics::{Intrinsics, check_cam_k, check_depth_scale};
+use opde_geom::GeomError;
 
 /// One image's camera (`scene_camera.json` entry).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,10 +32,20 @@ impl SceneCamera {
         Intrinsics::from_cam_k(&self.cam_k)
     }
 
+    /// What a camera must satisfy before a depth image is back-projected with it.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        check_cam_k(&self.cam_k)?;
+        check_depth_scale(self.depth_scale)
+    }
+
     /// The camera-frame cloud (mm) of a depth image taken by this camera, with image-space
-    /// normals; pixels without depth are left out.
-    pub fn cloud(&self, depth: &DepthImage) -> PointCloud {
-        depth_to_cloud(depth, &self.intrinsics(), self.depth_scale).to_cloud()
+    /// normals; pixels without depth are left out. An error when the camera is unusable or its
+    /// principal point lies outside the image (intrinsics for another resolution).
+    pub fn cloud(&self, depth: &DepthImage) -> std::result::Result<PointCloud, String> {
+        self.check()?;
+        self.intrinsics()
+            .check_for_image(depth.width, depth.height)?;
+        Ok(depth_to_cloud(depth, &self.intrinsics(), self.depth_scale).to_cloud())
     }
 }
 
@@ -58,7 +69,9 @@ impl GtInstance {
         }
     }
 
-    pub fn cam_from_obj(&self) -> Pose {
+    /// The pose; an error when the file's rotation is not one or a number is not finite
+    /// ([`BopScene::read`] checks every instance, so a read scene's poses are all valid).
+    pub fn cam_from_obj(&self) -> std::result::Result<Pose, GeomError> {
         pose_from_rt(&self.cam_r_m2c, &self.cam_t_m2c)
     }
 }
@@ -94,10 +107,10 @@ impl BopScene {
     /// Reads a scene folder. `scene_camera.json` is required; `scene_gt.json` is required too
     /// unless `require_gt` is false (a scene to predict on has no ground truth).
     pub fn read(dir: &Path, require_gt: bool) -> Result<Self> {
-        let (cam, gt, info) = files(dir);
+        let (cam, gt_path, info) = files(dir);
         let cameras: BTreeMap<u32, SceneCamera> = read_json(&cam)?;
-        let gt: BTreeMap<u32, Vec<GtInstance>> = if require_gt || gt.exists() {
-            read_json(&gt)?
+        let gt: BTreeMap<u32, Vec<GtInstance>> = if require_gt || gt_path.exists() {
+            read_json(&gt_path)?
         } else {
             BTreeMap::new()
         };
@@ -106,6 +119,18 @@ impl BopScene {
         } else {
             None
         };
+        for (image, camera) in &cameras {
+            camera
+                .check()
+                .map_err(|m| DataError::invalid(&cam, format!("image {image}: {m}")))?;
+        }
+        for (image, instances) in &gt {
+            for (i, instance) in instances.iter().enumerate() {
+                instance.cam_from_obj().map_err(|e| {
+                    DataError::invalid(&gt_path, format!("image {image}, instance {i}: {e}"))
+                })?;
+            }
+        }
         if let Some(info_map) = &gt_info {
             for (image, instances) in &gt {
                 let n = info_map.get(image).map_or(0, Vec::len);

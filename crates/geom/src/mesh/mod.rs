@@ -21,6 +21,10 @@ use crate::{Bounds, GeomError, Pose};
 /// Smallest bounding-box diagonal (mm) accepted for a part; anything smaller is almost surely a
 /// mesh stored in metres.
 pub const MIN_PART_DIAGONAL_MM: f32 = 1.0;
+/// Meshes spanning more than this (mm) are not a part a bin-picking cell grasps (a bin is about
+/// 600 mm across): a unit error or a stray vertex, which would also make the axis search run on
+/// a 10¹² mm "part".
+pub const MAX_PART_DIAGONAL_MM: f32 = 5_000.0;
 
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TriMesh {
@@ -65,6 +69,12 @@ impl TriMesh {
         let extent_mm = self.bounds().map_or(0.0, |b| b.diagonal());
         if extent_mm < MIN_PART_DIAGONAL_MM {
             return Err(GeomError::MeshLooksLikeMetres { extent_mm });
+        }
+        if extent_mm.is_nan() || extent_mm > MAX_PART_DIAGONAL_MM {
+            return Err(GeomError::MeshTooLarge {
+                extent_mm,
+                limit_mm: MAX_PART_DIAGONAL_MM,
+            });
         }
         Ok(())
     }

@@ -91,7 +91,7 @@ fn image_views(
                 &mut rng,
             );
         }
-        let cloud = image.camera.cloud(&depth);
+        let cloud = image.cloud_of(&depth)?;
         let normals = cloud.normals.as_ref().expect("depth clouds have normals");
         for view in &image.views {
             let centre = frame.centre_in(&view.cam_from_obj);

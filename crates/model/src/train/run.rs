@@ -24,6 +24,7 @@ use crate::{ModelConfig, ModelError, PreparedInput};
 pub const RUN_FILE: &str = "run.json";
 pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
 pub const STATE_FILE: &str = "state.json";
+pub const TIMING_FILE: &str = "timing.json";
 /// The training weights with their parameter ids (burnpack), which key the optimiser state;
 /// safetensors carries no ids, so `model.safetensors` alone cannot resume exactly.
 pub const TRAIN_WEIGHTS_FILE: &str = "train-weights.bpk";
@@ -68,13 +69,22 @@ impl RunInfo {
     }
 }
 
-/// Progress saved with `last/`.
+/// Progress saved with `last/` (`state.json`: what the next step depends on, so two runs of the
+/// same seed and data write identical files; the wall time goes to `timing.json` beside it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RunState {
     pub step: u64,
     pub best_validation_loss: Option<f64>,
-    /// Training wall time so far (seconds), over all sessions of the run.
+    /// Training wall time so far (seconds), over all sessions of the run: `timing.json`
+    /// (runs before it kept it here, and are read as they were).
+    #[serde(default, skip_serializing)]
     pub elapsed_s: f64,
+}
+
+/// `last/timing.json`: how long the run has trained, kept apart from the reproducible files.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Timing {
+    elapsed_s: f64,
 }
 
 fn io_err(path: &Path, what: &str, e: impl std::fmt::Display) -> ModelError {
@@ -117,6 +127,12 @@ pub fn save_checkpoint(
         .save(&opt)
         .map_err(|e| io_err(&opt, "write the optimiser state", e))?;
     write_json(&tmp.join(STATE_FILE), state)?;
+    write_json(
+        &tmp.join(TIMING_FILE),
+        &Timing {
+            elapsed_s: state.elapsed_s,
+        },
+    )?;
     let _ = std::fs::remove_dir_all(dir);
     std::fs::rename(&tmp, dir).map_err(|e| io_err(dir, "move the checkpoint into place", e))
 }
@@ -127,7 +143,11 @@ pub fn load_checkpoint(
     info: &RunInfo,
     device: &Device,
 ) -> Result<(Trainer, RunState), ModelError> {
-    let state: RunState = read_json(&dir.join(STATE_FILE))?;
+    let mut state: RunState = read_json(&dir.join(STATE_FILE))?;
+    if dir.join(TIMING_FILE).exists() {
+        let t: Timing = read_json(&dir.join(TIMING_FILE))?;
+        state.elapsed_s = t.elapsed_s;
+    }
     let mut trainer = Trainer::new(
         info.model.clone(),
         info.train.clone(),

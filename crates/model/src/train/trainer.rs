@@ -4,6 +4,7 @@
 //! Every random draw of step `s` comes from a generator seeded by `(seed, s)`, so a run resumed
 //! from a checkpoint at step `s` continues exactly as an uninterrupted run would.
 
+use burn::module::{ModuleMapper, Param, ParamId};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -241,6 +242,17 @@ pub struct Trainer {
     pub device: Device,
 }
 
+/// Renumbers a module's parameters 1, 2, … in visit order.
+struct StableIds(u64);
+
+impl ModuleMapper for StableIds {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        self.0 += 1;
+        let (_, value, mapper) = param.consume();
+        Param::from_mapped_value(ParamId::from(self.0), value, mapper)
+    }
+}
+
 impl Trainer {
     /// A fresh run: weights initialised from the run's seed.
     pub fn new(
@@ -252,7 +264,9 @@ impl Trainer {
         train.validate()?;
         let device = device.clone().autodiff();
         device.seed(train.seed);
-        let net = model.init(keypoints, &device)?;
+        // burn draws parameter ids at random; a run's ids are its own, numbered in module order,
+        // so the same seed and data give byte-identical checkpoints (ids key the Adam state).
+        let net = model.init(keypoints, &device)?.map(&mut StableIds(0));
         Ok(Self {
             net,
             optim: AdamConfig::new().init(),

@@ -1,0 +1,338 @@
+//! The campaign: pick a target and a seed, mutate, run the input in a subprocess under an
+//! address-space limit and a timeout, classify how it ended, keep what failed.
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::mutate::mutate;
+use crate::seeds::seeds;
+use crate::targets::Target;
+
+/// How one execution ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Verdict {
+    /// Exit 0 (accepted) or 1 (refused with a message): both are answers.
+    Handled,
+    Panic,
+    /// Killed by the memory limit, or an allocation failure abort.
+    OutOfMemory,
+    Hang,
+    /// Any other signal or exit code.
+    Crash,
+}
+
+impl Verdict {
+    fn name(self) -> &'static str {
+        match self {
+            Verdict::Handled => "handled",
+            Verdict::Panic => "panic",
+            Verdict::OutOfMemory => "oom",
+            Verdict::Hang => "hang",
+            Verdict::Crash => "crash",
+        }
+    }
+}
+
+/// Runs `opde-fuzz exec TARGET FILE` once; returns the verdict and what it printed on stderr.
+pub fn execute(
+    target: Target,
+    file: &Path,
+    timeout: Duration,
+    memory_gib: u64,
+) -> Result<(Verdict, String)> {
+    let exe = std::env::current_exe().context("the fuzzer's own path")?;
+    let limit = memory_gib << 30;
+    let mut cmd = Command::new(exe);
+    cmd.arg("exec")
+        .arg(target.name())
+        .arg(file)
+        .env("RAYON_NUM_THREADS", "1")
+        .env("RUST_BACKTRACE", "0")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    // SAFETY: setrlimit is async-signal-safe and touches only the child.
+    unsafe {
+        cmd.pre_exec(move || {
+            let rl = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &rl) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let mut child = cmd.spawn().context("spawn the exec subprocess")?;
+    let mut stderr = child.stderr.take().expect("piped");
+    let reader = std::thread::spawn(move || {
+        let mut buf = Vec::new();
+        let _ = stderr.by_ref().take(64 << 10).read_to_end(&mut buf);
+        String::from_utf8_lossy(&buf).into_owned()
+    });
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break Some(status);
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let text = reader.join().unwrap_or_default();
+    let verdict = match status {
+        None => Verdict::Hang,
+        Some(s) => match (s.code(), s.signal()) {
+            (Some(0 | 1), _) => Verdict::Handled,
+            (Some(101), _) => Verdict::Panic,
+            (_, Some(libc::SIGABRT)) if text.contains("memory allocation") => Verdict::OutOfMemory,
+            (_, Some(libc::SIGKILL | libc::SIGSEGV)) if text.is_empty() => Verdict::OutOfMemory,
+            _ => Verdict::Crash,
+        },
+    };
+    Ok((verdict, text))
+}
+
+/// A short signature of a failure, to count distinct ones: the verdict and the panic location
+/// or message.
+fn signature(target: Target, verdict: Verdict, stderr: &str) -> String {
+    let detail = stderr
+        .lines()
+        .find(|l| l.contains("panicked at") || l.contains("memory allocation"))
+        .map(|l| {
+            l.split("panicked at ")
+                .nth(1)
+                .unwrap_or(l)
+                .trim_end_matches(':')
+                .to_string()
+        })
+        .unwrap_or_default();
+    format!("{} {} {}", target.name(), verdict.name(), detail)
+}
+
+pub struct Campaign {
+    targets: Vec<Target>,
+    corpus: Vec<(Target, Vec<u8>)>,
+    seed: u64,
+    out: PathBuf,
+    jobs: usize,
+    timeout: Duration,
+    memory_gib: u64,
+}
+
+#[derive(Default)]
+struct Tally {
+    execs: u64,
+    by_target: BTreeMap<&'static str, (u64, u64)>,
+    findings: BTreeMap<String, (u64, PathBuf, Duration)>,
+}
+
+impl Campaign {
+    pub fn new(
+        names: &[String],
+        seed: u64,
+        out: PathBuf,
+        jobs: usize,
+        timeout: u64,
+        memory_gib: u64,
+    ) -> Result<Self> {
+        let targets: Vec<Target> = if names.is_empty() {
+            Target::ALL.to_vec()
+        } else {
+            names
+                .iter()
+                .map(|n| {
+                    Target::by_name(n)
+                        .with_context(|| format!("unknown target {n:?} (see opde-fuzz targets)"))
+                })
+                .collect::<Result<_>>()?
+        };
+        if jobs == 0 {
+            bail!("--jobs must be at least 1");
+        }
+        let mut corpus = Vec::new();
+        for &t in &targets {
+            for (_, bytes) in seeds(t)? {
+                corpus.push((t, bytes));
+            }
+        }
+        Ok(Self {
+            targets,
+            corpus,
+            seed,
+            out,
+            jobs,
+            timeout: Duration::from_secs(timeout),
+            memory_gib,
+        })
+    }
+
+    /// Fuzzes for `duration`; returns the number of distinct findings.
+    pub fn run(self, duration: Duration) -> Result<usize> {
+        let findings_dir = self.out.join("findings");
+        let work = self.out.join("work");
+        std::fs::create_dir_all(&findings_dir)?;
+        std::fs::create_dir_all(&work)?;
+        println!(
+            "fuzzing {} targets ({} seeds) for {} s, {} job(s), {} s timeout, {} GiB address space; findings in {}",
+            self.targets.len(),
+            self.corpus.len(),
+            duration.as_secs(),
+            self.jobs,
+            self.timeout.as_secs(),
+            self.memory_gib,
+            findings_dir.display()
+        );
+        let tally = Arc::new(Mutex::new(Tally::default()));
+        let start = Instant::now();
+        let this = Arc::new(self);
+        let workers: Vec<_> = (0..this.jobs)
+            .map(|job| {
+                let (this, tally, work, findings_dir) = (
+                    this.clone(),
+                    tally.clone(),
+                    work.clone(),
+                    findings_dir.clone(),
+                );
+                std::thread::spawn(move || -> Result<()> {
+                    let mut rng = ChaCha8Rng::seed_from_u64(this.seed);
+                    rng.set_stream(job as u64);
+                    let mut n = 0u64;
+                    while start.elapsed() < duration {
+                        let (target, seed) = &this.corpus[rng.random_range(0..this.corpus.len())];
+                        let input = mutate(&mut rng, seed, target.is_text());
+                        let dir = work.join(format!("job{job}"));
+                        std::fs::create_dir_all(&dir)?;
+                        let file = dir.join(target.file_name());
+                        std::fs::write(&file, &input)?;
+                        let (verdict, stderr) =
+                            execute(*target, &file, this.timeout, this.memory_gib)?;
+                        n += 1;
+                        let mut t = tally.lock().expect("no panics hold the lock");
+                        t.execs += 1;
+                        let e = t.by_target.entry(target.name()).or_default();
+                        e.0 += 1;
+                        if verdict != Verdict::Handled {
+                            e.1 += 1;
+                            let sig = signature(*target, verdict, &stderr);
+                            let known = t.findings.contains_key(&sig);
+                            let entry = t.findings.entry(sig.clone()).or_insert((
+                                0,
+                                PathBuf::new(),
+                                start.elapsed(),
+                            ));
+                            entry.0 += 1;
+                            if !known {
+                                let sub = findings_dir.join(target.name());
+                                std::fs::create_dir_all(&sub)?;
+                                let name = format!(
+                                    "{}-{job}-{n}.{}",
+                                    verdict.name(),
+                                    target.file_name().rsplit('.').next().unwrap_or("bin")
+                                );
+                                std::fs::write(sub.join(&name), &input)?;
+                                std::fs::write(
+                                    sub.join(format!("{name}.txt")),
+                                    format!("{sig}\n\n{stderr}"),
+                                )?;
+                                entry.1 = sub.join(&name);
+                                println!(
+                                    "[{:>6.1} s] new finding: {sig} → {}",
+                                    start.elapsed().as_secs_f64(),
+                                    entry.1.display()
+                                );
+                            }
+                        }
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        for w in workers {
+            w.join()
+                .map_err(|_| anyhow::anyhow!("a fuzz worker panicked"))??;
+        }
+        let t = tally.lock().expect("workers are done");
+        let secs = start.elapsed().as_secs_f64();
+        println!(
+            "\n{} executions in {secs:.0} s ({:.1} per second)",
+            t.execs,
+            t.execs as f64 / secs
+        );
+        println!("target         execs   failing");
+        for (name, (n, bad)) in &t.by_target {
+            println!("{name:<14} {n:>6} {bad:>9}");
+        }
+        println!("{} distinct findings", t.findings.len());
+        for (sig, (count, path, at)) in &t.findings {
+            println!(
+                "  {count:>5} × {sig} (first at {:.0} s: {})",
+                at.as_secs_f64(),
+                path.display()
+            );
+        }
+        let failing: u64 = t.by_target.values().map(|(_, bad)| bad).sum();
+        // The plain closing line CI reads: handled inputs pass, the others fail.
+        println!("fuzz: {} passed, {failing} failed", t.execs - failing);
+        let _ = std::fs::remove_dir_all(&work);
+        Ok(t.findings.len())
+    }
+}
+
+/// Replays every kept input under `dir/TARGET/FILE` (text reports `*.txt` skipped).
+pub fn replay(dir: &Path, timeout: u64, memory_gib: u64) -> Result<usize> {
+    let mut bad = 0;
+    let mut total = 0;
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("read {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    entries.sort();
+    for sub in entries {
+        let name = sub.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let target = Target::by_name(name)
+            .with_context(|| format!("{}: not a target name", sub.display()))?;
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&sub)?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_none_or(|e| e != "txt"))
+            .collect();
+        files.sort();
+        for f in files {
+            // The target reads its input under the name it expects (the extension picks the format).
+            let scratch =
+                std::env::temp_dir().join(format!("opde-fuzz-replay-{}", std::process::id()));
+            std::fs::create_dir_all(&scratch)?;
+            let input = scratch.join(target.file_name());
+            std::fs::copy(&f, &input)?;
+            let (verdict, stderr) =
+                execute(target, &input, Duration::from_secs(timeout), memory_gib)?;
+            total += 1;
+            if verdict != Verdict::Handled {
+                bad += 1;
+                println!(
+                    "{}: {} {}",
+                    f.display(),
+                    verdict.name(),
+                    stderr.lines().next().unwrap_or("")
+                );
+            }
+            let _ = std::fs::remove_dir_all(&scratch);
+        }
+    }
+    println!("{total} inputs replayed, {bad} still failing");
+    Ok(bad)
+}
