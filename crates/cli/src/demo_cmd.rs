@@ -15,7 +15,7 @@ use opde_model::bop_views::case_seed;
 use opde_model::{Predictor, check_object, device_by_name};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
-use opde_synth::dataset::DEPTH_SCALE;
+use opde_synth::dataset::{DEPTH_SCALE, MAX_PARTS_PER_SCENE};
 use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
 use opde_synth::preview::encode_labelled;
@@ -59,6 +59,12 @@ struct Judged {
 
 pub fn run(a: DemoArgs) -> Result<()> {
     let started = Instant::now();
+    if !(1..=MAX_PARTS_PER_SCENE).contains(&a.instances) {
+        bail!(
+            "--instances must be within 1..={MAX_PARTS_PER_SCENE}, got {}",
+            a.instances
+        );
+    }
     let policy = policy_of(&a.policy)?;
     let reflection = Policy::Reflection { tau: a.policy.tau };
     let model = a.model.clone().unwrap_or_else(default_model);
@@ -66,9 +72,6 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .with_context(|| format!("the demo needs the shipped model {}", model.display()))?;
     let object = SynthObject::load(PART, 1)?;
     check_object(predictor.meta(), &object.spec)?;
-    if a.instances == 0 {
-        bail!("--instances must be at least 1");
-    }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
 

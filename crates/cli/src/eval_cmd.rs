@@ -16,8 +16,11 @@ pub fn run(a: EvalArgs) -> Result<()> {
     if !(0.0..=1.0).contains(&a.min_visib) {
         bail!("--min-visib must be within [0, 1], got {}", a.min_visib);
     }
-    if a.poses_per_instance == 0 {
-        bail!("--poses-per-instance must be at least 1");
+    if !(1..=1000).contains(&a.poses_per_instance) {
+        bail!(
+            "--poses-per-instance must be within 1..=1000, got {}",
+            a.poses_per_instance
+        );
     }
     let mut policies = vec![
         Policy::from_name("reflection", a.tau, a.window_deg)?,

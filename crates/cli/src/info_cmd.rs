@@ -104,6 +104,12 @@ fn cloud_report(file: PathBuf, loaded: &LoadedCloud) -> Report {
     if unit_normals == Some(false) {
         warnings.push("some normals are not unit length".into());
     }
+    if loaded.bad_normals > 0 {
+        warnings.push(format!(
+            "{} normals are zero or not finite: the file's normals are dropped (predict re-estimates them)",
+            loaded.bad_normals
+        ));
+    }
     // Pixels without depth are normal in a depth image; NaN points in a cloud file are not.
     if dropped > 0 && organised.is_none() {
         warnings.push(format!(

@@ -53,6 +53,32 @@ fn validation_split(ds: &BopDataset) -> String {
 }
 
 fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
+    // The options first: a bad number is refused before the dataset is read.
+    let train = TrainConfig {
+        lr: a.lr,
+        warmup_steps: a.warmup,
+        decay_steps: a.decay_steps,
+        lr_floor: if a.decay_steps > 0 { a.lr_floor } else { 1.0 },
+        batch: a.batch,
+        candidates: a.candidates,
+        seed: a.seed,
+        aux_weight: a.aux_weight,
+        correct_sampling: !a.no_sampling_correction,
+        near_negatives: a.near_negatives.clone(),
+        pose_noise: a.pose_noise,
+        ..TrainConfig::default()
+    };
+    train.validate()?;
+    if !(1..=MAX_VARIANTS).contains(&a.variants.max(1)) || a.val_cases > MAX_VAL_CASES {
+        bail!(
+            "--variants ({}) must be at most {MAX_VARIANTS} and --val-cases ({}) at most {MAX_VAL_CASES}: each variant is another noisy copy of every training image in memory",
+            a.variants,
+            a.val_cases
+        );
+    }
+    if a.validate_every == 0 {
+        bail!("--validate-every must be at least 1 step");
+    }
     let (obj_id, mut spec) = ds.object(a.obj_id)?;
     if let Some(source) = &a.object {
         let given = given_spec(source)?;
@@ -94,21 +120,6 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
     if a.no_offsets && a.no_features {
         bail!("--no-offsets and --no-features together leave the head nothing to score");
     }
-    let train = TrainConfig {
-        lr: a.lr,
-        warmup_steps: a.warmup,
-        decay_steps: a.decay_steps,
-        lr_floor: if a.decay_steps > 0 { a.lr_floor } else { 1.0 },
-        batch: a.batch,
-        candidates: a.candidates,
-        seed: a.seed,
-        aux_weight: a.aux_weight,
-        correct_sampling: !a.no_sampling_correction,
-        near_negatives: a.near_negatives.clone(),
-        pose_noise: a.pose_noise,
-        ..TrainConfig::default()
-    };
-    train.validate()?;
     Ok(RunInfo {
         model,
         train,
@@ -124,6 +135,11 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         init_from: a.init_from.clone(),
     })
 }
+
+/// Noisy copies of each training image held in the pool (each costs the whole pool's memory again).
+const MAX_VARIANTS: u32 = 32;
+/// Validation cases scored at each checkpoint (each scores the whole grid).
+const MAX_VAL_CASES: usize = 100_000;
 
 fn append(path: &Path, header: &str, line: &str) -> Result<()> {
     let fresh = !path.exists();

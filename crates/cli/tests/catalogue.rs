@@ -296,6 +296,35 @@ fn catalogue() -> Vec<Case> {
         )
     };
     let info = ["info", "{dir}/f"];
+    let predict_bop = [
+        "predict",
+        "--model",
+        "{model}",
+        "--bop",
+        "{dir}/s",
+        "--image",
+        "0",
+        "--poses",
+        "{dir}/poses.json",
+    ];
+    let depth_case = |name, k: Vec<u8>, says: &[&'static str]| {
+        case(
+            name,
+            vec![("d.png", depth_png()), ("k.json", k), ok_poses.clone()],
+            &predict_depth,
+            Refused,
+            says,
+        )
+    };
+    let poses_case = |name, poses: Vec<u8>, expect, says: &[&'static str]| {
+        case(
+            name,
+            vec![ok_cloud.clone(), ("poses.json", poses)],
+            &predict,
+            expect,
+            says,
+        )
+    };
     let object = ["object", "{dir}/part.stl"];
     vec![
         // ---- PLY
@@ -870,112 +899,49 @@ fn catalogue() -> Vec<Case> {
             Refused,
             &["needs intrinsics", "--intrinsics"],
         ),
-        case(
+        depth_case(
             "intrinsics_negative_focal",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", intrinsics("-600", "4", "")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("-600", "4", ""),
             &["k.json", "must be positive", "mirrors"],
         ),
-        case(
+        depth_case(
             "intrinsics_zero_focal",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", intrinsics("0", "4", "")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("0", "4", ""),
             &["fx = 0"],
         ),
-        case(
+        depth_case(
             "intrinsics_depth_scale_string",
-            vec![
-                ("d.png", depth_png()),
-                (
-                    "k.json",
-                    intrinsics("600", "4", ", \"depth_scale\": \"0.1\""),
-                ),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("600", "4", ", \"depth_scale\": \"0.1\""),
             &["depth_scale must be a number, got \"0.1\""],
         ),
-        case(
+        depth_case(
             "intrinsics_negative_depth_scale",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", intrinsics("600", "4", ", \"depth_scale\": -0.1")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("600", "4", ", \"depth_scale\": -0.1"),
             &["depth_scale -0.1 is not a plausible"],
         ),
-        case(
+        depth_case(
             "intrinsics_for_another_size",
-            vec![
-                ("d.png", depth_png()),
-                (
-                    "k.json",
-                    intrinsics("600", "4", ", \"image_size\": [1944, 1200]"),
-                ),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("600", "4", ", \"image_size\": [1944, 1200]"),
             &["the image is 8×6 but the intrinsics are for 1944×1200"],
         ),
-        case(
+        depth_case(
             "intrinsics_principal_point_outside",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", intrinsics("600", "972", "")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            intrinsics("600", "972", ""),
             &["principal point (972, 3) lies outside the 8×6 image"],
         ),
-        case(
+        depth_case(
             "intrinsics_with_skew",
-            vec![
-                ("d.png", depth_png()),
-                (
-                    "k.json",
-                    text("{\"cam_K\": [600, 5, 4, 0, 600, 3, 0, 0, 1]}"),
-                ),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            text("{\"cam_K\": [600, 5, 4, 0, 600, 3, 0, 0, 1]}"),
             &["no skew"],
         ),
-        case(
+        depth_case(
             "intrinsics_eight_numbers",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", text("{\"cam_K\": [600, 0, 4, 0, 600, 3, 0, 0]}")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            text("{\"cam_K\": [600, 0, 4, 0, 600, 3, 0, 0]}"),
             &["must hold 9 numbers"],
         ),
-        case(
+        depth_case(
             "intrinsics_not_json",
-            vec![
-                ("d.png", depth_png()),
-                ("k.json", text("{cam_K: 1")),
-                ok_poses.clone(),
-            ],
-            &predict_depth,
-            Refused,
+            text("{cam_K: 1"),
             &["k.json", "invalid JSON"],
         ),
         case(
@@ -1019,118 +985,54 @@ fn catalogue() -> Vec<Case> {
             &["--depth-scale"],
         ),
         // ---- initial poses
-        case(
+        poses_case(
             "poses_not_json",
-            vec![ok_cloud.clone(), ("poses.json", text("[{"))],
-            &predict,
+            text("[{"),
             Refused,
             &["poses.json", "not JSON"],
         ),
-        case(
+        poses_case(
             "poses_eight_rotation_numbers",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text("[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0], \"cam_t_m2c\": [0, 0, 400]}]"),
-                ),
-            ],
-            &predict,
+            text("[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0], \"cam_t_m2c\": [0, 0, 400]}]"),
             Refused,
             &["pose 0: cam_R_m2c must hold 9 numbers, found 8"],
         ),
-        case(
+        poses_case(
             "poses_scaled_rotation",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(
-                        "[{\"cam_R_m2c\": [2, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [0, 0, 400]}]",
-                    ),
-                ),
-            ],
-            &predict,
+            text("[{\"cam_R_m2c\": [2, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [0, 0, 400]}]"),
             Refused,
             &["not orthonormal"],
         ),
-        case(
+        poses_case(
             "poses_reflection",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(
-                        "[{\"cam_R_m2c\": [-1, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [0, 0, 400]}]",
-                    ),
-                ),
-            ],
-            &predict,
+            text("[{\"cam_R_m2c\": [-1, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [0, 0, 400]}]"),
             Refused,
             &["a reflection (det −1)"],
         ),
-        case(
+        poses_case(
             "poses_1e39",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(
-                        "[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0, 1e39], \"cam_t_m2c\": [0, 0, 400]}]",
-                    ),
-                ),
-            ],
-            &predict,
+            text("[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0, 1e39], \"cam_t_m2c\": [0, 0, 400]}]"),
             Refused,
             &["NaN or infinite"],
         ),
-        case(
+        poses_case(
             "poses_bottom_row",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(
-                        "[{\"cam_from_obj\": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 400], [0, 0, 1, 1]]}]",
-                    ),
-                ),
-            ],
-            &predict,
+            text(
+                "[{\"cam_from_obj\": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 400], [0, 0, 1, 1]]}]",
+            ),
             Refused,
             &["bottom row"],
         ),
-        case(
-            "poses_empty",
-            vec![ok_cloud.clone(), ("poses.json", text("[]"))],
-            &predict,
-            Refused,
-            &["holds no poses"],
-        ),
-        case(
+        poses_case("poses_empty", text("[]"), Refused, &["holds no poses"]),
+        poses_case(
             "poses_several_images",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(&format!("{{\"0\": {POSE_OK}, \"1\": {POSE_OK}}}")),
-                ),
-            ],
-            &predict,
+            text(&format!("{{\"0\": {POSE_OK}, \"1\": {POSE_OK}}}")),
             Refused,
             &["poses for 2 images", "--image"],
         ),
-        case(
+        poses_case(
             "pose_far_from_the_points",
-            vec![
-                ok_cloud.clone(),
-                (
-                    "poses.json",
-                    text(
-                        "[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [500, 0, 400]}]",
-                    ),
-                ),
-            ],
-            &predict,
+            text("[{\"cam_R_m2c\": [1, 0, 0, 0, 1, 0, 0, 0, 1], \"cam_t_m2c\": [500, 0, 400]}]"),
             NoDecision,
             &["no decision: no scene point lies within"],
         ),
@@ -1218,17 +1120,7 @@ fn catalogue() -> Vec<Case> {
                 ("s/depth/000000.png", depth_png()),
                 ok_poses.clone(),
             ],
-            &[
-                "predict",
-                "--model",
-                "{model}",
-                "--bop",
-                "{dir}/s",
-                "--image",
-                "0",
-                "--poses",
-                "{dir}/poses.json",
-            ],
+            &predict_bop,
             Refused,
             &["scene_camera.json", "image 0", "must be positive"],
         ),
@@ -1239,17 +1131,7 @@ fn catalogue() -> Vec<Case> {
                 ("s/depth/000000.png", depth_png()),
                 ok_poses.clone(),
             ],
-            &[
-                "predict",
-                "--model",
-                "{model}",
-                "--bop",
-                "{dir}/s",
-                "--image",
-                "0",
-                "--poses",
-                "{dir}/poses.json",
-            ],
+            &predict_bop,
             Refused,
             &["depth_scale -1 is not a plausible"],
         ),
@@ -1263,17 +1145,7 @@ fn catalogue() -> Vec<Case> {
                 ("s/depth/000000.png", depth_png()),
                 ok_poses.clone(),
             ],
-            &[
-                "predict",
-                "--model",
-                "{model}",
-                "--bop",
-                "{dir}/s",
-                "--image",
-                "0",
-                "--poses",
-                "{dir}/poses.json",
-            ],
+            &predict_bop,
             Refused,
             &["000000.png", "principal point"],
         ),
@@ -1290,17 +1162,7 @@ fn catalogue() -> Vec<Case> {
                 ("s/depth/000000.png", depth_png()),
                 ok_poses.clone(),
             ],
-            &[
-                "predict",
-                "--model",
-                "{model}",
-                "--bop",
-                "{dir}/s",
-                "--image",
-                "0",
-                "--poses",
-                "{dir}/poses.json",
-            ],
+            &predict_bop,
             Refused,
             &["scene_gt.json", "image 0, instance 0", "not orthonormal"],
         ),
@@ -1319,6 +1181,94 @@ fn catalogue() -> Vec<Case> {
             ],
             Refused,
             &["at most 500"],
+        ),
+        case(
+            "demo_100000_instances",
+            vec![],
+            &["demo", "--instances", "100000", "--out", "{dir}/demo"],
+            Refused,
+            &["--instances must be within 1..=500"],
+        ),
+        case(
+            "train_batch_of_a_hundred_million",
+            vec![],
+            &[
+                "train",
+                "--data",
+                "{dir}/none",
+                "--out",
+                "{dir}/run",
+                "--steps",
+                "1",
+                "--batch",
+                "100000000",
+            ],
+            Refused,
+            &["batch (100000000) must be at most 256"],
+        ),
+        case(
+            "info_zero_normals_warns",
+            vec![("f.ply", ascii_ply(&cylinder(), Some([0.0, 0.0, 0.0])))],
+            &["info", "{dir}/f.ply"],
+            Accepted,
+            &["360 normals are zero or not finite"],
+        ),
+        case(
+            "eval_dataset_missing",
+            vec![],
+            &["eval", "--model", "{model}", "--data", "{dir}/nothing"],
+            Refused,
+            &["nothing/models/opde_objects.json", "cannot read the file"],
+        ),
+        case(
+            "eval_a_billion_poses_per_instance",
+            vec![],
+            &[
+                "eval",
+                "--model",
+                "{model}",
+                "--data",
+                "{dir}/nothing",
+                "--poses-per-instance",
+                "1000000000",
+            ],
+            Refused,
+            &["--poses-per-instance must be within 1..=1000"],
+        ),
+        case(
+            "eval_visibility_above_one",
+            vec![],
+            &[
+                "eval",
+                "--model",
+                "{model}",
+                "--data",
+                "{dir}/nothing",
+                "--min-visib",
+                "2",
+            ],
+            Refused,
+            &["--min-visib must be within [0, 1]"],
+        ),
+        case(
+            "calibrate_dataset_missing",
+            vec![],
+            &["calibrate", "--model", "{model}", "--data", "{dir}/nothing"],
+            Refused,
+            &["nothing/models/opde_objects.json", "cannot read the file"],
+        ),
+        case(
+            "calibrate_model_missing",
+            vec![],
+            &[
+                "calibrate",
+                "--model",
+                "{dir}/none",
+                "--data",
+                "{dir}/nothing",
+            ],
+            Refused,
+            &["none/model.json", "is this a model folder?"],
         ),
         case(
             "info_missing_file",

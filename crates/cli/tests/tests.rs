@@ -396,46 +396,33 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("1 val"), "{}", stdout(&o));
-    let o = opde(&[
-        "train",
-        "--data",
-        d,
-        "--out",
-        r,
-        "--steps",
-        "4",
-        "--validate-every",
-        "2",
-        "--candidates",
-        "32",
-        "--val-cases",
-        "3",
-        "--variants",
-        "1",
-    ]);
+    let tiny_run = |out: &str| {
+        opde(&[
+            "train",
+            "--data",
+            d,
+            "--out",
+            out,
+            "--steps",
+            "4",
+            "--validate-every",
+            "2",
+            "--candidates",
+            "32",
+            "--val-cases",
+            "3",
+            "--variants",
+            "1",
+        ])
+    };
+    let o = tiny_run(r);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(stdout(&o).contains("at step 4"), "{}", stdout(&o));
     // Reproducible training (issue 14): the same seed, data and thread count give identical
     // weights (with their parameter ids), metadata and tables; wall times live in their own
     // files. (optimizer.bpk holds the same moments in the order of burn's hash map.)
     let run2 = root.join("run2");
-    let o = opde(&[
-        "train",
-        "--data",
-        d,
-        "--out",
-        run2.to_str().expect("utf-8"),
-        "--steps",
-        "4",
-        "--validate-every",
-        "2",
-        "--candidates",
-        "32",
-        "--val-cases",
-        "3",
-        "--variants",
-        "1",
-    ]);
+    let o = tiny_run(run2.to_str().expect("utf-8"));
     assert!(o.status.success(), "{}", stderr(&o));
     for f in [
         "last/model.safetensors",

@@ -111,6 +111,8 @@ pub fn parse_depth_png(path: &Path, bytes: &[u8]) -> Result<DepthImage> {
                     .map(|b| u16::from_be_bytes([b[0], b[1]])),
             );
         }
+        // A whole PNG ends with its IEND chunk: a cut file is refused, not half trusted.
+        reader.finish().map_err(short)?;
     }
     if data.len() as u64 != pixels {
         return Err(DataError::truncated(
@@ -118,6 +120,7 @@ pub fn parse_depth_png(path: &Path, bytes: &[u8]) -> Result<DepthImage> {
             format!("the image holds {} of its {pixels} pixels", data.len()),
         ));
     }
+
     Ok(DepthImage {
         width,
         height,

@@ -440,24 +440,22 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
 
 /// A list length read from the file: a whole, non-negative number.
 fn list_len(path: &Path, v: f64, row: usize) -> Result<usize> {
-    if !(v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64) {
-        return Err(DataError::malformed(
-            path,
-            FORMAT,
-            format!("row {row}: a list length of {v} is not a whole non-negative number"),
-        ));
-    }
-    Ok(v as usize)
+    whole(path, v, format_args!("row {row}: the list length")).map(|n| n as usize)
 }
 
-/// A vertex index read from the file: a whole number within u32 (negative or fractional ones
-/// are refused, never rounded to another vertex).
+/// A vertex index read from the file: negative or fractional ones are refused, never rounded
+/// to another vertex.
 fn vertex_index(path: &Path, v: f64, face: usize) -> Result<u32> {
+    whole(path, v, format_args!("face {face} has the vertex index"))
+}
+
+/// `v` as a whole number within u32, or an error saying `what` it was.
+fn whole(path: &Path, v: f64, what: std::fmt::Arguments<'_>) -> Result<u32> {
     if !(v >= 0.0 && v.fract() == 0.0 && v <= u32::MAX as f64) {
         return Err(DataError::malformed(
             path,
             FORMAT,
-            format!("face {face} has the vertex index {v}: indices are whole numbers ≥ 0"),
+            format!("{what} {v}: it must be a whole number ≥ 0"),
         ));
     }
     Ok(v as u32)

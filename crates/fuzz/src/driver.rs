@@ -22,6 +22,9 @@ use crate::targets::Target;
 pub enum Verdict {
     /// Exit 0 (accepted) or 1 (refused with a message): both are answers.
     Handled,
+    /// Accepted, but the result broke an oracle (exit 3), or a file cut short was accepted:
+    /// a silent wrong answer.
+    Silent,
     Panic,
     /// Killed by the memory limit, or an allocation failure abort.
     OutOfMemory,
@@ -34,6 +37,7 @@ impl Verdict {
     fn name(self) -> &'static str {
         match self {
             Verdict::Handled => "handled",
+            Verdict::Silent => "silent",
             Verdict::Panic => "panic",
             Verdict::OutOfMemory => "oom",
             Verdict::Hang => "hang",
@@ -97,6 +101,7 @@ pub fn execute(
         None => Verdict::Hang,
         Some(s) => match (s.code(), s.signal()) {
             (Some(0 | 1), _) => Verdict::Handled,
+            (Some(c), _) if c == crate::targets::WRONG_ANSWER as i32 => Verdict::Silent,
             (Some(101), _) => Verdict::Panic,
             (_, Some(libc::SIGABRT)) if text.contains("memory allocation") => Verdict::OutOfMemory,
             (_, Some(libc::SIGKILL | libc::SIGSEGV)) if text.is_empty() => Verdict::OutOfMemory,
@@ -106,18 +111,41 @@ pub fn execute(
     Ok((verdict, text))
 }
 
+/// Whether `input` is `seed` cut short: every format here declares its length (counts, sizes,
+/// end markers, closing brackets) except OBJ, whose lines may simply stop, so such an input must
+/// be refused. For text, the cut must take more than the tail of the last word (a number cut to
+/// fewer digits, or the optional name after `endsolid`, is still a whole file).
+fn cut_short(target: Target, seed: &[u8], input: &[u8]) -> bool {
+    if target == Target::Obj || input.len() >= seed.len() || !seed.starts_with(input) {
+        return false;
+    }
+    let removed = &seed[input.len()..];
+    let whole_word = |b: &u8| !b.is_ascii_whitespace();
+    if target.is_text() {
+        removed.iter().skip_while(|b| whole_word(b)).any(whole_word)
+    } else {
+        // A binary file may end with a checksum: any byte cut is the file cut.
+        !removed.is_empty()
+    }
+}
+
 /// A short signature of a failure, to count distinct ones: the verdict and the panic location
 /// or message.
 fn signature(target: Target, verdict: Verdict, stderr: &str) -> String {
     let detail = stderr
         .lines()
-        .find(|l| l.contains("panicked at") || l.contains("memory allocation"))
-        .map(|l| {
-            l.split("panicked at ")
+        .find(|l| {
+            l.contains("panicked at") || l.contains("memory allocation") || l.starts_with("oracle:")
+        })
+        .map(|l| match l.strip_prefix("oracle: ") {
+            // The law broken, without the numbers after it.
+            Some(law) => law.split(": ").next().unwrap_or(law).to_string(),
+            None => l
+                .split("panicked at ")
                 .nth(1)
                 .unwrap_or(l)
                 .trim_end_matches(':')
-                .to_string()
+                .to_string(),
         })
         .unwrap_or_default();
     format!("{} {} {}", target.name(), verdict.name(), detail)
@@ -218,8 +246,17 @@ impl Campaign {
                         std::fs::create_dir_all(&dir)?;
                         let file = dir.join(target.file_name());
                         std::fs::write(&file, &input)?;
-                        let (verdict, stderr) =
+                        let (mut verdict, mut stderr) =
                             execute(*target, &file, this.timeout, this.memory_gib)?;
+                        let accepted = verdict == Verdict::Handled && !stderr.starts_with("error:");
+                        if accepted && cut_short(*target, seed, &input) {
+                            verdict = Verdict::Silent;
+                            stderr = format!(
+                                "oracle: a file cut short was accepted: {} of {} bytes\n",
+                                input.len(),
+                                seed.len()
+                            );
+                        }
                         n += 1;
                         let mut t = tally.lock().expect("no panics hold the lock");
                         t.execs += 1;
@@ -321,7 +358,13 @@ pub fn replay(dir: &Path, timeout: u64, memory_gib: u64) -> Result<usize> {
             let (verdict, stderr) =
                 execute(target, &input, Duration::from_secs(timeout), memory_gib)?;
             total += 1;
-            if verdict != Verdict::Handled {
+            // A file once accepted in silence (cut short, say) must now be refused.
+            let silent_before = f
+                .file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("silent"));
+            let refused = verdict == Verdict::Handled && stderr.starts_with("error:");
+            if verdict != Verdict::Handled || (silent_before && !refused) {
                 bad += 1;
                 println!(
                     "{}: {} {}",

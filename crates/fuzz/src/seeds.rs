@@ -74,13 +74,25 @@ pub fn seed_mesh() -> TriMesh {
 }
 
 pub const DEPTH_SIZE: (u32, u32) = (96, 72);
+/// Where the part's top is in the seed depth image (pixels), right of the principal point (48, 36).
+const PART_PIXEL: (f32, f32) = (72.0, 36.0);
 
-/// A floor 420 mm away with the seed part's top 400 mm away in the middle (depth_scale 0.1).
+/// The initial pose of the depth targets: at the part in the seed depth image, 16 mm right of
+/// the optical axis (pixel 72 at fx 600, 400 mm away).
+pub fn depth_pose() -> Pose {
+    Pose::from_parts(
+        Translation3::new(16.0, 0.0, CENTRE_Z_MM + 7.0),
+        UnitQuaternion::identity(),
+    )
+}
+
+/// A floor 420 mm away with the seed part's top 400 mm away right of the middle, so that a
+/// mirrored camera shows (depth_scale 0.1).
 pub fn depth_image() -> DepthImage {
     let (w, h) = DEPTH_SIZE;
     let data = (0..w * h)
         .map(|i| {
-            let (u, v) = ((i % w) as f32 - 48.0, (i / w) as f32 - 36.0);
+            let (u, v) = ((i % w) as f32 - PART_PIXEL.0, (i / w) as f32 - PART_PIXEL.1);
             if u * u + v * v < 15.0 * 15.0 {
                 4000
             } else {
@@ -176,7 +188,7 @@ fn ascii_stl(mesh: &TriMesh) -> Vec<u8> {
         }
         s.push_str("  endloop\n endfacet\n");
     }
-    s.push_str("endsolid seed\n");
+    s.push_str("endsolid\n");
     s.into_bytes()
 }
 

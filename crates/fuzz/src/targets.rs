@@ -125,11 +125,51 @@ pub fn exec_main(target: &str, file: &Path) -> ExitCode {
     };
     match exec(target, file) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.starts_with(ORACLE) => {
+            eprintln!("{e}");
+            ExitCode::from(WRONG_ANSWER)
+        }
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// An accepted input whose result breaks a law every valid input keeps: a silent wrong answer.
+pub const ORACLE: &str = "oracle: ";
+/// The exit code of an execution that broke an oracle.
+pub const WRONG_ANSWER: u8 = 3;
+
+/// The laws a camera-frame cloud back-projected from the seed depth image keeps, whatever its
+/// camera's numbers: every point in front of the camera (z > 0), and the part, the nearest
+/// points, right of the optical axis (x > 0), where the seed image has it. A negative depth
+/// scale breaks the first; a mirroring camera (negative focal lengths) or a principal point
+/// outside the image, the second.
+fn depth_oracle(cloud: &PointCloud) -> Outcome {
+    if let Some(p) = cloud.points.iter().find(|p| p.z.is_nan() || p.z <= 0.0) {
+        return Err(format!(
+            "{ORACLE}a depth image gave a point behind the camera: {p:?}"
+        ));
+    }
+    let mut z: Vec<f32> = cloud.points.iter().map(|p| p.z).collect();
+    z.sort_by(f32::total_cmp);
+    let Some(&near) = z.get(z.len() / 20) else {
+        return Ok(());
+    };
+    let part: Vec<f32> = cloud
+        .points
+        .iter()
+        .filter(|p| p.z <= near)
+        .map(|p| p.x)
+        .collect();
+    let mean_x = part.iter().sum::<f32>() / part.len().max(1) as f32;
+    if mean_x.is_nan() || mean_x <= 0.0 {
+        return Err(format!(
+            "{ORACLE}a mirrored camera or a principal point off the image: the part, right of the optical axis in the image, came out at x = {mean_x} mm"
+        ));
+    }
+    Ok(())
 }
 
 type Outcome = Result<(), String>;
@@ -200,7 +240,8 @@ fn exec(target: Target, file: &Path) -> Outcome {
             let depth = parse_depth_png(Path::new("depth.png"), &seeds::depth_png()).map_err(s)?;
             for camera in scene.cameras.values() {
                 let cloud = camera.cloud(&depth)?;
-                predict_on(&cloud, &[seeds::seed_pose()], &seeds::model_dir())?;
+                depth_oracle(&cloud)?;
+                predict_on(&cloud, &[seeds::depth_pose()], &seeds::model_dir())?;
             }
             for instances in scene.gt.values() {
                 for gt in instances {
@@ -267,7 +308,8 @@ fn depth_predict(depth: &Path, camera: &Path) -> Outcome {
         },
     )
     .map_err(s)?;
-    predict_on(&cloud.cloud, &[seeds::seed_pose()], &seeds::model_dir())
+    depth_oracle(&cloud.cloud)?;
+    predict_on(&cloud.cloud, &[seeds::depth_pose()], &seeds::model_dir())
 }
 
 /// Loads the model folder and scores each pose on the cloud, as `opde predict` does.

@@ -25,6 +25,8 @@ pub enum ModelError {
     Numerics(String),
     #[error("invalid model config: {0}")]
     Config(String),
+    #[error("invalid training settings: {0}")]
+    Training(String),
     /// A dataset file could not be used (the message names it).
     #[error("{0}")]
     Data(String),

@@ -100,17 +100,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     assert!(e.to_string().contains("model.safetensors"), "{e}");
     // A calibration temperature that is not positive is refused on load.
     let mut hot = meta.clone();
-    hot.calibration = Some(opde_model::Calibration {
-        revolution_temperature: 1.0,
-        reflection_temperature: -1.0,
-        data: "d".into(),
-        split: "val".into(),
-        cases: 1,
-        nll_before: 1.0,
-        nll_after: 1.0,
-        reflection_nll_before: 0.5,
-        reflection_nll_after: 0.5,
-    });
+    hot.calibration = Some(calibration(-1.0));
     hot.write(&dir).expect("writable");
     let e = load_model(&dir, &device).expect_err("negative temperature");
     assert!(e.to_string().contains("temperatures"), "{e}");
@@ -153,19 +143,7 @@ fn regression_model_folder_is_not_validated_on_load() {
     refuses(&|m| m.object.radius_mm = 0.0, "radius_mm");
     refuses(&|m| m.config.points = 1_000_000_000, "at most");
     refuses(
-        &|m| {
-            m.calibration = Some(opde_model::Calibration {
-                revolution_temperature: 1.0,
-                reflection_temperature: 1e-30,
-                data: "d".into(),
-                split: "val".into(),
-                cases: 1,
-                nll_before: 1.0,
-                nll_after: 1.0,
-                reflection_nll_before: 0.5,
-                reflection_nll_after: 0.5,
-            })
-        },
+        &|m| m.calibration = Some(calibration(1e-30)),
         "temperatures",
     );
     meta.write(&dir).expect("writable");
@@ -202,4 +180,19 @@ fn regression_crop_of_copies_of_one_point_gets_a_distribution() {
         "{e}"
     );
     assert!(e.to_string().starts_with("degenerate crop"), "{e}");
+}
+
+/// A calibration record with the given reflection temperature (revolution 1).
+fn calibration(reflection_temperature: f32) -> opde_model::Calibration {
+    opde_model::Calibration {
+        revolution_temperature: 1.0,
+        reflection_temperature,
+        data: "d".into(),
+        split: "val".into(),
+        cases: 1,
+        nll_before: 1.0,
+        nll_after: 1.0,
+        reflection_nll_before: 0.5,
+        reflection_nll_after: 0.5,
+    }
 }

@@ -94,7 +94,7 @@ impl TrainConfig {
     }
 
     pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |m: String| Err(ModelError::Config(m));
+        let bad = |m: String| Err(ModelError::Training(m));
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!(
                 "the learning rate must be positive, got {}",
@@ -103,6 +103,12 @@ impl TrainConfig {
         }
         if self.batch == 0 || self.candidates < 2 {
             return bad("batch must be ≥ 1 and candidates ≥ 2".into());
+        }
+        if self.batch > MAX_BATCH || self.candidates > MAX_CANDIDATES {
+            return bad(format!(
+                "batch ({}) must be at most {MAX_BATCH} and candidates ({}) at most {MAX_CANDIDATES}",
+                self.batch, self.candidates
+            ));
         }
         if self.near_negatives.contains(&0) {
             return bad("near negatives are revolution offsets ≥ 1 bin (0 is the truth)".into());
@@ -241,6 +247,11 @@ pub struct Trainer {
     pub train: TrainConfig,
     pub device: Device,
 }
+
+/// Largest batch of one step (memory grows with it; the shipped runs use 1).
+pub const MAX_BATCH: usize = 256;
+/// Most candidates scored per sample (the finest grid, 0.1°, has 7,200).
+pub const MAX_CANDIDATES: usize = 7_200;
 
 /// Renumbers a module's parameters 1, 2, … in visit order.
 struct StableIds(u64);
