@@ -20,6 +20,8 @@ pub enum EvalError {
         "unknown policy {0:?}: expected reflection, pose, N-fold or N-fold+reflection (e.g. 4-fold)"
     )]
     UnknownPolicy(String),
+    #[error("{0}")]
+    Invalid(String),
     #[error("n-fold needs n ≥ 1 dividing the {revolutions} revolution bins evenly, got n = {n}")]
     BadFold { n: u32, revolutions: u32 },
 }

@@ -3,6 +3,7 @@
 //! `PoseDistribution`, whatever produced it (no dependency on the network).
 
 mod calibration;
+mod certify;
 mod curves;
 mod distribution;
 mod error;
@@ -13,6 +14,9 @@ mod policy;
 pub use calibration::{
     CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, mean_nll, mean_nlls,
     mean_reflection_nll,
+};
+pub use certify::{
+    Certificate, ScoredCase, binomial_cdf, certify, clopper_pearson_lower, min_decisions,
 };
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};

@@ -1,3 +1,4 @@
 mod calibration;
+mod certify;
 mod plot;
 mod policies;

@@ -1,0 +1,136 @@
+//! The certifier: exact binomial numbers against hand-computed and published values, and the
+//! controls issue 12 asks for (a calibrated model's certified threshold meets its target on
+//! fresh data; an over-sharpened model's wrong decisions are not certified).
+
+use opde_eval::{ScoredCase, binomial_cdf, certify, clopper_pearson_lower, min_decisions};
+
+/// A small, seeded generator (SplitMix64), so the controls need no dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Cases of a calibrated model: a confidence c, right with probability exactly c.
+fn calibrated(n: usize, rng: &mut Rng) -> Vec<ScoredCase> {
+    (0..n)
+        .map(|_| {
+            // Confidence spread like a model's decided masses: many near 1, the rest lower.
+            let c = 1.0 - 0.5 * rng.next_f64().powi(6);
+            ScoredCase {
+                confidence: c as f32,
+                correct: rng.next_f64() < c,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn binomial_numbers_match_hand_computed_values() {
+    // P(Binom(10, 0.5) ≤ 3) = (1 + 10 + 45 + 120) / 1024.
+    assert!((binomial_cdf(3, 10, 0.5) - 176.0 / 1024.0).abs() < 1e-12);
+    // Zero errors in n: 0.99ⁿ; 299 is the first n with 0.99ⁿ ≤ 0.05 (issue 12's number).
+    assert!((binomial_cdf(0, 299, 0.01) - 0.99f64.powi(299)).abs() < 1e-12);
+    assert_eq!(min_decisions(0.99, 0.05), 299);
+    assert_eq!(min_decisions(0.995, 0.05), 598);
+    assert_eq!(binomial_cdf(5, 5, 0.3), 1.0);
+    // Clopper–Pearson, all n of n right: the lower bound is α^(1/n) (closed form).
+    let lb = clopper_pearson_lower(100, 100, 0.05);
+    assert!((lb - 0.05f64.powf(0.01)).abs() < 1e-9, "{lb}");
+    // 95 of 100 right, one-sided 95 %: the Beta(0.05; 95, 6) quantile, 0.8977466 (computed
+    // independently by bisection on the exact tail Σ C(100, j) pʲ(1 − p)¹⁰⁰⁻ʲ, j ≥ 95, with
+    // Python's integer math.comb).
+    let lb = clopper_pearson_lower(95, 100, 0.05);
+    assert!((lb - 0.897_746_6).abs() < 1e-6, "{lb}");
+}
+
+#[test]
+fn too_few_cases_certify_nothing_and_say_how_many_are_needed() {
+    let cases: Vec<ScoredCase> = (0..298)
+        .map(|_| ScoredCase {
+            confidence: 0.999,
+            correct: true,
+        })
+        .collect();
+    let c = certify(&cases, 0.99, 0.05).expect("valid");
+    assert_eq!(c.threshold, None);
+    assert_eq!(c.min_decisions, 299);
+    let mut more = cases.clone();
+    more.push(cases[0]);
+    let c = certify(&more, 0.99, 0.05).expect("valid");
+    assert_eq!(c.threshold, Some(0.999));
+    assert_eq!((c.decisions, c.errors), (299, 0));
+    assert!(
+        c.p_value <= 0.05 && c.precision_lower_bound >= 0.99,
+        "{c:?}"
+    );
+    assert!(certify(&more, 1.0, 0.05).is_err());
+    let nan = [ScoredCase {
+        confidence: f32::NAN,
+        correct: true,
+    }];
+    assert!(certify(&nan, 0.99, 0.05).is_err());
+}
+
+/// Positive control: on a calibrated model with n = 3,000 held-out cases, the certified
+/// threshold meets the 99 % target in at least 95 % of 200 repetitions. The target is judged
+/// on the population, exactly: with c = 1 − u⁶/2 (u uniform) right with probability c, the
+/// precision of the rule c ≥ τ is E[c | c ≥ τ] = 1 − (1 − τ)/7; and on a fresh draw of 3,000
+/// cases the rule's decisions are tallied too.
+#[test]
+fn certified_thresholds_hold_on_fresh_draws() {
+    let mut rng = Rng(12);
+    let (mut held, mut certified, mut fresh_wrong, mut fresh_decided) = (0, 0, 0, 0);
+    for _ in 0..200 {
+        let c = certify(&calibrated(3000, &mut rng), 0.99, 0.05).expect("valid");
+        let Some(tau) = c.threshold else { continue };
+        certified += 1;
+        if 1.0 - (1.0 - tau as f64) / 7.0 >= 0.99 {
+            held += 1;
+        }
+        for case in calibrated(3000, &mut rng) {
+            if case.confidence >= tau {
+                fresh_decided += 1;
+                fresh_wrong += usize::from(!case.correct);
+            }
+        }
+    }
+    assert!(certified >= 190, "certified only {certified} of 200");
+    assert!(
+        held as f64 >= 0.95 * certified as f64,
+        "{held} of {certified} held"
+    );
+    // Over all fresh draws together, the certified rules' precision is above the target.
+    let precision = 1.0 - fresh_wrong as f64 / fresh_decided as f64;
+    assert!(
+        precision >= 0.99,
+        "{precision} over {fresh_decided} fresh decisions"
+    );
+}
+
+/// Negative control: an over-sharpened model (a tiny temperature) is confident everywhere and
+/// wrong 5 % of the time; no threshold may pass, or only one above every wrong decision.
+#[test]
+fn an_over_sharpened_model_is_not_certified() {
+    let mut rng = Rng(7);
+    let cases: Vec<ScoredCase> = (0..3000)
+        .map(|_| ScoredCase {
+            confidence: (1.0 - 1e-6 * rng.next_f64()) as f32,
+            correct: rng.next_f64() > 0.05,
+        })
+        .collect();
+    let c = certify(&cases, 0.99, 0.05).expect("valid");
+    match c.threshold {
+        None => {}
+        Some(_) => assert!(
+            c.errors as f64 / c.decisions as f64 <= 0.01,
+            "wrong decisions certified: {c:?}"
+        ),
+    }
+}
