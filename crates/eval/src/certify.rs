@@ -102,7 +102,8 @@ pub fn clopper_pearson_lower(k: usize, n: usize, alpha: f64) -> f64 {
 
 /// Certifies a threshold for one rule (see the module docs).
 pub fn certify(cases: &[ScoredCase], target: f64, alpha: f64) -> Result<Certificate, EvalError> {
-    if !(target > 0.0 && target < 1.0) || !(alpha > 0.0 && alpha < 1.0) {
+    let open_unit = |x: f64| x > 0.0 && x < 1.0;
+    if !(open_unit(target) && open_unit(alpha)) {
         return Err(EvalError::Invalid(format!(
             "the precision target ({target}) and α ({alpha}) must lie strictly between 0 and 1"
         )));
