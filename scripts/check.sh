@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The local check that equals CI, cheapest step first: formatting, lints, then the README's
-# test command. Run it before every commit.
+# The local check that equals CI, cheapest step first: formatting, lints, the README's
+# test command, then 90 s of the fuzzer (opde-fuzz). Run it before every commit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
