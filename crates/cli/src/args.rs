@@ -399,6 +399,11 @@ pub struct SynthArgs {
     /// The train and test scenes are the same with or without them.
     #[arg(long, default_value_t = 0)]
     pub val_scenes: u32,
+    /// Extra scenes written to cal/ (noisy like test/), after the val ones: held out from
+    /// training, checkpoint choice, temperature fitting and test, for certifying decision
+    /// thresholds. The other splits are the same with or without them.
+    #[arg(long, default_value_t = 0)]
+    pub cal_scenes: u32,
     /// Bin interior W×D×H in mm.
     #[arg(long, default_value = "200x150x80")]
     pub bin: String,

@@ -69,6 +69,7 @@ fn settings(a: &SynthArgs) -> Result<SynthConfig> {
     cfg.train_noise = parse_noise(&a.train_noise, "--train-noise")?;
     cfg.test_fraction = a.test_fraction;
     cfg.val_scenes = a.val_scenes;
+    cfg.cal_scenes = a.cal_scenes;
     cfg.bin = parse_bin(&a.bin)?;
     cfg.validate()?;
     Ok(cfg)
@@ -82,7 +83,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
             .build_global()
             .ok();
     }
-    let bar = ProgressBar::new((cfg.scenes + cfg.val_scenes) as u64);
+    let bar = ProgressBar::new(cfg.total_scenes() as u64);
     bar.set_style(
         ProgressStyle::with_template(
             "{spinner} scenes {pos}/{len} [{bar:30}] {per_sec} ETA {eta} {msg}",
@@ -107,10 +108,11 @@ pub fn run(a: SynthArgs) -> Result<()> {
         s.scenes,
         s.train_scenes,
         s.test_scenes,
-        match s.val_scenes {
-            0 => String::new(),
-            n => format!(", {n} val"),
-        },
+        [(s.val_scenes, "val"), (s.cal_scenes, "cal")]
+            .iter()
+            .filter(|(n, _)| *n > 0)
+            .map(|(n, name)| format!(", {n} {name}"))
+            .collect::<String>(),
         cfg.object,
         a.out.display(),
         s.instances,

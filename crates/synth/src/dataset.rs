@@ -4,8 +4,8 @@
 //! `models/opde_objects.json` (opde's symmetry frames), `train/NNNNNN/`, `test/NNNNNN/`, plus
 //! `camera.json` and `opde_synth.json` (the settings, for provenance). Scene `i` of `N` goes to
 //! `test/` when `i ≥ N − round(N · test_fraction)`; the `val_scenes` extra scenes `N, N + 1, …`
-//! go to `val/`. Noise discipline: train scenes are written with `train_noise` (none by default:
-//! the trainer adds noise on the fly), test and val scenes with `test_noise` (the fixed, seeded
+//! go to `val/`, the `cal_scenes` after them to `cal/`. Noise discipline: train scenes are written with `train_noise` (none by default:
+//! the trainer adds noise on the fly), test, val and cal scenes with `test_noise` (the fixed, seeded
 //! default).
 
 use std::collections::BTreeMap;
@@ -59,9 +59,14 @@ pub struct SynthConfig {
     /// train and test scenes do not depend on it (each scene has its own random stream).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub val_scenes: u32,
+    /// Extra scenes after the val ones, written to `cal/` with the test noise: held out from
+    /// training, from checkpoint choice and temperature fitting (val) and from test, for
+    /// certifying decision thresholds. The other splits do not depend on it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cal_scenes: u32,
 }
 
-/// Settings files of datasets without val scenes stay as they were before the field existed.
+/// Settings files of datasets without val (or cal) scenes stay as they were before the field existed.
 fn is_zero(n: &u32) -> bool {
     *n == 0
 }
@@ -81,6 +86,7 @@ impl SynthConfig {
             test_noise: NoiseConfig::default(),
             test_fraction: 0.1,
             val_scenes: 0,
+            cal_scenes: 0,
         }
     }
 
@@ -142,8 +148,15 @@ impl SynthConfig {
         (self.scenes as f32 * self.test_fraction).round() as u32
     }
 
+    /// All scenes generated: train and test, then val, then cal.
+    pub fn total_scenes(&self) -> u32 {
+        self.scenes + self.val_scenes + self.cal_scenes
+    }
+
     pub fn split_of(&self, scene: u32) -> &'static str {
-        if scene >= self.scenes {
+        if scene >= self.scenes + self.val_scenes {
+            "cal"
+        } else if scene >= self.scenes {
             "val"
         } else if scene >= self.scenes - self.test_scenes() {
             "test"
@@ -172,6 +185,7 @@ pub struct Summary {
     pub train_scenes: u32,
     pub test_scenes: u32,
     pub val_scenes: u32,
+    pub cal_scenes: u32,
     pub instances: usize,
     /// Instances with visibility ≥ 0.5 (the ones training and evaluation use).
     pub visible_half: usize,
@@ -194,7 +208,7 @@ fn distractor_mesh() -> opde_geom::TriMesh {
 
 /// Checks that `out` can be written and holds no dataset yet; creates it.
 fn prepare_output(out: &Path) -> Result<(), SynthError> {
-    if ["models", "train", "test", "val"]
+    if ["models", "train", "test", "val", "cal"]
         .iter()
         .any(|d| out.join(d).exists())
     {
@@ -288,7 +302,7 @@ pub fn generate(
     let distractor_physics = PhysicsPart::new(&distractor_mesh, opde_geom::nalgebra::Vector3::z());
     let with_distractors = cfg.distractors.1 > 0;
     let ds = BopDataset::new(out);
-    let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.scenes + cfg.val_scenes)
+    let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.total_scenes())
         .into_par_iter()
         .map(|scene| {
             let split = cfg.split_of(scene);
@@ -336,10 +350,11 @@ pub fn generate(
         })
         .collect();
     let mut summary = Summary {
-        scenes: cfg.scenes + cfg.val_scenes,
+        scenes: cfg.total_scenes(),
         train_scenes: cfg.scenes - cfg.test_scenes(),
         test_scenes: cfg.test_scenes(),
         val_scenes: cfg.val_scenes,
+        cal_scenes: cfg.cal_scenes,
         instances: 0,
         visible_half: 0,
         wall: Duration::ZERO,

@@ -138,3 +138,28 @@ fn val_scenes_leave_the_train_and_test_scenes_as_they_were() {
     assert_eq!(ds.scene_ids("val").expect("val split"), vec![2]);
     assert!(!a.join("val").exists());
 }
+
+#[test]
+fn cal_scenes_come_after_val_and_leave_the_other_splits_as_they_were() {
+    let (a, b) = (scratch("cal-none"), scratch("cal-two"));
+    let mut cfg = tiny("builtin:object-2", 5);
+    cfg.val_scenes = 1;
+    generate(&cfg, &a, &|_| {}).expect("generates");
+    cfg.cal_scenes = 2;
+    let summary = generate(&cfg, &b, &|_| {}).expect("generates");
+    assert_eq!(
+        (summary.val_scenes, summary.cal_scenes, summary.scenes),
+        (1, 2, 5)
+    );
+    for split in ["train", "test", "val"] {
+        assert_eq!(
+            digest(&a.join(split)),
+            digest(&b.join(split)),
+            "{split}/ changed"
+        );
+    }
+    let ds = BopDataset::new(&b);
+    assert_eq!(ds.scene_ids("cal").expect("cal split"), vec![3, 4]);
+    let settings = |d: &Path| std::fs::read_to_string(d.join("opde_synth.json")).expect("written");
+    assert!(!settings(&a).contains("cal_scenes") && settings(&b).contains("\"cal_scenes\": 2"));
+}
