@@ -69,11 +69,10 @@ impl Intrinsics {
 /// A row-major 3×3 camera matrix opde's pinhole model can use: `[fx 0 cx; 0 fy cy; 0 0 1]` with
 /// finite entries and positive focal lengths.
 pub fn check_cam_k(k: &[f32; 9]) -> Result<(), String> {
-    let intrinsics = Intrinsics::from_cam_k(k);
-    intrinsics.check()?;
     if !k.iter().all(|v| v.is_finite()) {
         return Err("the camera matrix holds a NaN or infinite number".into());
     }
+    Intrinsics::from_cam_k(k).check()?;
     if k[1].abs() > 1e-6 * k[0] || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
         return Err(format!(
             "the camera matrix must be [fx 0 cx; 0 fy cy; 0 0 1] (row-major, no skew), got {k:?}"

@@ -414,9 +414,6 @@ fn read_binary_body(path: &Path, header: &Header, body: &[u8], big: bool) -> Res
                         return Err(short(&element.name, i, element.count));
                     }
                     at += step;
-                    if at > body.len() {
-                        return Err(short(&element.name, i, element.count));
-                    }
                 }
             }
         }

@@ -66,9 +66,16 @@ fn ascii(path: &Path, bytes: &[u8]) -> Result<TriMesh> {
     let text = std::str::from_utf8(bytes)
         .map_err(|_| DataError::malformed(path, FORMAT, "ascii STL is not text"))?;
     let mut vertices = Vec::new();
+    let (mut facets_closed, mut last) = (0, "");
     for (n, line) in text.lines().enumerate() {
         let mut words = line.split_whitespace();
-        if words.next() == Some("vertex") {
+        let first = words.next();
+        if first.is_some() {
+            last = line;
+        }
+        if first == Some("endfacet") {
+            facets_closed += 1;
+        } else if first == Some("vertex") {
             let c: Vec<f32> = words
                 .map(|w| w.parse::<f32>())
                 .collect::<Result<_, _>>()
@@ -97,15 +104,6 @@ fn ascii(path: &Path, bytes: &[u8]) -> Result<TriMesh> {
     }
     // A complete ascii STL closes every facet and ends with `endsolid`: a file cut at a facet
     // boundary would otherwise onboard part of a part.
-    let facets_closed = text
-        .lines()
-        .filter(|l| l.trim_start().starts_with("endfacet"))
-        .count();
-    let last = text
-        .lines()
-        .rev()
-        .find(|l| !l.trim().is_empty())
-        .unwrap_or("");
     if !last.trim_start().starts_with("endsolid") || facets_closed != vertices.len() / 3 {
         return Err(DataError::truncated(
             path,

@@ -46,13 +46,22 @@ impl Verdict {
     }
 }
 
-/// Runs `opde-fuzz exec TARGET FILE` once; returns the verdict and what it printed on stderr.
+/// How one `opde-fuzz exec` ended.
+pub struct Execution {
+    pub verdict: Verdict,
+    /// Exit 0: the target accepted the input (exit 1 is a refusal with a message).
+    pub accepted: bool,
+    /// What it printed on stderr (at most 64 KiB).
+    pub stderr: String,
+}
+
+/// Runs `opde-fuzz exec TARGET FILE` once.
 pub fn execute(
     target: Target,
     file: &Path,
     timeout: Duration,
     memory_gib: u64,
-) -> Result<(Verdict, String)> {
+) -> Result<Execution> {
     let exe = std::env::current_exe().context("the fuzzer's own path")?;
     let limit = memory_gib << 30;
     let mut cmd = Command::new(exe);
@@ -97,6 +106,7 @@ pub fn execute(
         std::thread::sleep(Duration::from_millis(2));
     };
     let text = reader.join().unwrap_or_default();
+    let accepted = status.is_some_and(|s| s.code() == Some(0));
     let verdict = match status {
         None => Verdict::Hang,
         Some(s) => match (s.code(), s.signal()) {
@@ -108,7 +118,11 @@ pub fn execute(
             _ => Verdict::Crash,
         },
     };
-    Ok((verdict, text))
+    Ok(Execution {
+        verdict,
+        accepted,
+        stderr: text,
+    })
 }
 
 /// Whether `input` is `seed` cut short: every format here declares its length (counts, sizes,
@@ -166,6 +180,49 @@ struct Tally {
     execs: u64,
     by_target: BTreeMap<&'static str, (u64, u64)>,
     findings: BTreeMap<String, (u64, PathBuf, Duration)>,
+}
+
+impl Tally {
+    /// Counts one execution; a failure whose signature is new is kept under
+    /// `findings_dir/TARGET/NAME.EXT` with its stderr beside it.
+    fn record(
+        &mut self,
+        target: Target,
+        run: &Execution,
+        input: &[u8],
+        name: &str,
+        findings_dir: &Path,
+        at: Duration,
+    ) -> Result<()> {
+        self.execs += 1;
+        let counts = self.by_target.entry(target.name()).or_default();
+        counts.0 += 1;
+        if run.verdict == Verdict::Handled {
+            return Ok(());
+        }
+        counts.1 += 1;
+        let sig = signature(target, run.verdict, &run.stderr);
+        if let Some(seen) = self.findings.get_mut(&sig) {
+            seen.0 += 1;
+            return Ok(());
+        }
+        let sub = findings_dir.join(target.name());
+        std::fs::create_dir_all(&sub)?;
+        let ext = target.file_name().rsplit('.').next().unwrap_or("bin");
+        let path = sub.join(format!("{name}.{ext}"));
+        std::fs::write(&path, input)?;
+        std::fs::write(
+            sub.join(format!("{name}.{ext}.txt")),
+            format!("{sig}\n\n{}", run.stderr),
+        )?;
+        println!(
+            "[{:>6.1} s] new finding: {sig} → {}",
+            at.as_secs_f64(),
+            path.display()
+        );
+        self.findings.insert(sig, (1, path, at));
+        Ok(())
+    }
 }
 
 impl Campaign {
@@ -238,61 +295,33 @@ impl Campaign {
                 std::thread::spawn(move || -> Result<()> {
                     let mut rng = ChaCha8Rng::seed_from_u64(this.seed);
                     rng.set_stream(job as u64);
+                    let dir = work.join(format!("job{job}"));
+                    std::fs::create_dir_all(&dir)?;
                     let mut n = 0u64;
                     while start.elapsed() < duration {
                         let (target, seed) = &this.corpus[rng.random_range(0..this.corpus.len())];
                         let input = mutate(&mut rng, seed, target.is_text());
-                        let dir = work.join(format!("job{job}"));
-                        std::fs::create_dir_all(&dir)?;
                         let file = dir.join(target.file_name());
                         std::fs::write(&file, &input)?;
-                        let (mut verdict, mut stderr) =
-                            execute(*target, &file, this.timeout, this.memory_gib)?;
-                        let accepted = verdict == Verdict::Handled && !stderr.starts_with("error:");
-                        if accepted && cut_short(*target, seed, &input) {
-                            verdict = Verdict::Silent;
-                            stderr = format!(
+                        let mut run = execute(*target, &file, this.timeout, this.memory_gib)?;
+                        if run.accepted && cut_short(*target, seed, &input) {
+                            run.verdict = Verdict::Silent;
+                            run.stderr = format!(
                                 "oracle: a file cut short was accepted: {} of {} bytes\n",
                                 input.len(),
                                 seed.len()
                             );
                         }
                         n += 1;
-                        let mut t = tally.lock().expect("no panics hold the lock");
-                        t.execs += 1;
-                        let e = t.by_target.entry(target.name()).or_default();
-                        e.0 += 1;
-                        if verdict != Verdict::Handled {
-                            e.1 += 1;
-                            let sig = signature(*target, verdict, &stderr);
-                            let known = t.findings.contains_key(&sig);
-                            let entry = t.findings.entry(sig.clone()).or_insert((
-                                0,
-                                PathBuf::new(),
-                                start.elapsed(),
-                            ));
-                            entry.0 += 1;
-                            if !known {
-                                let sub = findings_dir.join(target.name());
-                                std::fs::create_dir_all(&sub)?;
-                                let name = format!(
-                                    "{}-{job}-{n}.{}",
-                                    verdict.name(),
-                                    target.file_name().rsplit('.').next().unwrap_or("bin")
-                                );
-                                std::fs::write(sub.join(&name), &input)?;
-                                std::fs::write(
-                                    sub.join(format!("{name}.txt")),
-                                    format!("{sig}\n\n{stderr}"),
-                                )?;
-                                entry.1 = sub.join(&name);
-                                println!(
-                                    "[{:>6.1} s] new finding: {sig} → {}",
-                                    start.elapsed().as_secs_f64(),
-                                    entry.1.display()
-                                );
-                            }
-                        }
+                        let name = format!("{}-{job}-{n}", run.verdict.name());
+                        tally.lock().expect("no panics hold the lock").record(
+                            *target,
+                            &run,
+                            &input,
+                            &name,
+                            &findings_dir,
+                            start.elapsed(),
+                        )?;
                     }
                     Ok(())
                 })
@@ -331,8 +360,9 @@ impl Campaign {
 
 /// Replays every kept input under `dir/TARGET/FILE` (text reports `*.txt` skipped).
 pub fn replay(dir: &Path, timeout: u64, memory_gib: u64) -> Result<usize> {
-    let mut bad = 0;
-    let mut total = 0;
+    let (mut bad, mut total) = (0, 0);
+    let scratch = std::env::temp_dir().join(format!("opde-fuzz-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)?;
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("read {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -350,32 +380,28 @@ pub fn replay(dir: &Path, timeout: u64, memory_gib: u64) -> Result<usize> {
         files.sort();
         for f in files {
             // The target reads its input under the name it expects (the extension picks the format).
-            let scratch =
-                std::env::temp_dir().join(format!("opde-fuzz-replay-{}", std::process::id()));
-            std::fs::create_dir_all(&scratch)?;
             let input = scratch.join(target.file_name());
             std::fs::copy(&f, &input)?;
-            let (verdict, stderr) =
-                execute(target, &input, Duration::from_secs(timeout), memory_gib)?;
+            let run = execute(target, &input, Duration::from_secs(timeout), memory_gib)?;
             total += 1;
             // A file once accepted in silence (cut short, say) must now be refused.
             let silent_before = f
                 .file_name()
                 .and_then(|n| n.to_str())
                 .is_some_and(|n| n.starts_with("silent"));
-            let refused = verdict == Verdict::Handled && stderr.starts_with("error:");
-            if verdict != Verdict::Handled || (silent_before && !refused) {
+            let refused = run.verdict == Verdict::Handled && !run.accepted;
+            if run.verdict != Verdict::Handled || (silent_before && !refused) {
                 bad += 1;
                 println!(
                     "{}: {} {}",
                     f.display(),
-                    verdict.name(),
-                    stderr.lines().next().unwrap_or("")
+                    run.verdict.name(),
+                    run.stderr.lines().next().unwrap_or("")
                 );
             }
-            let _ = std::fs::remove_dir_all(&scratch);
         }
     }
+    let _ = std::fs::remove_dir_all(&scratch);
     println!("{total} inputs replayed, {bad} still failing");
     Ok(bad)
 }

@@ -78,9 +78,10 @@ pub fn pose_from_matrix(rows: &[[f32; 4]; 4]) -> Result<Pose, GeomError> {
             "the matrix holds a NaN or infinite number".into(),
         ));
     }
+    // Finite entries: the norm is finite (or +inf), never NaN.
     let bottom =
         (m.fixed_view::<1, 4>(3, 0) - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).norm();
-    if bottom.is_nan() || bottom > 1e-5 {
+    if bottom > 1e-5 {
         return Err(GeomError::NotRigid(
             "the bottom row of a 4×4 pose must be 0 0 0 1".into(),
         ));

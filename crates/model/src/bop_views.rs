@@ -75,15 +75,21 @@ pub fn split_views(
                 .zip(info.get(&image_id).map_or(&[][..], Vec::as_slice))
                 .enumerate()
                 .filter(|(_, (gt, i))| gt.obj_id == obj_id && i.visib_fract >= min_visib)
-                .filter_map(|(index, (gt, i))| {
-                    // BopScene::read has checked every pose, so none is skipped here.
-                    gt.cam_from_obj().ok().map(|cam_from_obj| GtView {
+                .map(|(index, (gt, i))| {
+                    // BopScene::read has checked every pose: this cannot fail for a read scene.
+                    let cam_from_obj = gt.cam_from_obj().map_err(|e| {
+                        DataError::new(
+                            dir.join("scene_gt.json"),
+                            opde_data::DataErrorKind::Geometry(e),
+                        )
+                    })?;
+                    Ok(GtView {
                         index,
                         cam_from_obj,
                         visib_fract: i.visib_fract,
                     })
                 })
-                .collect();
+                .collect::<Result<_>>()?;
             if views.is_empty() {
                 continue;
             }

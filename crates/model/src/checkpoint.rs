@@ -91,19 +91,21 @@ pub fn save_model(dir: &Path, net: &PoseNet, meta: &ModelMeta) -> Result<(), Mod
     std::fs::create_dir_all(dir)
         .map_err(|e| err(dir, format!("cannot create the model folder: {e}")))?;
     let weights = dir.join(WEIGHTS_FILE);
-    let mut store = SafetensorsStore::from_file(&weights).overwrite(true);
+    let mut store = SafetensorsStore::from_bytes(None);
     net.save_into(&mut store)
+        .map_err(|e| err(&weights, format!("cannot encode the weights: {e}")))?;
+    let bytes = store
+        .get_bytes()
+        .map_err(|e| err(&weights, format!("cannot encode the weights: {e}")))?;
+    std::fs::write(&weights, sorted_header(&weights, bytes)?)
         .map_err(|e| err(&weights, format!("cannot write the weights: {e}")))?;
-    sort_weights_header(&weights)?;
     meta.write(dir)
 }
 
-/// Rewrites a safetensors header with its keys in sorted order (burn writes its metadata from a
-/// hash map, so two saves of the same weights differed in their header bytes). The data and
-/// the header's length stay as they are.
-fn sort_weights_header(path: &Path) -> Result<(), ModelError> {
-    let mut bytes =
-        std::fs::read(path).map_err(|e| err(path, format!("cannot read the weights back: {e}")))?;
+/// The safetensors bytes with their header's keys in sorted order (burn writes its metadata
+/// from a hash map, so two saves of the same weights differed in their header bytes). The data
+/// and the header's length stay as they are.
+fn sorted_header(path: &Path, mut bytes: Vec<u8>) -> Result<Vec<u8>, ModelError> {
     let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n])
         .map_err(|e| err(path, format!("burn wrote an unreadable header: {e}")))?;
@@ -114,7 +116,7 @@ fn sort_weights_header(path: &Path) -> Result<(), ModelError> {
     }
     sorted.resize(n, b' ');
     bytes[8..8 + n].copy_from_slice(&sorted);
-    std::fs::write(path, bytes).map_err(|e| err(path, format!("cannot write the weights: {e}")))
+    Ok(bytes)
 }
 
 /// Reads a model folder: rebuilds the network from `model.json`'s config and loads the weights.
@@ -162,8 +164,11 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     if !weights.exists() {
         return Err(err(&weights, "the weights file is missing"));
     }
-    check_weights_file(&weights)?;
-    let mut store = SafetensorsStore::from_file(&weights).allow_partial(true);
+    // Read once: checked here, then handed to burn.
+    let bytes = std::fs::read(&weights)
+        .map_err(|e| err(&weights, format!("cannot read the weights: {e}")))?;
+    check_weights(&weights, &bytes)?;
+    let mut store = SafetensorsStore::from_bytes(Some(bytes)).allow_partial(true);
     let result = net
         .load_from(&mut store)
         .map_err(|e| err(&weights, format!("cannot read the weights: {e}")))?;
@@ -193,12 +198,11 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
 /// The largest safetensors header read (the shipped models' is 3 KiB).
 const MAX_WEIGHTS_HEADER: u64 = 16 << 20;
 
-/// Checks a safetensors file before burn reads it: the header length fits the file, the header
-/// is JSON, every tensor is F32 with a shape whose size matches its byte range inside the data,
-/// and every weight is finite (NaN weights would quietly turn every pose into "no decision").
-pub fn check_weights_file(path: &Path) -> Result<(), ModelError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| err(path, format!("cannot read the weights: {e}")))?;
+/// Checks the bytes of a safetensors file (`path` names it in errors) before burn reads them:
+/// the header length fits the file, the header is JSON, every tensor is F32 with a shape whose
+/// size matches its byte range inside the data, and every weight is finite (NaN weights would
+/// quietly turn every pose into "no decision").
+pub fn check_weights(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     let bad = |m: String| err(path, format!("not a usable safetensors file: {m}"));
     let Some(head) = bytes.get(..8) else {
         return Err(bad(format!(
