@@ -37,9 +37,56 @@ pub enum Command {
     Calibrate(CalibrateArgs),
     /// Train a model for one part on a BOP dataset (InfoNCE over the candidate grid, Adam).
     Train(TrainArgs),
+    /// Onboard a part end to end: object spec → synthetic data (train, val, cal) → training →
+    /// temperatures and certified thresholds → evaluation on fresh test scenes → report.
+    /// Resumable: rerun the same command to continue where it stopped.
+    Onboard(OnboardArgs),
     /// A fresh simulated bin of object-2, a pose estimator's errors, the shipped model's
     /// decisions per part, and plots: opde end to end in one command.
     Demo(DemoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct OnboardArgs {
+    /// The part's mesh (.stl, .ply, .obj; in mm unless --scale) or builtin:NAME.
+    pub mesh: String,
+    /// Folder for everything: object.json, data/, run/, model/, test-data/, report.md.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Minutes of training (wall clock, one process).
+    #[arg(long, default_value_t = 30.0)]
+    pub minutes: f64,
+    /// Training scenes (one bin drop and depth image each).
+    #[arg(long, default_value_t = 200)]
+    pub scenes: u32,
+    /// Validation scenes (checkpoint choice and the temperatures).
+    #[arg(long, default_value_t = 30)]
+    pub val_scenes: u32,
+    /// Calibration scenes, for certifying the thresholds (≈ 20 cases each with the default
+    /// bins; 299 decisions all right certify 99 %).
+    #[arg(long, default_value_t = 150)]
+    pub cal_scenes: u32,
+    /// Fresh test scenes (another seed), read only after the thresholds are frozen.
+    #[arg(long, default_value_t = 100)]
+    pub test_scenes: u32,
+    /// Rules to certify and evaluate: reflection, pose, N-fold, N-fold+reflection.
+    #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
+    pub rules: Vec<String>,
+    /// Precision the certified rules must reach (95 % confidence).
+    #[arg(long, default_value_t = 0.99)]
+    pub target: f64,
+    /// Symmetry axis, as for opde object: auto, x, y, z or X,Y,Z.
+    #[arg(long, default_value = "auto")]
+    pub axis: String,
+    /// Keypoints on the revolution cue, as for opde object.
+    #[arg(long, default_value_t = 0)]
+    pub cue_keypoints: usize,
+    /// Millimetres per mesh unit (1000 for a mesh in metres).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f32,
+    /// Seed of the data and the training (test scenes use seed + 1000).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 #[derive(Debug, Args)]
@@ -171,9 +218,12 @@ pub struct PolicyArgs {
     /// window), N-fold or N-fold+reflection (e.g. 4-fold for a part with 4 equal cues).
     #[arg(long, default_value = "pose")]
     pub policy: String,
-    /// Certainty threshold τ: the rule's mass must reach it.
-    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
-    pub tau: f32,
+    /// Certainty threshold τ: the rule's mass must reach it. By default the model's certified
+    /// threshold for the rule (`opde calibrate` with a cal/ split); a rule that could not be
+    /// certified decides nothing, and a model without certification decides at 0.99. Giving τ
+    /// overrides the certificate (the header says so).
+    #[arg(long)]
+    pub tau: Option<f32>,
     /// Window w of the pose and n-fold rules, degrees.
     #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
     pub window_deg: f32,
@@ -245,15 +295,21 @@ pub struct EvalArgs {
     /// Evaluate at most this many instances (all by default).
     #[arg(long)]
     pub limit: Option<usize>,
-    /// Certainty threshold τ of every rule.
-    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
-    pub tau: f32,
+    /// Certainty threshold τ of every rule, overriding the model's certified thresholds (by
+    /// default each rule decides at its certified τ, and a rule that could not be certified
+    /// decides nothing; a model without certification decides at 0.99).
+    #[arg(long)]
+    pub tau: Option<f32>,
     /// Window w of the pose rule, degrees.
     #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
     pub window_deg: f32,
     /// Extra n-fold rules to tabulate, e.g. 4-fold.
     #[arg(long)]
     pub also: Vec<String>,
+    /// Write, for every certain decision that is wrong, its Fig. 1 plot, its crop (PLY, camera
+    /// frame, mm) and its case (initial and true pose) into this folder.
+    #[arg(long)]
+    pub dump_wrong: Option<PathBuf>,
     /// The initial poses' error: σ of translation per axis (mm), tilt and twist (degrees); the
     /// paper's 1 mm, 3°, 0.5° by default. Set it to your pose estimator's to see its coverage.
     #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
@@ -274,32 +330,56 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// Model folder (model.safetensors + model.json); its model.json gets the temperature.
+    /// Model folder (model.safetensors + model.json); its model.json gets the temperatures and
+    /// the certified thresholds.
     #[arg(long)]
     pub model: PathBuf,
-    /// BOP dataset folder holding the held-out split, e.g. from `opde synth --val-scenes N`.
+    /// BOP dataset folder holding the held-out splits (`opde synth --val-scenes N --cal-scenes M`).
     #[arg(long)]
     pub data: PathBuf,
-    /// Held-out split: never one the model was trained on, and not the one you report on.
+    /// Split the temperatures are fitted on (the one training chose its checkpoint on is fine).
     #[arg(long, default_value = "val")]
     pub split: String,
-    /// Use at most this many instances (all by default).
+    /// Split the decision thresholds are certified on: held out from training, checkpoint
+    /// choice, temperature fitting and test. Without it (no such folder) only the temperatures
+    /// are fitted, and every rule stays uncertified.
+    #[arg(long, default_value = "cal")]
+    pub cal_split: String,
+    /// Keep the model's temperatures and certify only (for a model whose fitting data is gone).
+    #[arg(long)]
+    pub keep_temperatures: bool,
+    /// Precision the certified rules must reach, with confidence 1 − α; 0.995 for the stricter
+    /// cells (zero errors then need ≥ 598 decisions, 299 at 0.99).
+    #[arg(long, default_value_t = 0.99)]
+    pub target: f64,
+    /// Error level of the guarantee: the certified precision holds with probability ≥ 1 − α.
+    #[arg(long, default_value_t = 0.05)]
+    pub alpha: f64,
+    /// Rules to certify: reflection, pose, N-fold, N-fold+reflection (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
+    pub rules: Vec<String>,
+    /// Window w of the windowed rules, degrees.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
+    pub window_deg: f32,
+    /// Scene-level bootstrap resamples of each certified bound (0: none).
+    #[arg(long, default_value_t = 1000)]
+    pub bootstrap: usize,
+    /// The reliability diagram (PNG or SVG); default: reliability.png in the model folder
+    /// (none with --dry-run).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Use at most this many instances per split (all by default).
     #[arg(long)]
     pub limit: Option<usize>,
     /// Instances seen less than this share of their pixels are skipped.
     #[arg(long, default_value_t = 0.5)]
     pub min_visib: f32,
-    /// Seed of the initial poses and the crops.
+    /// Seed of the initial poses and the crops (one initial pose per instance).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Certainty threshold τ of the printed tables.
-    #[arg(long, default_value_t = opde_eval::DEFAULT_TAU)]
-    pub tau: f32,
-    /// Window w of the pose rule in the printed tables, degrees.
-    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
-    pub window_deg: f32,
     /// The initial poses' error: σ of translation per axis (mm), tilt and twist (degrees); the
-    /// paper's 1 mm, 3°, 0.5° by default. Set it to your pose estimator's to see its coverage.
+    /// paper's 1 mm, 3°, 0.5° by default. Certify with your pose estimator's: the thresholds
+    /// hold for the error they were certified under.
     #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
     pub pose_noise: PoseNoise,
     /// Print the fit and the tables, but leave model.json as it is.
@@ -363,7 +443,9 @@ pub struct InfoArgs {
 
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// The part: builtin:object-1, builtin:object-2, builtin:shaft, or a mesh file in mm.
+    /// The part: builtin:object-1, builtin:object-2, builtin:shaft, a mesh file in mm, or an
+    /// object spec from `opde object --out` (.json: its axis, frame and keypoints are kept, so
+    /// the frame you onboarded is the one every later command uses).
     #[arg(long, default_value = "builtin:object-2")]
     pub object: String,
     /// Number of scenes (one bin drop and one depth image each).

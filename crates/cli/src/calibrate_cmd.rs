@@ -1,115 +1,465 @@
 //! `opde calibrate`: fits a model's two temperatures (revolution and reflection: temperature
-//! scaling, `opde_eval::Temperatures`) on a held-out split and writes them into its
-//! `model.json`; prints coverage and precision before and after.
+//! scaling, `opde_eval::Temperatures`) on a held-out split, then certifies each rule's decision
+//! threshold on a second held-out split, `cal/` (fixed-sequence Learn-then-Test,
+//! `opde_eval::certify`), and writes both into its `model.json`. Prints coverage and precision
+//! before and after, the certificates with their scene bootstrap, the expected calibration
+//! error, and draws the reliability diagram.
 
 use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use opde_data::bop::BopDataset;
+use opde_data::bop::{BopDataset, SplitDigest};
 use opde_eval::{
-    CalibrationCase, Evaluation, Policy, PoseDistribution, Temperatures, fit_temperatures,
-    mean_nlls,
+    CalibrationCase, Evaluation, Policy, PoseDistribution, RELIABILITY_BINS, ReliabilityPanel,
+    ScoredCase, Temperatures, certify, expected_calibration_error, fit_temperatures, mean_nlls,
+    plot_reliability, scene_bootstrap,
 };
+use opde_geom::CandidateGrid;
 use opde_model::bop_views::{CaseDraw, split_views};
-use opde_model::{Calibration, ModelError, Predictor, check_object, device_by_name};
+use opde_model::{
+    Calibration, Certification, CertifiedRule, DataRef, ModelError, Predictor, check_object,
+    device_by_name, not_certified_reason,
+};
 
 use crate::args::CalibrateArgs;
 use crate::out::outln;
 
+const HALVES: usize = 2;
+
+/// One held-out case and the scene it came from.
+struct HeldOut {
+    scene: u32,
+    case: CalibrationCase,
+}
+
 pub fn run(a: CalibrateArgs) -> Result<()> {
-    if a.split == "test" {
-        eprintln!(
-            "warning: calibrating on the test split makes its later coverage/precision optimistic: use a held-out split (opde synth --val-scenes N writes val/)"
-        );
+    check_args(&a)?;
+    let policies: Vec<Policy> = a
+        .rules
+        .iter()
+        .map(|r| Policy::from_name(r, a.target as f32, a.window_deg))
+        .collect::<Result<_, _>>()?;
+    let grid = CandidateGrid::default();
+    for p in &policies {
+        p.validate(grid.revolutions())?;
     }
-    let policies = vec![
-        Policy::from_name("reflection", a.tau, a.window_deg)?,
-        Policy::from_name("pose", a.tau, a.window_deg)?,
-    ];
     let device = device_by_name(&a.device)?;
     let predictor = Predictor::load(&a.model, &device)?;
     let ds = BopDataset::new(&a.data);
     let (obj_id, spec) = ds.object(predictor.meta().obj_id)?;
     check_object(predictor.meta(), &spec)?;
-    let cases = held_out_cases(&predictor, &ds, obj_id, &a)?;
-    if cases.is_empty() {
-        bail!(
-            "{}: no usable instance of object {obj_id} in split {:?}",
-            a.data.display(),
-            a.split
+    let mut meta = predictor.meta().clone();
+    let cal_exists = a.data.join(&a.cal_split).is_dir();
+    let cal_digest = if cal_exists {
+        Some(ds.split_digest(&a.cal_split)?)
+    } else {
+        None
+    };
+
+    // 1. The temperatures, on the fitting split.
+    let (temps, fit_cases) = if a.keep_temperatures {
+        refuse_fitted_on(&meta, cal_digest.as_ref())?;
+        outln!(
+            "{}: keeping its temperatures ({})\n",
+            a.model.display(),
+            meta.calibration_note()
+        );
+        (meta.temperatures(), None)
+    } else {
+        let fit_digest = ds.split_digest(&a.split)?;
+        if let Some(cal) = &cal_digest
+            && cal.sha256 == fit_digest.sha256
+        {
+            bail!(
+                "{}: splits {:?} and {:?} hold the same scenes: the thresholds must be certified on scenes the temperatures were not fitted on",
+                a.data.display(),
+                a.split,
+                a.cal_split
+            );
+        }
+        let cases = held_out_cases(&predictor, &ds, obj_id, &a.split, &a)?;
+        let (t, calibration) = fit(&a, &spec.name, &predictor, &policies, &cases, fit_digest)?;
+        meta.calibration = Some(calibration);
+        (t, Some(cases))
+    };
+
+    // 2. The thresholds, on cal/.
+    meta.certification = None;
+    let (rel_cases, rel_split) = match &cal_digest {
+        Some(digest) => {
+            let cases = held_out_cases(&predictor, &ds, obj_id, &a.cal_split, &a)?;
+            let cert = certify_rules(&a, &policies, &grid, &temps, &cases, digest)?;
+            meta.certification = Some(cert);
+            (cases, a.cal_split.clone())
+        }
+        None => {
+            let cases = fit_cases.unwrap_or_default();
+            no_cal_split(&a, &policies, &grid, &temps, &cases, &ds)?;
+            (cases, a.split.clone())
+        }
+    };
+
+    // 3. What calibration did, to look at.
+    let panels = reliability_panels(&policies, &grid, &temps, &rel_cases)?;
+    for p in &panels {
+        outln!(
+            "{} on {rel_split}: expected calibration error {:.3} before, {:.3} after ({} cases, {RELIABILITY_BINS} bins)",
+            p.task,
+            expected_calibration_error(&p.before, RELIABILITY_BINS),
+            expected_calibration_error(&p.after, RELIABILITY_BINS),
+            p.after.len()
         );
     }
-    let halves = 2;
-    let plain = Temperatures::default();
-    let t = fit_temperatures(&cases, halves)?;
-    let (before, refl_before) = mean_nlls(&cases, halves, &plain);
-    let (after, refl_after) = mean_nlls(&cases, halves, &t);
-    let table = |t: &Temperatures| -> Result<Evaluation> {
-        let mut eval = Evaluation::new(&spec.name, policies.clone());
-        for c in &cases {
-            let d = PoseDistribution::from_logits(*predictor.grid(), &t.apply(&c.logits, halves))?;
-            let truth = predictor.grid().bin(c.truth).expect("index from the grid");
-            eval.add(&d, truth)?;
-        }
-        Ok(eval)
-    };
-    outln!(
-        "{} on {} split {:?}: {} cases\n",
-        a.model.display(),
-        a.data.display(),
-        a.split,
-        cases.len()
-    );
-    outln!(
-        "uncalibrated: mean −ln p(true bin) {before:.3}, −ln p(true reflection) {refl_before:.3}\n\n{}",
-        table(&plain)?.markdown()
-    );
-    outln!(
-        "calibrated (revolution T = {:.3}, reflection T = {:.3}): mean −ln p(true bin) {after:.3}, −ln p(true reflection) {refl_after:.3}\n\n{}",
-        t.revolution,
-        t.reflection,
-        table(&t)?.markdown()
-    );
+    let plot = a
+        .plot
+        .clone()
+        .or_else(|| (!a.dry_run).then(|| a.model.join("reliability.png")));
+    if let Some(path) = plot
+        && !panels.is_empty()
+    {
+        let title = format!(
+            "{}: reliability on {rel_split} (T {:.2} revolution, {:.2} reflection)",
+            spec.name, temps.revolution, temps.reflection
+        );
+        plot_reliability(&path, &title, &panels)?;
+        outln!("reliability diagram: {}", path.display());
+    }
     if a.dry_run {
         outln!("--dry-run: {} left as it was", a.model.display());
         return Ok(());
     }
-    let mut meta = predictor.meta().clone();
-    meta.calibration = Some(Calibration {
-        revolution_temperature: t.revolution,
-        reflection_temperature: t.reflection,
-        data: a.data.display().to_string(),
-        split: a.split.clone(),
-        cases: cases.len(),
-        nll_before: before,
-        nll_after: after,
-        reflection_nll_before: refl_before,
-        reflection_nll_after: refl_after,
-    });
     meta.write(&a.model)?;
     outln!(
-        "wrote the temperatures into {}/model.json",
+        "wrote the temperatures{} into {}/model.json",
+        if meta.certification.is_some() {
+            " and the certified thresholds"
+        } else {
+            ""
+        },
         a.model.display()
     );
     Ok(())
 }
 
-/// The raw logits (whole grid) and true bin of every usable instance of the split, one seeded
-/// initial pose each, as `opde eval` draws them.
+fn check_args(a: &CalibrateArgs) -> Result<()> {
+    let open_unit = |x: f64| x > 0.0 && x < 1.0;
+    if !open_unit(a.target) || !open_unit(a.alpha) {
+        bail!(
+            "--target ({}) and --alpha ({}) must lie strictly between 0 and 1",
+            a.target,
+            a.alpha
+        );
+    }
+    if !(0.0..=1.0).contains(&a.min_visib) {
+        bail!("--min-visib must be within [0, 1], got {}", a.min_visib);
+    }
+    if a.bootstrap > 100_000 {
+        bail!("--bootstrap must be at most 100000, got {}", a.bootstrap);
+    }
+    if a.split == "test" && !a.keep_temperatures {
+        eprintln!(
+            "warning: fitting the temperatures on the test split makes its later coverage/precision optimistic: use a held-out split (opde synth --val-scenes N writes val/)"
+        );
+    }
+    if a.rules.is_empty() {
+        bail!("--rules names no rule: give reflection, pose or N-fold");
+    }
+    let why = match a.cal_split.as_str() {
+        "train" => Some("the model was trained on it"),
+        "val" => Some(
+            "training chose the model's checkpoint on it and calibrate fits the temperatures on it",
+        ),
+        "test" => Some(
+            "the thresholds must be frozen before test is read, and test must stay unseen to report on",
+        ),
+        s if s == a.split && !a.keep_temperatures => {
+            Some("the temperatures are fitted on it (--split)")
+        }
+        _ => None,
+    };
+    if let Some(why) = why {
+        bail!(
+            "refusing to certify thresholds on split {:?}: {why}; certify on a held-out split of its own (opde synth --cal-scenes N writes cal/)",
+            a.cal_split
+        );
+    }
+    Ok(())
+}
+
+/// With `--keep-temperatures`: refuses a cal split that is the data the temperatures were fitted
+/// on.
+fn refuse_fitted_on(meta: &opde_model::ModelMeta, cal: Option<&SplitDigest>) -> Result<()> {
+    if let (Some(c), Some(cal)) = (&meta.calibration, cal)
+        && let DataRef::Digest(fitted) = &c.data
+        && fitted.sha256 == cal.sha256
+    {
+        bail!(
+            "refusing to certify on {}/{}: the model's temperatures were fitted on these very scenes",
+            cal.dataset,
+            cal.split
+        );
+    }
+    Ok(())
+}
+
+/// Fits the temperatures and prints the tables before and after at τ = the target.
+fn fit(
+    a: &CalibrateArgs,
+    object: &str,
+    predictor: &Predictor,
+    policies: &[Policy],
+    cases: &[HeldOut],
+    digest: SplitDigest,
+) -> Result<(Temperatures, Calibration)> {
+    if cases.is_empty() {
+        bail!(
+            "{}: no usable instance in split {:?} to fit the temperatures on",
+            a.data.display(),
+            a.split
+        );
+    }
+    let plain: Vec<CalibrationCase> = cases.iter().map(|h| h.case.clone()).collect();
+    let t = fit_temperatures(&plain, HALVES)?;
+    let (before, refl_before) = mean_nlls(&plain, HALVES, &Temperatures::default());
+    let (after, refl_after) = mean_nlls(&plain, HALVES, &t);
+    let grid = *predictor.grid();
+    let table = |t: &Temperatures| -> Result<String> {
+        let mut eval = Evaluation::new(object, policies.to_vec());
+        for c in &plain {
+            let d = PoseDistribution::from_logits(grid, &t.apply(&c.logits, HALVES))?;
+            eval.add(&d, grid.bin(c.truth).expect("index from the grid"))?;
+        }
+        Ok(eval.markdown())
+    };
+    outln!(
+        "temperatures: {} on {} ({}), {} cases\n",
+        a.model.display(),
+        a.split,
+        DataRef::Digest(digest.clone()).describe(),
+        plain.len()
+    );
+    outln!(
+        "uncalibrated: mean −ln p(true bin) {before:.3}, −ln p(true reflection) {refl_before:.3}\n\n{}",
+        table(&Temperatures::default())?
+    );
+    outln!(
+        "calibrated (revolution T = {:.3}, reflection T = {:.3}): mean −ln p(true bin) {after:.3}, −ln p(true reflection) {refl_after:.3}\n\n{}",
+        t.revolution,
+        t.reflection,
+        table(&t)?
+    );
+    let calibration = Calibration {
+        revolution_temperature: t.revolution,
+        reflection_temperature: t.reflection,
+        data: DataRef::Digest(digest),
+        split: a.split.clone(),
+        cases: plain.len(),
+        nll_before: before,
+        nll_after: after,
+        reflection_nll_before: refl_before,
+        reflection_nll_after: refl_after,
+    };
+    Ok((t, calibration))
+}
+
+/// Every case's confidence and correctness under `policy` at temperatures `t`.
+fn scored(
+    policy: &Policy,
+    grid: &CandidateGrid,
+    t: &Temperatures,
+    cases: &[HeldOut],
+) -> Result<Vec<(u32, ScoredCase)>> {
+    cases
+        .iter()
+        .map(|h| {
+            let d = PoseDistribution::from_logits(*grid, &t.apply(&h.case.logits, HALVES))?;
+            let truth = grid.bin(h.case.truth).expect("index from the grid");
+            Ok((h.scene, opde_eval::score_case(policy, &d, truth)?))
+        })
+        .collect()
+}
+
+fn certify_rules(
+    a: &CalibrateArgs,
+    policies: &[Policy],
+    grid: &CandidateGrid,
+    t: &Temperatures,
+    cases: &[HeldOut],
+    digest: &SplitDigest,
+) -> Result<Certification> {
+    if cases.is_empty() {
+        bail!(
+            "{}: no usable instance in split {:?} to certify on",
+            a.data.display(),
+            a.cal_split
+        );
+    }
+    let per_scene = cases.len() as f64 / digest.scenes.max(1) as f64;
+    outln!(
+        "certification on {} ({}): {} cases ({per_scene:.1} per scene), precision target {:.1} % with {:.0} % confidence (≥ {} decisions all right), one initial pose per instance\n",
+        a.cal_split,
+        DataRef::Digest(digest.clone()).describe(),
+        cases.len(),
+        a.target * 100.0,
+        (1.0 - a.alpha) * 100.0,
+        opde_eval::min_decisions(a.target, a.alpha)
+    );
+    outln!(
+        "| rule | certified τ | decided | wrong | coverage % | precision ≥ (one-sided {:.0} %) | scene bootstrap: 5th pct. of the bound |\n|---|---|---|---|---|---|---|",
+        (1.0 - a.alpha) * 100.0
+    );
+    let mut rules = Vec::new();
+    for policy in policies {
+        let s = scored(policy, grid, t, cases)?;
+        let plain: Vec<ScoredCase> = s.iter().map(|(_, c)| *c).collect();
+        let certificate = certify(&plain, a.target, a.alpha)?;
+        let bootstrap = certificate
+            .threshold
+            .and_then(|th| scene_bootstrap(&s, th, a.alpha, a.bootstrap, a.seed));
+        let coverage_at_target = plain
+            .iter()
+            .filter(|c| c.confidence >= a.target as f32)
+            .count() as f64
+            / plain.len() as f64;
+        let rule = CertifiedRule {
+            rule: policy.label(),
+            window_deg: policy.window_deg(),
+            certificate,
+            bootstrap,
+            coverage_at_target,
+        };
+        let c = &rule.certificate;
+        match c.threshold {
+            Some(th) => outln!(
+                "| {} | {th:.4} | {} | {} | {:.1} | {:.2} % | {} |",
+                rule.rule,
+                c.decisions,
+                c.errors,
+                100.0 * c.decisions as f64 / c.cases as f64,
+                100.0 * c.precision_lower_bound,
+                bootstrap.map_or("–".into(), |b| format!(
+                    "{:.2} % ({} resamples of {} scenes)",
+                    100.0 * b.bound_p05,
+                    b.reps,
+                    b.scenes
+                ))
+            ),
+            None => outln!(
+                "| {} | not certified: decides nothing | 0 | 0 | 0.0 | – | {} |",
+                rule.rule,
+                not_certified_reason(&rule, Some(per_scene))
+            ),
+        }
+        rules.push(rule);
+    }
+    outln!();
+    let t_now = *t;
+    Ok(Certification {
+        target: a.target,
+        alpha: a.alpha,
+        revolution_temperature: t_now.revolution,
+        reflection_temperature: t_now.reflection,
+        data: DataRef::Digest(digest.clone()),
+        pose_noise: a.pose_noise,
+        seed: a.seed,
+        min_visib: a.min_visib,
+        rules,
+    })
+}
+
+/// Without a cal split: says that nothing is certified and how many cal scenes would be needed,
+/// from the fitting split's coverage at τ = the target.
+fn no_cal_split(
+    a: &CalibrateArgs,
+    policies: &[Policy],
+    grid: &CandidateGrid,
+    t: &Temperatures,
+    cases: &[HeldOut],
+    ds: &BopDataset,
+) -> Result<()> {
+    eprintln!(
+        "warning: {} has no {:?} split: the decision thresholds are not certified, and every rule decides at τ = 0.99 unproven",
+        a.data.display(),
+        a.cal_split
+    );
+    if cases.is_empty() {
+        return Ok(());
+    }
+    let scenes = ds.scene_ids(&a.split)?.len().max(1);
+    let per_scene = cases.len() as f64 / scenes as f64;
+    let need = opde_eval::min_decisions(a.target, a.alpha) as f64;
+    for policy in policies {
+        let s = scored(policy, grid, t, cases)?;
+        let coverage = s
+            .iter()
+            .filter(|(_, c)| c.confidence >= a.target as f32)
+            .count() as f64
+            / s.len() as f64;
+        if coverage > 0.0 {
+            eprintln!(
+                "  {}: covers {:.1} % of {} at τ {}: certifying it needs ≈ {:.0} cal scenes (opde synth --cal-scenes N, same seed and object)",
+                policy.label(),
+                coverage * 100.0,
+                a.split,
+                a.target,
+                (need / coverage / per_scene).ceil()
+            );
+        } else {
+            eprintln!(
+                "  {}: decides nothing on {} at τ {}: no cal split would certify it yet",
+                policy.label(),
+                a.split,
+                a.target
+            );
+        }
+    }
+    Ok(())
+}
+
+fn reliability_panels(
+    policies: &[Policy],
+    grid: &CandidateGrid,
+    t: &Temperatures,
+    cases: &[HeldOut],
+) -> Result<Vec<ReliabilityPanel>> {
+    if cases.is_empty() {
+        return Ok(Vec::new());
+    }
+    let plain = |t: &Temperatures, p: &Policy| -> Result<Vec<ScoredCase>> {
+        Ok(scored(p, grid, t, cases)?
+            .into_iter()
+            .map(|(_, c)| c)
+            .collect())
+    };
+    policies
+        .iter()
+        .map(|p| {
+            Ok(ReliabilityPanel {
+                task: p.label(),
+                before: plain(&Temperatures::default(), p)?,
+                after: plain(t, p)?,
+            })
+        })
+        .collect()
+}
+
+/// The raw logits (whole grid), true bin and scene of every usable instance of `split`, one
+/// seeded initial pose each, as `opde eval` draws them.
 fn held_out_cases(
     predictor: &Predictor,
     ds: &BopDataset,
     obj_id: u32,
+    split: &str,
     a: &CalibrateArgs,
-) -> Result<Vec<CalibrationCase>> {
+) -> Result<Vec<HeldOut>> {
     let frame = predictor.meta().object.frame();
     let grid = *predictor.grid();
-    let images = split_views(ds, &a.split, obj_id, a.min_visib)?;
+    let images = split_views(ds, split, obj_id, a.min_visib)?;
     let total: usize = images.iter().map(|i| i.views.len()).sum();
     let total = a.limit.map_or(total, |l| l.min(total));
     let bar = ProgressBar::new(total as u64).with_style(
-        ProgressStyle::with_template(
-            "{spinner} scoring [{bar:30}] {pos}/{len} instances, ETA {eta}",
-        )?
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} scoring {split} [{{bar:30}}] {{pos}}/{{len}} instances, ETA {{eta}}"
+        ))?
         .progress_chars("=> "),
     );
     let mut cases = Vec::with_capacity(total);
@@ -125,9 +475,12 @@ fn held_out_cases(
         match predictor.prepare(cloud, &case.cam_from_obj_init, case.seed) {
             Ok(x) => {
                 let (logits, _) = predictor.logits(&x)?;
-                cases.push(CalibrationCase::new(logits, grid.index(case.truth))?);
+                cases.push(HeldOut {
+                    scene: case.scene_id,
+                    case: CalibrationCase::new(logits, grid.index(case.truth))?,
+                });
             }
-            // Too few points to judge: the case is seen, and nothing is learnt from it.
+            // Too few points to judge: never decided, so nothing to certify or learn from.
             Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
             Err(e) => return Err(e.into()),
         }

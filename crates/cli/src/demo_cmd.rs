@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use opde_data::bop::SceneCamera;
 use opde_data::depth::DepthImage;
-use opde_eval::{Evaluation, Outcome, Policy, Tally, plot_distribution};
+use opde_eval::{Evaluation, Outcome, Rule, Tally, plot_distribution};
 use opde_geom::{PoseNoise, random_initial_pose};
 use opde_model::bop_views::case_seed;
 use opde_model::{Predictor, check_object, device_by_name};
@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::args::DemoArgs;
 use crate::out::outln;
-use crate::predict_cmd::policy_of;
+use crate::predict_cmd::{check_policy, rules_of};
 
 const PART: &str = "builtin:object-2";
 const ACT_CORRECT: [u8; 3] = [40, 200, 60];
@@ -65,13 +65,15 @@ pub fn run(a: DemoArgs) -> Result<()> {
             a.instances
         );
     }
-    let policy = policy_of(&a.policy)?;
-    let reflection = Policy::Reflection { tau: a.policy.tau };
+    check_policy(&a.policy)?;
     let model = a.model.clone().unwrap_or_else(default_model);
     let predictor = Predictor::load(&model, &device_by_name("cpu")?)
         .with_context(|| format!("the demo needs the shipped model {}", model.display()))?;
     let object = SynthObject::load(PART, 1)?;
     check_object(predictor.meta(), &object.spec)?;
+    // The task's rule, then the reflection rule (the summary's two lines).
+    let rules = rules_of(&a.policy, predictor.meta(), &["reflection"])?;
+    let (policy, reflection) = (rules[0].clone(), rules[rules.len() - 1].clone());
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
 
@@ -118,7 +120,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let label = policy.label();
     let mut rows = Vec::new();
     // The summary's coverage and precision: the pose rule, then the reflection rule.
-    let mut eval = Evaluation::new(&object.spec.name, vec![policy, reflection]);
+    for r in &rules {
+        outln!("  {}", r.describe());
+    }
+    let mut eval =
+        Evaluation::with_rules(&object.spec.name, vec![policy.clone(), reflection.clone()]);
     for (i, inst) in scene.instances.iter().enumerate() {
         let visib = inst.visib_fract();
         let mut row = Row {
@@ -195,10 +201,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
         )
     };
     outln!();
-    outln!("{label} task (τ = {}): {}", a.policy.tau, pct(&pose_tally));
+    let tau = |r: &Rule| {
+        r.tau()
+            .map_or("not certified".into(), |t| format!("τ = {t:.4}"))
+    };
+    outln!("{label} task ({}): {}", tau(&policy), pct(&pose_tally));
     outln!(
-        "reflection task (τ = {}): {}",
-        a.policy.tau,
+        "reflection task ({}): {}",
+        tau(&reflection),
         pct(&refl_tally)
     );
     outln!(

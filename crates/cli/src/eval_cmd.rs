@@ -1,13 +1,17 @@
-//! `opde eval`: coverage and precision of a model on a BOP split, the paper's Table I.
+//! `opde eval`: coverage and precision of a model on a BOP split, the paper's Table I, with the
+//! model's certified thresholds (or `--tau`), each precision with its 95 % interval and the count
+//! of wrong certain decisions; `--dump-wrong` writes what a person needs to see why.
 
+use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
-use opde_eval::{Evaluation, Policy};
-use opde_model::bop_views::{CaseDraw, split_views};
-use opde_model::{ModelError, Predictor, check_object, device_by_name};
+use opde_eval::{Evaluation, Outcome, Rule, plot_distribution};
+use opde_geom::{PointCloud, crop_sphere};
+use opde_model::bop_views::{Case, CaseDraw, split_views};
+use opde_model::{ModelError, Prediction, Predictor, check_object, device_by_name};
 
 use crate::args::EvalArgs;
 use crate::out::outln;
@@ -22,19 +26,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
             a.poses_per_instance
         );
     }
-    let mut policies = vec![
-        Policy::from_name("reflection", a.tau, a.window_deg)?,
-        Policy::from_name("pose", a.tau, a.window_deg)?,
-    ];
-    for name in &a.also {
-        policies.push(Policy::from_name(name, a.tau, a.window_deg)?);
-    }
-    let grid = opde_geom::CandidateGrid::default();
-    for p in &policies {
-        p.validate(grid.revolutions())?;
-    }
     let device = device_by_name(&a.device)?;
     let predictor = Predictor::load(&a.model, &device)?;
+    let mut labels = vec!["reflection", "pose"];
+    labels.extend(a.also.iter().map(String::as_str));
+    let rules = predictor.meta().rules(&labels, a.window_deg, a.tau)?;
+    let grid = *predictor.grid();
+    for r in &rules {
+        r.policy.validate(grid.revolutions())?;
+    }
     let ds = BopDataset::new(&a.data);
     let (obj_id, spec) = ds.object(a.obj_id.or(predictor.meta().obj_id))?;
     check_object(predictor.meta(), &spec)?;
@@ -55,39 +55,62 @@ pub fn run(a: EvalArgs) -> Result<()> {
         "initial-pose noise σ {} mm, {}° tilt, {}° twist",
         n.translation_mm, n.tilt_deg, n.twist_deg
     );
+    if let Some(c) = &predictor.meta().certification
+        && c.pose_noise != n
+        && a.tau.is_none()
+    {
+        eprintln!(
+            "warning: the thresholds were certified with initial-pose noise {} mm, {}° tilt, {}° twist, and this run draws {} mm, {}°, {}°: the certified precision holds for the noise it was certified under (certify with --pose-noise in opde calibrate)",
+            c.pose_noise.translation_mm,
+            c.pose_noise.tilt_deg,
+            c.pose_noise.twist_deg,
+            n.translation_mm,
+            n.tilt_deg,
+            n.twist_deg
+        );
+    }
     let summary = serde_json::json!({"data": a.data, "split": a.split, "obj_id": obj_id, "seed": a.seed,
         "pose_noise": {"translation_mm": n.translation_mm, "tilt_deg": n.tilt_deg, "twist_deg": n.twist_deg}});
-    let result = evaluate(&predictor, &images, &policies, &a, total)?;
-    let eval = result.0;
+    if let Some(dir) = &a.dump_wrong {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
+    let (eval, ms, dumped) = evaluate(&predictor, &images, rules.clone(), &a, total)?;
+    let header = rule_lines(&rules);
     if a.json {
         let out = serde_json::json!({
             "run": summary,
+            "rules": rules.iter().map(Rule::describe).collect::<Vec<_>>(),
             "rows": eval.rows(),
             "reflection_recall": eval.reflection_recall(),
             "mean_log_likelihood": eval.mean_log_likelihood(),
             "evaluation": eval,
-            "ms_per_instance": result.1,
+            "ms_per_instance": ms,
         });
         outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         outln!(
-            "{} on {} split {:?}, object {obj_id}: {total} cases ({noise}), {:.0} ms each\n",
+            "{} on {} split {:?}, object {obj_id}: {total} cases ({noise}), {ms:.0} ms each\n{header}\n",
             a.model.display(),
             a.data.display(),
             a.split,
-            result.1
         );
         crate::out::write_out(format_args!("{}", eval.markdown()));
+        if let Some(dir) = &a.dump_wrong {
+            outln!(
+                "wrong certain decisions: {dumped}, written to {} (plot, crop, case per decision)",
+                dir.display()
+            );
+        }
     }
     if let Some(path) = &a.report {
         let text = format!(
-            "# opde eval\n\nmodel `{}`, data `{}`, split `{}`, object {obj_id}, seed {}, {} case(s) per instance, {noise}, τ = {}, w = {}°\n\n{}",
+            "# opde eval\n\nmodel `{}`, data `{}`, split `{}`, object {obj_id}, seed {}, {} case(s) per instance, {noise}, w = {}°\n\n{header}\n\n{}",
             a.model.display(),
             a.data.display(),
             a.split,
             a.seed,
             a.poses_per_instance,
-            a.tau,
             a.window_deg,
             eval.markdown()
         );
@@ -100,18 +123,28 @@ pub fn run(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Runs every case; returns the evaluation and the mean milliseconds per case.
+/// The header lines naming each rule's threshold and what it rests on.
+pub fn rule_lines(rules: &[Rule]) -> String {
+    rules
+        .iter()
+        .map(|r| format!("  {}", r.describe()))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Runs every case; returns the evaluation, the mean milliseconds per case and how many wrong
+/// certain decisions were dumped.
 fn evaluate(
     predictor: &Predictor,
     images: &[opde_model::bop_views::ImageViews],
-    policies: &[Policy],
+    rules: Vec<Rule>,
     a: &EvalArgs,
     total: usize,
-) -> Result<(Evaluation, f64)> {
+) -> Result<(Evaluation, f64, usize)> {
     let object = &predictor.meta().object;
     let frame = object.frame();
     let grid = *predictor.grid();
-    let mut eval = Evaluation::new(&object.name, policies.to_vec());
+    let mut eval = Evaluation::with_rules(&object.name, rules);
     let bar = ProgressBar::new(total as u64).with_style(
         ProgressStyle::with_template(
             "{spinner} eval [{bar:30}] {pos}/{len} instances, {per_sec}, ETA {eta}",
@@ -126,9 +159,20 @@ fn evaluate(
         grid: &grid,
         noise: &a.pose_noise,
     };
+    let mut dumped = 0;
     let done = draw.for_each(images, total, |cloud, case| -> Result<bool> {
         match predictor.predict(cloud, &case.cam_from_obj_init, case.seed) {
-            Ok(p) => eval.add(&p.distribution, case.truth)?,
+            Ok(p) => {
+                let outcomes = eval.add(&p.distribution, case.truth)?;
+                if let Some(dir) = &a.dump_wrong {
+                    for (rule, outcome) in eval.rules.iter().zip(&outcomes) {
+                        if outcome.is_correct(case.truth, grid.revolutions()) == Some(false) {
+                            dump_wrong(dir, predictor, cloud, case, &p, &rule.label(), outcome)?;
+                            dumped += 1;
+                        }
+                    }
+                }
+            }
             Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
                 eval.add_without_distribution()
             }
@@ -139,5 +183,66 @@ fn evaluate(
     })?;
     bar.finish_and_clear();
     let ms = started.elapsed().as_secs_f64() * 1e3 / done.max(1) as f64;
-    Ok((eval, ms))
+    Ok((eval, ms, dumped))
+}
+
+/// Writes one wrong certain decision: `<scene>-<image>-<instance>-<seed>-<rule>.png` (Fig. 1),
+/// `….ply` (the crop the model saw, camera frame, mm) and `….json` (the case).
+fn dump_wrong(
+    dir: &Path,
+    predictor: &Predictor,
+    cloud: &PointCloud,
+    case: &Case,
+    p: &Prediction,
+    rule: &str,
+    outcome: &Outcome,
+) -> Result<()> {
+    let stem = format!(
+        "scene{:06}-image{:06}-instance{:03}-{:016x}-{rule}",
+        case.scene_id, case.image_id, case.instance, case.seed
+    );
+    let meta = predictor.meta();
+    let label = format!(
+        "{} scene {} image {} instance {} (true: r{} {}°)",
+        meta.object.name,
+        case.scene_id,
+        case.image_id,
+        case.instance,
+        case.truth.reflection,
+        case.truth.revolution as f32 * predictor.grid().step_deg()
+    );
+    plot_distribution(
+        &dir.join(format!("{stem}.png")),
+        &p.distribution,
+        outcome,
+        &label,
+    )?;
+    let crop = crop_sphere(
+        cloud,
+        &p.centre_cam,
+        meta.config.crop_factor * meta.object.radius_mm,
+    );
+    opde_data::ply::write_ply(
+        &dir.join(format!("{stem}.ply")),
+        &crop,
+        &[],
+        opde_data::ply::PlyEncoding::BinaryLittleEndian,
+    )?;
+    let json = serde_json::json!({
+        "scene_id": case.scene_id,
+        "image_id": case.image_id,
+        "instance": case.instance,
+        "seed": case.seed,
+        "rule": rule,
+        "outcome": outcome,
+        "true_bin": {"reflection": case.truth.reflection, "revolution": case.truth.revolution},
+        "cam_from_obj_init": opde_geom::pose::pose_to_matrix(&case.cam_from_obj_init),
+        "points_in_crop": p.points_in_crop,
+    });
+    std::fs::write(
+        dir.join(format!("{stem}.json")),
+        serde_json::to_string_pretty(&json)? + "\n",
+    )
+    .with_context(|| format!("{}: cannot write", dir.display()))?;
+    Ok(())
 }

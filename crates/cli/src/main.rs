@@ -7,6 +7,7 @@ mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
 mod object_cmd;
+mod onboard_cmd;
 mod out;
 mod predict_cmd;
 mod synth_cmd;
@@ -25,7 +26,18 @@ fn main() -> ExitCode {
     }
     opde_model::keep_freed_memory();
     let cli = args::Cli::parse();
-    let result = match cli.command {
+    match dispatch(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", one_line(&e));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs one command (also how `opde onboard` runs its stages).
+pub fn dispatch(command: args::Command) -> anyhow::Result<()> {
+    match command {
         args::Command::Object(a) => object_cmd::run(a),
         args::Command::Info(a) => info_cmd::run(a),
         args::Command::Synth(a) => synth_cmd::run(a),
@@ -34,13 +46,7 @@ fn main() -> ExitCode {
         args::Command::Calibrate(a) => calibrate_cmd::run(a),
         args::Command::Train(a) => train_cmd::run(a),
         args::Command::Demo(a) => demo_cmd::run(a),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {}", one_line(&e));
-            ExitCode::FAILURE
-        }
+        args::Command::Onboard(a) => onboard_cmd::run(a),
     }
 }
 

@@ -24,6 +24,7 @@ struct Settings {
     axis_source: AxisSource,
     keypoints: usize,
     cue_keypoints: usize,
+    scale: f32,
     name: String,
     out: Option<PathBuf>,
     json: bool,
@@ -105,6 +106,7 @@ impl Settings {
             axis_source,
             keypoints: a.keypoints,
             cue_keypoints: a.cue_keypoints,
+            scale: a.scale,
             out: a.out,
             json: a.json,
             export: a.export,
@@ -125,6 +127,10 @@ pub fn run(args: ObjectArgs) -> Result<()> {
     .and_then(|spec| match s.cue_keypoints {
         0 => Ok(spec),
         n => spec.with_cue_keypoints(&s.mesh, n),
+    })
+    .map(|mut spec| {
+        spec.mesh.scale = s.scale;
+        spec
     })
     .with_context(|| format!("cannot onboard {}", s.source))?;
     if let Some(out) = &s.out {

@@ -8,7 +8,7 @@ use opde_data::bop::{BopDataset, BopScene, depth_path};
 use opde_data::depth::read_depth_png;
 use opde_data::intrinsics::{check_depth_scale, read_intrinsics};
 use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
-use opde_eval::{Outcome, Policy, plot_distribution};
+use opde_eval::{Outcome, Policy, Rule, plot_distribution};
 use opde_geom::PointCloud;
 use opde_geom::pose::pose_to_matrix;
 use opde_model::{ModelMeta, Predictor, StageTimes, check_object, device_by_name};
@@ -26,7 +26,7 @@ struct Settings {
     scene: SceneSource,
     poses: PathBuf,
     image: Option<u32>,
-    policy: Policy,
+    policy: PolicyArgs,
     plot: Option<PathBuf>,
     json: bool,
     timings: bool,
@@ -39,10 +39,28 @@ enum SceneSource {
     Bop { dir: PathBuf, image: u32 },
 }
 
-pub fn policy_of(a: &PolicyArgs) -> Result<Policy> {
-    let policy = Policy::from_name(&a.policy, a.tau, a.window_deg)?;
+/// Checks the rule's name, τ and window before any file is read.
+pub fn check_policy(a: &PolicyArgs) -> Result<()> {
+    let policy = Policy::from_name(
+        &a.policy,
+        a.tau.unwrap_or(opde_eval::DEFAULT_TAU),
+        a.window_deg,
+    )?;
     policy.validate(opde_geom::CandidateGrid::default().revolutions())?;
-    Ok(policy)
+    Ok(())
+}
+
+/// The rules named (the options' own first) as the model decides them: its certified
+/// thresholds, or `--tau`.
+pub fn rules_of(a: &PolicyArgs, meta: &ModelMeta, also: &[&str]) -> Result<Vec<Rule>> {
+    let mut labels = vec![a.policy.as_str()];
+    labels.extend(also.iter().filter(|l| **l != a.policy));
+    let rules = meta.rules(&labels, a.window_deg, a.tau)?;
+    for r in &rules {
+        r.policy
+            .validate(opde_geom::CandidateGrid::default().revolutions())?;
+    }
+    Ok(rules)
 }
 
 impl Settings {
@@ -67,8 +85,9 @@ impl Settings {
             },
             _ => bail!("give the scene as --cloud FILE or as --bop SCENE_DIR --image ID"),
         };
+        check_policy(&a.policy)?;
         Ok(Self {
-            policy: policy_of(&a.policy)?,
+            policy: a.policy,
             model: a.model,
             scene,
             poses: a.poses,
@@ -178,7 +197,7 @@ struct Report {
     model: PathBuf,
     object: String,
     calibration: String,
-    policy: Policy,
+    rule: Rule,
     load_ms: Option<f64>,
     poses: Vec<PoseReport>,
 }
@@ -234,7 +253,8 @@ pub fn run(a: PredictArgs) -> Result<()> {
             s.model.display()
         );
     }
-    let label = s.policy.label();
+    let rule = rules_of(&s.policy, predictor.meta(), &[])?.remove(0);
+    let label = rule.label();
     let many = poses.len() > 1;
     let mut reports = Vec::with_capacity(poses.len());
     for (i, p) in poses.iter().enumerate() {
@@ -248,7 +268,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
         match predictor.predict(&cloud, &init, s.seed) {
             Ok(pred) => {
                 let d = &pred.distribution;
-                let outcome = s.policy.decide(d)?;
+                let outcome = rule.decide(d)?;
                 let plot = match &s.plot {
                     Some(path) => {
                         let path = numbered(path, i, many);
@@ -257,7 +277,10 @@ pub fn run(a: PredictArgs) -> Result<()> {
                     }
                     None => None,
                 };
-                let window_deg = window_of(&s.policy);
+                let window_deg = rule
+                    .policy
+                    .window_deg()
+                    .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
                 report.result = Some(PoseResult {
                     points_in_crop: pred.points_in_crop,
                     reflection_mass: [d.reflection_mass(0), d.reflection_mass(1)],
@@ -282,31 +305,25 @@ pub fn run(a: PredictArgs) -> Result<()> {
         model: s.model.clone(),
         object: predictor.meta().object.name.clone(),
         calibration: predictor.meta().calibration_note(),
-        policy: s.policy,
+        rule,
         load_ms: s.timings.then(|| ms(load)),
         poses: reports,
     };
     if s.json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_table(&report, &label, predictor.grid());
+        print_table(&report, predictor.grid());
     }
     Ok(())
 }
 
-fn window_of(policy: &Policy) -> f32 {
-    match *policy {
-        Policy::Pose { window_deg, .. } | Policy::NFold { window_deg, .. } => window_deg,
-        Policy::Reflection { .. } => opde_eval::DEFAULT_WINDOW_DEG,
-    }
-}
-
-fn print_table(r: &Report, label: &str, grid: &opde_geom::CandidateGrid) {
+fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
     outln!(
-        "model {} ({}; {}), policy {label}",
+        "model {} ({}; {})\nrule {}",
         r.model.display(),
         r.object,
-        r.calibration
+        r.calibration,
+        r.rule.describe()
     );
     outln!(
         "{:>4}  {:>7}  {:>18}  {:>24}  decision",

@@ -391,11 +391,13 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         "0.34",
         "--val-scenes",
         "1",
+        "--cal-scenes",
+        "1",
         "--out",
         d,
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("1 val"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("1 val, 1 cal"), "{}", stdout(&o));
     let tiny_run = |out: &str| {
         opde(&[
             "train",
@@ -642,20 +644,37 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     ]);
     assert_one_line_error(&o, &["millimetres", "metres"]);
 
-    // calibrate fits a temperature on val/ and writes it into model.json; eval then uses it.
+    // calibrate fits the temperatures on val/, certifies the thresholds on cal/ and writes both
+    // into model.json; eval then decides with them.
     let calibrated = root.join("calibrated");
     std::fs::create_dir_all(&calibrated).expect("writable");
     for f in ["model.safetensors", "model.json"] {
         std::fs::copy(model.join(f), calibrated.join(f)).expect("copies");
     }
     let c = calibrated.to_str().expect("utf-8");
+    for (split, why) in [
+        ("val", "training chose"),
+        ("test", "frozen before test is read"),
+        ("train", "trained on it"),
+    ] {
+        let o = opde(&["calibrate", "--model", c, "--data", d, "--cal-split", split]);
+        assert_one_line_error(&o, &["refusing to certify", split, why, "--cal-scenes"]);
+    }
+    let o = opde(&["calibrate", "--model", c, "--data", d, "--split", "cal"]);
+    assert_one_line_error(
+        &o,
+        &["refusing to certify", "the temperatures are fitted on it"],
+    );
     let o = opde(&["calibrate", "--model", c, "--data", d]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(
-        stdout(&o).contains("calibrated (revolution T = "),
-        "{}",
-        stdout(&o)
-    );
+    let out = stdout(&o);
+    assert!(out.contains("calibrated (revolution T = "), "{out}");
+    assert!(out.contains("certification on cal"), "{out}");
+    // Six cal cases cannot show 99 % precision: nothing is certified, and it says why.
+    assert!(out.contains("not certified: decides nothing"), "{out}");
+    assert!(out.contains("needs ≥ 299 decisions"), "{out}");
+    assert!(out.contains("expected calibration error"), "{out}");
+    assert!(calibrated.join("reliability.png").exists(), "{out}");
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(calibrated.join("model.json")).expect("written"),
     )
@@ -664,6 +683,89 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         .as_f64()
         .expect("a temperature");
     assert!(t > 0.0 && meta["calibration"]["split"] == "val", "{meta}");
+    // Provenance without machine paths: the dataset's name, seed and a content hash.
+    let cal = &meta["certification"]["data"];
+    assert_eq!(cal["dataset"], "data", "{meta}");
+    assert_eq!(cal["split"], "cal");
+    assert_eq!(cal["seed"], 2);
+    assert_eq!(cal["sha256"].as_str().map(str::len), Some(64));
+    assert!(
+        !meta.to_string().contains(root.to_str().expect("utf-8")),
+        "{meta}"
+    );
+    let rules = meta["certification"]["rules"].as_array().expect("rules");
+    assert_eq!(rules.len(), 2);
+    assert!(
+        rules
+            .iter()
+            .all(|r| r["certificate"]["threshold"].is_null())
+    );
+    let o = opde(&["eval", "--model", c, "--data", d]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.contains("reflection: not certified, decides nothing"),
+        "{out}"
+    );
+    assert!(
+        out.contains("| reflection | not certified | 0 | 0 | 0.0 |"),
+        "{out}"
+    );
+    // --tau overrides the certificate, says so, and --dump-wrong writes every wrong decision.
+    let wrong = root.join("wrong");
+    let o = opde(&[
+        "eval",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--tau",
+        "0.5",
+        "--json",
+        "--dump-wrong",
+        wrong.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    assert!(
+        v["rules"][0]
+            .as_str()
+            .is_some_and(|r| r.contains("given with --tau (overrides")),
+        "{v}"
+    );
+    let wrong_count: u64 = v["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .map(|r| r["wrong"].as_u64().expect("a count"))
+        .sum();
+    let files = |ext: &str| {
+        std::fs::read_dir(&wrong)
+            .expect("written")
+            .filter(|e| {
+                e.as_ref()
+                    .expect("entry")
+                    .path()
+                    .extension()
+                    .is_some_and(|x| x == ext)
+            })
+            .count() as u64
+    };
+    assert_eq!(files("json"), wrong_count, "{v}");
+    assert_eq!(files("png"), wrong_count);
+    assert_eq!(files("ply"), wrong_count);
+    // A rerun certifying with the kept temperatures refuses the data they were fitted on.
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--keep-temperatures",
+        "--cal-split",
+        "val",
+    ]);
+    assert_one_line_error(&o, &["refusing to certify", "val"]);
     let o = opde(&[
         "calibrate",
         "--model",
@@ -756,6 +858,74 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
         other_gt.to_str().expect("utf-8"),
     ]);
     assert_one_line_error(&o, &["not the model's part", "object-2", "shaft"]);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn onboard_runs_every_stage_resumes_and_refuses_other_settings() {
+    let root = scratch("onboard");
+    let dir = root.join("part");
+    let mesh = root.join("cap.stl");
+    std::fs::create_dir_all(&root).expect("writable");
+    let o = opde(&[
+        "object",
+        "builtin:object-2",
+        "--export",
+        mesh.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let args = [
+        "onboard",
+        mesh.to_str().expect("utf-8"),
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--minutes",
+        "0.1",
+        "--scenes",
+        "2",
+        "--val-scenes",
+        "1",
+        "--cal-scenes",
+        "1",
+        "--test-scenes",
+        "1",
+    ];
+    let o = opde(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for stage in ["object", "synth", "train", "calibrate", "test-data", "eval"] {
+        assert!(
+            out.contains(&format!(" {stage}: ")),
+            "stage {stage}:\n{out}"
+        );
+    }
+    assert!(out.contains("$ opde synth --object"), "{out}");
+    let report = std::fs::read_to_string(dir.join("report.md")).expect("written");
+    assert!(report.contains("## Certified thresholds"), "{report}");
+    assert!(report.contains("## On the fresh test scenes"), "{report}");
+    assert!(dir.join("model/reliability.png").exists());
+    // The dataset uses the onboarded spec as it is.
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("object.json")).expect("written"))
+            .expect("JSON");
+    let ds: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("data/models/opde_objects.json")).expect("written"),
+    )
+    .expect("JSON");
+    assert_eq!(ds["1"], spec);
+    // A rerun finds every stage done; other settings into the same folder are refused.
+    let o = opde(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        stdout(&o).matches("done before").count(),
+        6,
+        "{}",
+        stdout(&o)
+    );
+    let mut other = args.to_vec();
+    other[5] = "0.2";
+    let o = opde(&other);
+    assert_one_line_error(&o, &["onboarded with other settings"]);
     let _ = std::fs::remove_dir_all(&root);
 }
 

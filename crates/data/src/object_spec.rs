@@ -41,6 +41,18 @@ pub struct MeshRef {
     pub sha256: String,
     pub vertices: usize,
     pub triangles: usize,
+    /// Millimetres per unit of the source file (`opde object --scale`); the hash is of the
+    /// scaled mesh.
+    #[serde(default = "unit_scale", skip_serializing_if = "is_unit_scale")]
+    pub scale: f32,
+}
+
+fn unit_scale() -> f32 {
+    1.0
+}
+
+fn is_unit_scale(s: &f32) -> bool {
+    *s == 1.0
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -115,6 +127,7 @@ impl ObjectSpec {
                 sha256: mesh_sha256(mesh),
                 vertices: mesh.vertices.len(),
                 triangles: mesh.triangles.len(),
+                scale: 1.0,
             },
             obj_from_sym: pose_to_matrix(&a.frame.obj_from_sym()),
             axis_source,

@@ -18,6 +18,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
+use crate::distribution::PoseDistribution;
+use crate::policy::Policy;
+use opde_geom::Bin;
 
 /// One held-out case of one rule: the confidence the rule compares with τ (the decided
 /// reflection's mass, or the best window's) and whether the decision it would make is right.
@@ -25,6 +28,23 @@ use crate::EvalError;
 pub struct ScoredCase {
     pub confidence: f32,
     pub correct: bool,
+}
+
+/// A case of `policy`: the confidence it compares with τ, and whether the decision it makes
+/// when that confidence suffices is right about `truth`.
+pub fn score_case(
+    policy: &Policy,
+    d: &PoseDistribution,
+    truth: Bin,
+) -> Result<ScoredCase, EvalError> {
+    let outcome = policy.with_tau(f32::MIN_POSITIVE).decide(d)?;
+    Ok(ScoredCase {
+        confidence: outcome.confidence(),
+        // A mass below the smallest τ never decides: as if wrong.
+        correct: outcome
+            .is_correct(truth, d.grid().revolutions())
+            .unwrap_or(false),
+    })
 }
 
 /// What certification concluded for one rule.
@@ -100,6 +120,15 @@ pub fn clopper_pearson_lower(k: usize, n: usize, alpha: f64) -> f64 {
     lo
 }
 
+/// The one-sided `1 − alpha` Clopper–Pearson upper bound on a rate seen `k` times in `n` (1
+/// when k = n).
+pub fn clopper_pearson_upper(k: usize, n: usize, alpha: f64) -> f64 {
+    if n == 0 {
+        return 1.0;
+    }
+    1.0 - clopper_pearson_lower(n - k, n, alpha)
+}
+
 /// Certifies a threshold for one rule (see the module docs).
 pub fn certify(cases: &[ScoredCase], target: f64, alpha: f64) -> Result<Certificate, EvalError> {
     let open_unit = |x: f64| x > 0.0 && x < 1.0;
@@ -160,4 +189,80 @@ pub fn certify(cases: &[ScoredCase], target: f64, alpha: f64) -> Result<Certific
             min_decisions: need,
         },
     })
+}
+
+/// A scene-level bootstrap of a certified threshold: instances of one scene share its lighting,
+/// clutter and noise, so they are not independent. Scenes are resampled with replacement and
+/// the decisions at the threshold recounted; the spread of the resampled Clopper–Pearson bound
+/// and precision is what the one-shot bound does not show.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bootstrap {
+    pub reps: usize,
+    pub scenes: usize,
+    /// 5th percentile and median of the (1 − α) lower bound on precision over the resamples.
+    pub bound_p05: f64,
+    pub bound_median: f64,
+    /// 5th percentile of the resampled precision itself.
+    pub precision_p05: f64,
+}
+
+/// Bootstraps `threshold` over the scenes of `cases` (`(scene, case)`), `reps` resamples from
+/// `seed`. `None` without cases.
+pub fn scene_bootstrap(
+    cases: &[(u32, ScoredCase)],
+    threshold: f32,
+    alpha: f64,
+    reps: usize,
+    seed: u64,
+) -> Option<Bootstrap> {
+    let mut per_scene: std::collections::BTreeMap<u32, (usize, usize)> = Default::default();
+    for (scene, c) in cases {
+        let e = per_scene.entry(*scene).or_default();
+        if c.confidence >= threshold {
+            e.0 += 1;
+            e.1 += usize::from(!c.correct);
+        }
+    }
+    let scenes: Vec<(usize, usize)> = per_scene.into_values().collect();
+    if scenes.is_empty() || reps == 0 {
+        return None;
+    }
+    let mut state = seed;
+    let mut bounds = Vec::with_capacity(reps);
+    let mut precisions = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        let (mut decisions, mut errors) = (0, 0);
+        for _ in 0..scenes.len() {
+            let (d, e) = scenes[(split_mix(&mut state) % scenes.len() as u64) as usize];
+            decisions += d;
+            errors += e;
+        }
+        bounds.push(clopper_pearson_lower(decisions - errors, decisions, alpha));
+        precisions.push(if decisions == 0 {
+            1.0
+        } else {
+            (decisions - errors) as f64 / decisions as f64
+        });
+    }
+    let quantile = |v: &mut Vec<f64>, q: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    };
+    Some(Bootstrap {
+        reps,
+        scenes: scenes.len(),
+        bound_p05: quantile(&mut bounds, 0.05),
+        bound_median: quantile(&mut bounds, 0.5),
+        precision_p05: quantile(&mut precisions, 0.05),
+    })
+}
+
+/// SplitMix64 (Steele, Lea, Flood: "Fast splittable pseudorandom number generators", OOPSLA
+/// 2014): enough for resampling, and no dependency for it.
+fn split_mix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }

@@ -10,13 +10,16 @@ mod error;
 mod metrics;
 mod plot;
 mod policy;
+mod reliability;
+mod rules;
 
 pub use calibration::{
     CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, mean_nll, mean_nlls,
     mean_reflection_nll,
 };
 pub use certify::{
-    Certificate, ScoredCase, binomial_cdf, certify, clopper_pearson_lower, min_decisions,
+    Bootstrap, Certificate, ScoredCase, binomial_cdf, certify, clopper_pearson_lower,
+    clopper_pearson_upper, min_decisions, scene_bootstrap, score_case,
 };
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};
@@ -24,3 +27,8 @@ pub use error::EvalError;
 pub use metrics::{Evaluation, Row, Tally};
 pub use plot::{PlotError, plot_distribution, title};
 pub use policy::{Action, DEFAULT_TAU, DEFAULT_WINDOW_DEG, Decision, Outcome, Policy};
+pub use reliability::{
+    RELIABILITY_BINS, ReliabilityBin, ReliabilityPanel, expected_calibration_error,
+    plot_reliability, reliability,
+};
+pub use rules::{Rule, Threshold};

@@ -5,8 +5,10 @@ use opde_geom::Bin;
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
+use crate::certify::{clopper_pearson_lower, clopper_pearson_upper};
 use crate::distribution::PoseDistribution;
-use crate::policy::Policy;
+use crate::policy::{Outcome, Policy};
+use crate::rules::Rule;
 
 /// Counts for one task.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -30,13 +32,28 @@ impl Tally {
     pub fn precision(&self) -> Option<f64> {
         (self.decisions > 0).then(|| self.correct as f64 / self.decisions as f64)
     }
+
+    /// Certain decisions that were wrong.
+    pub fn wrong(&self) -> usize {
+        self.decisions - self.correct
+    }
+
+    /// The two-sided 95 % Clopper–Pearson interval on the precision (`None` without decisions).
+    pub fn precision_interval(&self) -> Option<(f64, f64)> {
+        (self.decisions > 0).then(|| {
+            (
+                clopper_pearson_lower(self.correct, self.decisions, 0.025),
+                clopper_pearson_upper(self.correct, self.decisions, 0.025),
+            )
+        })
+    }
 }
 
 /// An evaluation of one object under several policies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub object: String,
-    pub policies: Vec<Policy>,
+    pub rules: Vec<Rule>,
     pub tallies: Vec<Tally>,
     pub instances: usize,
     /// Instances whose most likely reflection is the true one.
@@ -57,16 +74,27 @@ pub struct Row {
     pub object: String,
     pub instances: usize,
     pub task: String,
+    /// The threshold in force (`None`: the rule is not certified and decides nothing).
+    pub tau: Option<f32>,
+    pub decisions: usize,
+    pub wrong: usize,
     pub coverage_pct: f64,
     pub precision_pct: Option<f64>,
+    /// Two-sided 95 % Clopper–Pearson interval on the precision, percent.
+    pub precision_interval_pct: Option<(f64, f64)>,
 }
 
 impl Evaluation {
+    /// An evaluation of policies at the τ they hold.
     pub fn new(object: &str, policies: Vec<Policy>) -> Self {
-        let n = policies.len();
+        Self::with_rules(object, policies.into_iter().map(Rule::given).collect())
+    }
+
+    pub fn with_rules(object: &str, rules: Vec<Rule>) -> Self {
+        let n = rules.len();
         Self {
             object: object.to_string(),
-            policies,
+            rules,
             tallies: vec![Tally::default(); n],
             instances: 0,
             reflection_hits: 0,
@@ -84,23 +112,25 @@ impl Evaluation {
         self.without_distribution += 1;
     }
 
-    /// Adds one instance: its distribution and its true bin.
-    pub fn add(&mut self, d: &PoseDistribution, truth: Bin) -> Result<(), EvalError> {
+    /// Adds one instance: its distribution and its true bin; returns each rule's outcome.
+    pub fn add(&mut self, d: &PoseDistribution, truth: Bin) -> Result<Vec<Outcome>, EvalError> {
         let revolutions = d.grid().revolutions();
-        for (policy, tally) in self.policies.iter().zip(&mut self.tallies) {
-            let outcome = policy.decide(d)?;
+        let mut outcomes = Vec::with_capacity(self.rules.len());
+        for (rule, tally) in self.rules.iter().zip(&mut self.tallies) {
+            let outcome = rule.decide(d)?;
             tally.instances += 1;
             if let Some(ok) = outcome.is_correct(truth, revolutions) {
                 tally.decisions += 1;
                 tally.correct += usize::from(ok);
             }
+            outcomes.push(outcome);
         }
         self.instances += 1;
         self.bins = d.grid().len();
         let best_r = u8::from(d.reflection_mass(1) > d.reflection_mass(0));
         self.reflection_hits += usize::from(best_r == truth.reflection);
         self.log_likelihood_sum += (d.prob(truth).max(f32::MIN_POSITIVE) as f64).ln();
-        Ok(())
+        Ok(outcomes)
     }
 
     /// The most likely reflection is the true one, over the instances with a distribution.
@@ -121,31 +151,44 @@ impl Evaluation {
     }
 
     pub fn rows(&self) -> Vec<Row> {
-        self.policies
+        self.rules
             .iter()
             .zip(&self.tallies)
-            .map(|(p, t)| Row {
+            .map(|(r, t)| Row {
                 object: self.object.clone(),
                 instances: t.instances,
-                task: p.label(),
+                task: r.label(),
+                tau: r.tau(),
+                decisions: t.decisions,
+                wrong: t.wrong(),
                 coverage_pct: 100.0 * t.coverage(),
                 precision_pct: t.precision().map(|v| 100.0 * v),
+                precision_interval_pct: t
+                    .precision_interval()
+                    .map(|(lo, hi)| (100.0 * lo, 100.0 * hi)),
             })
             .collect()
     }
 
-    /// The table as Markdown, with the reflection recall and mean log-likelihood below it.
+    /// The table as Markdown (τ, decisions, wrong ones, coverage, precision and its 95 %
+    /// interval per task), with the reflection recall and mean log-likelihood below it.
     pub fn markdown(&self) -> String {
         let mut s = String::from(
-            "| object | instances | task | coverage % | precision % |\n|---|---|---|---|---|\n",
+            "| object | instances | task | τ | decided | wrong | coverage % | precision % | 95 % interval |\n|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in self.rows() {
             let p = r
                 .precision_pct
                 .map_or("–".to_string(), |v| format!("{v:.1}"));
+            let ci = r
+                .precision_interval_pct
+                .map_or("–".to_string(), |(lo, hi)| format!("{lo:.1}–{hi:.1}"));
+            let tau = r
+                .tau
+                .map_or("not certified".to_string(), |t| format!("{t:.4}"));
             s.push_str(&format!(
-                "| {} | {} | {} | {:.1} | {p} |\n",
-                r.object, r.instances, r.task, r.coverage_pct
+                "| {} | {} | {} | {tau} | {} | {} | {:.1} | {p} | {ci} |\n",
+                r.object, r.instances, r.task, r.decisions, r.wrong, r.coverage_pct
             ));
         }
         s.push_str(&format!(

@@ -168,7 +168,7 @@ fn coverage_and_precision_over_instances() {
     assert!((e.reflection_recall() - 0.5).abs() < 1e-12);
     assert!(
         e.markdown()
-            .contains("| object-2 | 4 | pose | 75.0 | 33.3 |"),
+            .contains("| object-2 | 4 | pose | 0.9900 | 3 | 2 | 75.0 | 33.3 | 0.8–90.6 |"),
         "{}",
         e.markdown()
     );

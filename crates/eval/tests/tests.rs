@@ -2,3 +2,4 @@ mod calibration;
 mod certify;
 mod plot;
 mod policies;
+mod rules;

@@ -123,6 +123,10 @@ pub fn case_seed(seed: u64, scene_id: u32, image_id: u32, index: usize, draw: u3
 /// `PoseNoise::default()`) and the true bin.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Case {
+    pub scene_id: u32,
+    pub image_id: u32,
+    /// Position of the instance in the image's `scene_gt.json` list.
+    pub instance: usize,
     pub seed: u64,
     pub cam_from_obj_init: Pose,
     pub truth: Bin,
@@ -142,6 +146,9 @@ impl ImageViews {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let init = random_initial_pose(&view.cam_from_obj, frame, noise, &mut rng);
         Case {
+            scene_id: self.scene_id,
+            image_id: self.image_id,
+            instance: view.index,
             seed,
             cam_from_obj_init: init,
             truth: grid.ground_truth_bin(&init, &view.cam_from_obj, frame),

@@ -10,6 +10,7 @@ use opde_data::ObjectSpec;
 use opde_eval::Temperatures;
 use serde::{Deserialize, Serialize};
 
+use crate::certification::{Certification, DataRef};
 use crate::network::PoseNet;
 use crate::{ModelConfig, ModelError};
 
@@ -29,6 +30,10 @@ pub struct ModelMeta {
     /// none: the raw softmax.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
+    /// Certified decision thresholds (`opde calibrate` on a `cal/` split); none: every rule
+    /// decides at τ = 0.99, uncertified.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certification: Option<Certification>,
 }
 
 /// How a model's temperatures were fitted (kept in `model.json` for provenance); see
@@ -37,8 +42,8 @@ pub struct ModelMeta {
 pub struct Calibration {
     pub revolution_temperature: f32,
     pub reflection_temperature: f32,
-    /// Dataset folder and split of the held-out cases, and how many.
-    pub data: String,
+    /// The held-out split the temperatures were fitted on, and how many cases it gave.
+    pub data: DataRef,
     pub split: String,
     pub cases: usize,
     /// Mean −ln p(true bin) and −ln p(true reflection) of those cases, before and after.
@@ -63,8 +68,13 @@ impl ModelMeta {
     pub fn calibration_note(&self) -> String {
         match &self.calibration {
             Some(c) => format!(
-                "calibrated on {}/{}: T {:.2} revolution, {:.2} reflection",
-                c.data, c.split, c.revolution_temperature, c.reflection_temperature
+                "temperatures fitted on {}: T {:.2} revolution, {:.2} reflection",
+                match &c.data {
+                    DataRef::Legacy(path) => format!("{path}/{}", c.split),
+                    d => d.describe(),
+                },
+                c.revolution_temperature,
+                c.reflection_temperature
             ),
             None => "uncalibrated".into(),
         }

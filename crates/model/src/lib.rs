@@ -4,6 +4,7 @@
 
 mod allocator;
 pub mod bop_views;
+mod certification;
 pub mod checkpoint;
 mod config;
 mod device;
@@ -14,6 +15,7 @@ mod predict;
 pub mod train;
 
 pub use allocator::keep_freed_memory;
+pub use certification::{Certification, CertifiedRule, DataRef, not_certified_reason};
 pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_model};
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};

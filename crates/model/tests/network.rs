@@ -64,6 +64,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
         object: spec.clone(),
         obj_id: Some(1),
         calibration: None,
+        certification: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -125,6 +126,7 @@ fn regression_model_folder_is_not_validated_on_load() {
         object: spec,
         obj_id: Some(1),
         calibration: None,
+        certification: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-hostile-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -187,7 +189,7 @@ fn calibration(reflection_temperature: f32) -> opde_model::Calibration {
     opde_model::Calibration {
         revolution_temperature: 1.0,
         reflection_temperature,
-        data: "d".into(),
+        data: opde_model::DataRef::Legacy("d".into()),
         split: "val".into(),
         cases: 1,
         nll_before: 1.0,

@@ -1,6 +1,7 @@
 //! Integration tests of opde-model: one binary, one module per concern.
 
 mod backends;
+mod certification;
 mod fixture;
 mod input;
 mod network;

@@ -48,6 +48,10 @@ pub enum SynthError {
     },
     #[error("the output folder {} already holds a dataset: pick an empty folder or remove it", .0.display())]
     OutputNotEmpty(PathBuf),
+    #[error(
+        "{}: its mesh {source_mesh:?} is not the mesh the spec was made from (the hashes differ): the file changed, or moved (a relative path is read from the current folder, then beside the spec); rerun opde object on the part's mesh", spec.display()
+    )]
+    SpecMismatch { spec: PathBuf, source_mesh: String },
     #[error("scene {scene}: the physics did not settle: {detail}")]
     Unsettled { scene: u32, detail: String },
 }

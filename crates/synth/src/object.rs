@@ -20,8 +20,12 @@ pub struct SynthObject {
 }
 
 impl SynthObject {
-    /// `source` is `builtin:NAME` or a mesh file in mm. Built-in parts have their axis along z.
+    /// `source` is `builtin:NAME`, a mesh file in mm, or an object spec (`.json`, from `opde
+    /// object`: its frame and keypoints are kept). Built-in parts have their axis along z.
     pub fn load(source: &str, obj_id: u32) -> Result<Self, SynthError> {
+        if source.to_ascii_lowercase().ends_with(".json") {
+            return Self::from_spec(Path::new(source), obj_id);
+        }
         let (mesh, name, axis, axis_source) = match source.strip_prefix(BUILTIN_PREFIX) {
             Some(name) => (
                 builtin_part(name)?,
@@ -40,6 +44,47 @@ impl SynthObject {
             }
         };
         Self::from_mesh(mesh, &name, source, axis, axis_source, obj_id)
+    }
+
+    /// The part of an object spec: its mesh read from the spec's source (as given, else beside
+    /// the spec), scaled as the spec says and checked against its hash; the spec kept as it is,
+    /// so the frame a user onboarded is the frame the dataset uses.
+    pub fn from_spec(path: &Path, obj_id: u32) -> Result<Self, SynthError> {
+        let spec = ObjectSpec::read(path)?;
+        let source = &spec.mesh.source;
+        let mesh = match source.strip_prefix(BUILTIN_PREFIX) {
+            Some(name) => builtin_part(name)?,
+            None => {
+                let given = Path::new(source);
+                let beside = path.parent().map(|d| d.join(given));
+                let file = match beside {
+                    Some(b) if !given.exists() && b.exists() => b,
+                    _ => given.to_path_buf(),
+                };
+                let m = opde_data::read_mesh_unchecked(&file)?;
+                if spec.mesh.scale == 1.0 {
+                    m
+                } else {
+                    m.scaled(spec.mesh.scale)
+                }
+            }
+        };
+        if opde_data::object_spec::mesh_sha256(&mesh) != spec.mesh.sha256 {
+            return Err(SynthError::SpecMismatch {
+                spec: path.to_path_buf(),
+                source_mesh: source.clone(),
+            });
+        }
+        mesh.validate()?;
+        let physics = PhysicsPart::new(&mesh, spec.frame().axis_obj());
+        let watertight = mesh.is_watertight();
+        Ok(Self {
+            obj_id,
+            mesh,
+            spec,
+            physics,
+            watertight,
+        })
     }
 
     pub fn from_mesh(

@@ -199,7 +199,9 @@ pub fn cuboid(lo: Point3<f32>, hi: Point3<f32>) -> TriMesh {
     b.finish()
 }
 
-fn append(mesh: &mut TriMesh, other: &TriMesh) {
+/// Adds `other`'s triangles to `mesh` (two closed meshes stay closed: every edge still joins two
+/// triangles).
+pub fn append(mesh: &mut TriMesh, other: &TriMesh) {
     let base = mesh.vertices.len() as u32;
     mesh.vertices.extend_from_slice(&other.vertices);
     mesh.triangles

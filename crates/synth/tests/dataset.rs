@@ -163,3 +163,80 @@ fn cal_scenes_come_after_val_and_leave_the_other_splits_as_they_were() {
     let settings = |d: &Path| std::fs::read_to_string(d.join("opde_synth.json")).expect("written");
     assert!(!settings(&a).contains("cal_scenes") && settings(&b).contains("\"cal_scenes\": 2"));
 }
+
+#[test]
+fn a_split_digest_names_its_data_by_content_not_by_path() {
+    let (a, b) = (scratch("digest-a"), scratch("digest-b"));
+    let mut cfg = tiny("builtin:object-2", 8);
+    cfg.cal_scenes = 1;
+    generate(&cfg, &a, &|_| {}).expect("generates");
+    generate(&cfg, &b, &|_| {}).expect("generates");
+    let (da, db) = (
+        BopDataset::new(&a).split_digest("cal").expect("digest"),
+        BopDataset::new(&b).split_digest("cal").expect("digest"),
+    );
+    assert_eq!(da.sha256, db.sha256, "same scenes, same digest");
+    assert_eq!((da.seed, da.scenes, da.split.as_str()), (Some(8), 1, "cal"));
+    assert!(da.files >= 4, "{da:?}");
+    assert_ne!(da.dataset, db.dataset, "the folder's name, not its path");
+    assert!(!da.dataset.contains('/'));
+    // Any change to a scene file changes the digest.
+    let gt = b.join("cal/000002/scene_gt.json");
+    let mut text = std::fs::read_to_string(&gt).expect("written");
+    text.push(' ');
+    std::fs::write(&gt, text).expect("writable");
+    let changed = BopDataset::new(&b).split_digest("cal").expect("digest");
+    assert_ne!(changed.sha256, da.sha256);
+    assert_ne!(
+        BopDataset::new(&a)
+            .split_digest("test")
+            .expect("digest")
+            .sha256,
+        da.sha256
+    );
+}
+
+#[test]
+fn synth_takes_an_object_spec_and_keeps_its_frame_and_keypoints() {
+    let dir = scratch("from-spec");
+    std::fs::create_dir_all(&dir).expect("writable");
+    // A user's part: a mesh file and a spec of it with keypoints on its cue.
+    let mesh = opde_synth::parts::builtin_part("object-2").expect("built in");
+    let mesh_path = dir.join("part.stl");
+    opde_data::stl::write_stl(&mesh_path, &mesh).expect("writes");
+    let spec = ObjectSpec::from_mesh(
+        &mesh,
+        "part",
+        "part.stl",
+        opde_geom::mesh::AxisChoice::Auto,
+        opde_data::AxisSource::Auto,
+        16,
+    )
+    .and_then(|s| s.with_cue_keypoints(&mesh, 4))
+    .expect("a spec");
+    let spec_path = dir.join("part.json");
+    spec.write(&spec_path).expect("writes");
+    // The mesh's relative path is found beside the spec.
+    let out = dir.join("data");
+    let cfg = tiny(spec_path.to_str().expect("utf-8"), 3);
+    generate(&cfg, &out, &|_| {}).expect("generates");
+    let (_, written) = BopDataset::new(&out).object(None).expect("one object");
+    assert_eq!(written, spec, "the dataset's spec is the user's");
+    // A spec whose mesh changed since is refused.
+    let mut other = spec.clone();
+    other.mesh.sha256 = "0".repeat(64);
+    let bad = dir.join("bad.json");
+    other.write(&bad).expect("writes");
+    let err = generate(
+        &tiny(bad.to_str().expect("utf-8"), 3),
+        &dir.join("bad"),
+        &|_| {},
+    )
+    .map(|_| ())
+    .expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("not the mesh the spec was made from"),
+        "{err}"
+    );
+}

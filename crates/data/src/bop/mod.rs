@@ -2,8 +2,11 @@
 //! `scene_gt.json`, `scene_gt_info.json`, `depth/*.png`, `mask_visib/*.png`, and the dataset's
 //! `models/obj_NNNNNN.ply` with `models_info.json`.
 
+mod digest;
 mod models_info;
 mod scene;
+
+pub use digest::SplitDigest;
 
 pub use models_info::{
     ContinuousSymmetry, ModelInfo, ModelsInfo, continuous_axis_beside, read_models_info,

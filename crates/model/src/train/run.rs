@@ -65,6 +65,7 @@ impl RunInfo {
             object: self.object.clone(),
             obj_id: Some(self.obj_id),
             calibration: None,
+            certification: None,
         }
     }
 }

@@ -1,0 +1,184 @@
+//! Certified decision thresholds as `model.json` keeps them (`opde calibrate` writes them), and
+//! the rules every command decides with: the certified threshold of each rule by default, a
+//! rule that could not be certified deciding nothing, `--tau` overriding both.
+
+use opde_data::bop::SplitDigest;
+use opde_eval::{Bootstrap, Certificate, DEFAULT_TAU, EvalError, Policy, Rule, Threshold};
+use opde_geom::PoseNoise;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::ModelMeta;
+
+/// Where held-out data came from: its digest, or (models calibrated before digests) a folder
+/// name as text.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum DataRef {
+    Digest(SplitDigest),
+    Legacy(String),
+}
+
+impl DataRef {
+    /// Short text for headers: `dataset/split (seed S, sha256 0123abcd…)`.
+    pub fn describe(&self) -> String {
+        match self {
+            DataRef::Digest(d) => format!(
+                "{}/{} ({} scenes{}, sha256 {}…)",
+                d.dataset,
+                d.split,
+                d.scenes,
+                d.seed.map_or(String::new(), |s| format!(", seed {s}")),
+                &d.sha256[..d.sha256.len().min(12)]
+            ),
+            DataRef::Legacy(text) => text.clone(),
+        }
+    }
+
+    pub fn split(&self) -> Option<&str> {
+        match self {
+            DataRef::Digest(d) => Some(&d.split),
+            DataRef::Legacy(_) => None,
+        }
+    }
+}
+
+/// One certified rule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CertifiedRule {
+    /// `reflection`, `pose`, `N-fold`, `N-fold+reflection`.
+    pub rule: String,
+    /// The window of a windowed rule, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_deg: Option<f32>,
+    pub certificate: Certificate,
+    /// The scene-level bootstrap of the certified threshold's bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bootstrap: Option<Bootstrap>,
+    /// Share of the held-out cases the rule decides at τ = the target (uncertified), used to
+    /// say how many scenes a certification would need.
+    pub coverage_at_target: f64,
+}
+
+/// What certification used and concluded (`model.json`'s `certification`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Certification {
+    pub target: f64,
+    pub alpha: f64,
+    /// The temperatures the thresholds hold for: new temperatures void them.
+    pub revolution_temperature: f32,
+    pub reflection_temperature: f32,
+    pub data: DataRef,
+    /// How the initial poses of the held-out cases were drawn (one per instance).
+    pub pose_noise: PoseNoise,
+    pub seed: u64,
+    pub min_visib: f32,
+    pub rules: Vec<CertifiedRule>,
+}
+
+impl Certification {
+    pub fn rule(&self, label: &str, window_deg: Option<f32>) -> Option<&CertifiedRule> {
+        self.rules
+            .iter()
+            .find(|r| r.rule == label && (label == "reflection" || r.window_deg == window_deg))
+    }
+}
+
+/// Why a certificate without a threshold decides nothing, and how much data would change that.
+pub fn not_certified_reason(r: &CertifiedRule, cases_per_scene: Option<f64>) -> String {
+    let c = &r.certificate;
+    let mut why = format!(
+        "{} held-out cases gave no threshold with precision ≥ {:.1} % at {:.0} % confidence; that needs ≥ {} decisions all right",
+        c.cases,
+        c.target * 100.0,
+        (1.0 - c.alpha) * 100.0,
+        c.min_decisions
+    );
+    if r.coverage_at_target > 0.0 {
+        let cases = (c.min_decisions as f64 / r.coverage_at_target).ceil();
+        why.push_str(&format!(
+            "; at its coverage of {:.1} % that is ≈ {cases:.0} cases",
+            r.coverage_at_target * 100.0
+        ));
+        if let Some(per) = cases_per_scene.filter(|&p| p > 0.0) {
+            why.push_str(&format!(" ≈ {:.0} cal scenes", (cases / per).ceil()));
+        }
+    } else {
+        why.push_str("; it decided nothing at τ = the target either");
+    }
+    why
+}
+
+impl ModelMeta {
+    /// The rules a command decides with, one per label (`reflection`, `pose`, `N-fold`, …) with
+    /// the window `window_deg` for windowed rules:
+    ///
+    /// - `tau` given: every rule at that τ (the user's choice; the header says it overrides);
+    /// - else a model with a certification: the certified threshold, or nothing decided where
+    ///   the rule was not certified (or was certified under other temperatures or another window);
+    /// - else (an uncertified model): τ = 0.99, and the header says it is not certified.
+    pub fn rules(
+        &self,
+        labels: &[&str],
+        window_deg: f32,
+        tau: Option<f32>,
+    ) -> Result<Vec<Rule>, EvalError> {
+        labels
+            .iter()
+            .map(|label| {
+                let policy = Policy::from_name(label, tau.unwrap_or(DEFAULT_TAU), window_deg)?;
+                Ok(self.rule_for(policy, tau.is_some()))
+            })
+            .collect()
+    }
+
+    fn rule_for(&self, policy: Policy, tau_given: bool) -> Rule {
+        let Some(cert) = &self.certification else {
+            return Rule::given(policy);
+        };
+        if tau_given {
+            return Rule {
+                policy,
+                threshold: Threshold::Given {
+                    certified_elsewhere: true,
+                },
+            };
+        }
+        let not = |why: String| Rule {
+            policy: policy.with_tau(1.0),
+            threshold: Threshold::NotCertified { why },
+        };
+        let t = self.temperatures();
+        if t.revolution != cert.revolution_temperature
+            || t.reflection != cert.reflection_temperature
+        {
+            return not("certified under other temperatures: rerun opde calibrate".into());
+        }
+        let label = policy.label();
+        let Some(r) = cert.rule(&label, policy.window_deg()) else {
+            let certified: Vec<String> = cert
+                .rules
+                .iter()
+                .map(|r| match r.window_deg {
+                    Some(w) if r.rule != "reflection" => format!("{} (w {w}°)", r.rule),
+                    _ => r.rule.clone(),
+                })
+                .collect();
+            return not(format!(
+                "calibrate certified {}; rerun it with --rules {label} and this window",
+                certified.join(", ")
+            ));
+        };
+        match r.certificate.threshold {
+            Some(threshold) => Rule {
+                policy: policy.with_tau(threshold),
+                threshold: Threshold::Certified {
+                    target: r.certificate.target,
+                    alpha: r.certificate.alpha,
+                    decisions: r.certificate.decisions,
+                    errors: r.certificate.errors,
+                },
+            },
+            None => not(not_certified_reason(r, None)),
+        }
+    }
+}
