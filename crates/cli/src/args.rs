@@ -355,6 +355,10 @@ pub struct CalibrateArgs {
     /// Error level of the guarantee: the certified precision holds with probability ≥ 1 − α.
     #[arg(long, default_value_t = 0.05)]
     pub alpha: f64,
+    /// The loosest threshold certification may pick: a decision whose own confidence is below
+    /// it is re-oriented even when the set of decisions would still meet the target.
+    #[arg(long, default_value_t = 0.9)]
+    pub min_tau: f32,
     /// Rules to certify: reflection, pose, N-fold, N-fold+reflection (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
     pub rules: Vec<String>,
@@ -382,6 +386,11 @@ pub struct CalibrateArgs {
     /// hold for the error they were certified under.
     #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
     pub pose_noise: PoseNoise,
+    /// Also measure view-dependent temperatures (one pair per tercile of the crop's point
+    /// count, fitted on --split) against the global pair on cal/: NLL, ECE and certified
+    /// coverage, printed only (model.json keeps the global pair).
+    #[arg(long)]
+    pub view_temperatures: bool,
     /// Print the fit and the tables, but leave model.json as it is.
     #[arg(long)]
     pub dry_run: bool,

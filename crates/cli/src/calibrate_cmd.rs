@@ -10,8 +10,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::{BopDataset, SplitDigest};
 use opde_eval::{
     CalibrationCase, Evaluation, Policy, PoseDistribution, RELIABILITY_BINS, ReliabilityPanel,
-    ScoredCase, Temperatures, certify, expected_calibration_error, fit_temperatures, mean_nlls,
-    plot_reliability, scene_bootstrap,
+    ScoredCase, Temperatures, certify_at_least, expected_calibration_error, fit_temperatures,
+    mean_nlls, plot_reliability, scene_bootstrap,
 };
 use opde_geom::CandidateGrid;
 use opde_model::bop_views::{CaseDraw, split_views};
@@ -25,9 +25,11 @@ use crate::out::outln;
 
 const HALVES: usize = 2;
 
-/// One held-out case and the scene it came from.
+/// One held-out case, the scene it came from and how many points its crop held.
+#[derive(Clone)]
 struct HeldOut {
     scene: u32,
+    points: usize,
     case: CalibrationCase,
 }
 
@@ -92,11 +94,19 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             (cases, a.cal_split.clone())
         }
         None => {
-            let cases = fit_cases.unwrap_or_default();
+            let cases = fit_cases.clone().unwrap_or_default();
             no_cal_split(&a, &policies, &grid, &temps, &cases, &ds)?;
             (cases, a.split.clone())
         }
     };
+    if a.view_temperatures {
+        match (&fit_cases, &cal_digest) {
+            (Some(fit), Some(_)) => by_crop_points(&a, &policies, &grid, &temps, fit, &rel_cases)?,
+            _ => eprintln!(
+                "warning: --view-temperatures needs both the fitting split and cal/ (and no --keep-temperatures)"
+            ),
+        }
+    }
 
     // 3. What calibration did, to look at.
     let panels = reliability_panels(&policies, &grid, &temps, &rel_cases)?;
@@ -151,6 +161,9 @@ fn check_args(a: &CalibrateArgs) -> Result<()> {
     }
     if !(0.0..=1.0).contains(&a.min_visib) {
         bail!("--min-visib must be within [0, 1], got {}", a.min_visib);
+    }
+    if !(0.5..1.0).contains(&a.min_tau) {
+        bail!("--min-tau must be within [0.5, 1), got {}", a.min_tau);
     }
     if a.bootstrap > 100_000 {
         bail!("--bootstrap must be at most 100000, got {}", a.bootstrap);
@@ -295,13 +308,14 @@ fn certify_rules(
     }
     let per_scene = cases.len() as f64 / digest.scenes.max(1) as f64;
     outln!(
-        "certification on {} ({}): {} cases ({per_scene:.1} per scene), precision target {:.1} % with {:.0} % confidence (≥ {} decisions all right), one initial pose per instance\n",
+        "certification on {} ({}): {} cases ({per_scene:.1} per scene), precision target {:.1} % with {:.0} % confidence (≥ {} decisions all right), no threshold below {}, one initial pose per instance\n",
         a.cal_split,
         DataRef::Digest(digest.clone()).describe(),
         cases.len(),
         a.target * 100.0,
         (1.0 - a.alpha) * 100.0,
-        opde_eval::min_decisions(a.target, a.alpha)
+        opde_eval::min_decisions(a.target, a.alpha),
+        a.min_tau
     );
     outln!(
         "| rule | certified τ | decided | wrong | coverage % | precision ≥ (one-sided {:.0} %) | scene bootstrap: 5th pct. of the bound |\n|---|---|---|---|---|---|---|",
@@ -311,7 +325,7 @@ fn certify_rules(
     for policy in policies {
         let s = scored(policy, grid, t, cases)?;
         let plain: Vec<ScoredCase> = s.iter().map(|(_, c)| *c).collect();
-        let certificate = certify(&plain, a.target, a.alpha)?;
+        let certificate = certify_at_least(&plain, a.target, a.alpha, a.min_tau)?;
         let bootstrap = certificate
             .threshold
             .and_then(|th| scene_bootstrap(&s, th, a.alpha, a.bootstrap, a.seed));
@@ -356,6 +370,7 @@ fn certify_rules(
     Ok(Certification {
         target: a.target,
         alpha: a.alpha,
+        min_tau: a.min_tau,
         revolution_temperature: t_now.revolution,
         reflection_temperature: t_now.reflection,
         data: DataRef::Digest(digest.clone()),
@@ -477,6 +492,7 @@ fn held_out_cases(
                 let (logits, _) = predictor.logits(&x)?;
                 cases.push(HeldOut {
                     scene: case.scene_id,
+                    points: x.points_in_crop,
                     case: CalibrationCase::new(logits, grid.index(case.truth))?,
                 });
             }
@@ -488,4 +504,90 @@ fn held_out_cases(
     })?;
     bar.finish_and_clear();
     Ok(cases)
+}
+
+/// Calibration that depends on the view (issue 12, item 3), as a measurement: one pair of
+/// temperatures per tercile of the crop's point count (how much of the part the view shows),
+/// fitted on the fitting split, against the global pair, judged on cal/ by the NLL, the ECE and
+/// the certified coverage. Printed only; model.json keeps the global pair.
+fn by_crop_points(
+    a: &CalibrateArgs,
+    policies: &[Policy],
+    grid: &CandidateGrid,
+    global: &Temperatures,
+    fit_cases: &[HeldOut],
+    cal_cases: &[HeldOut],
+) -> Result<()> {
+    let mut counts: Vec<usize> = fit_cases.iter().map(|h| h.points).collect();
+    counts.sort_unstable();
+    if counts.len() < 30 {
+        eprintln!("warning: --view-temperatures needs at least 30 fitting cases");
+        return Ok(());
+    }
+    let edges = [counts[counts.len() / 3], counts[2 * counts.len() / 3]];
+    let bucket = |points: usize| edges.iter().filter(|&&e| points >= e).count();
+    let mut temps = Vec::new();
+    for b in 0..3 {
+        let cases: Vec<CalibrationCase> = fit_cases
+            .iter()
+            .filter(|h| bucket(h.points) == b)
+            .map(|h| h.case.clone())
+            .collect();
+        temps.push(fit_temperatures(&cases, HALVES)?);
+    }
+    let per_case = |h: &HeldOut| temps[bucket(h.points)];
+    let nll = |t: &dyn Fn(&HeldOut) -> Temperatures| -> f64 {
+        cal_cases
+            .iter()
+            .map(|h| mean_nlls(std::slice::from_ref(&h.case), HALVES, &t(h)).0)
+            .sum::<f64>()
+            / cal_cases.len().max(1) as f64
+    };
+    outln!(
+        "view-dependent temperatures (crop points < {}, < {}, ≥ {} on {}): {}",
+        edges[0],
+        edges[1],
+        edges[1],
+        a.split,
+        temps
+            .iter()
+            .map(|t| format!("T {:.2} / {:.2}", t.revolution, t.reflection))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    outln!(
+        "on {}: mean −ln p(true bin) {:.4} global, {:.4} by crop points",
+        a.cal_split,
+        nll(&|_| *global),
+        nll(&per_case)
+    );
+    for policy in policies {
+        let score = |t: &dyn Fn(&HeldOut) -> Temperatures| -> Result<Vec<ScoredCase>> {
+            cal_cases
+                .iter()
+                .map(|h| {
+                    let d =
+                        PoseDistribution::from_logits(*grid, &t(h).apply(&h.case.logits, HALVES))?;
+                    let truth = grid.bin(h.case.truth).expect("index from the grid");
+                    Ok(opde_eval::score_case(policy, &d, truth)?)
+                })
+                .collect()
+        };
+        let (g, v) = (score(&|_| *global)?, score(&per_case)?);
+        let (cg, cv) = (
+            certify_at_least(&g, a.target, a.alpha, a.min_tau)?,
+            certify_at_least(&v, a.target, a.alpha, a.min_tau)?,
+        );
+        outln!(
+            "  {}: ECE {:.4} global, {:.4} by crop points; certified coverage {:.1} % ({} wrong) global, {:.1} % ({} wrong) by crop points",
+            policy.label(),
+            expected_calibration_error(&g, RELIABILITY_BINS),
+            expected_calibration_error(&v, RELIABILITY_BINS),
+            100.0 * cg.decisions as f64 / g.len().max(1) as f64,
+            cg.errors,
+            100.0 * cv.decisions as f64 / v.len().max(1) as f64,
+            cv.errors
+        );
+    }
+    Ok(())
 }

@@ -242,6 +242,15 @@ fn trained_seconds(run: &Path) -> f64 {
         .unwrap_or(0.0)
 }
 
+/// Steps the run in `run/` has taken (0 without a checkpoint).
+fn trained_steps(run: &Path) -> u64 {
+    std::fs::read(run.join("last").join("state.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v.get("step").and_then(serde_json::Value::as_u64))
+        .unwrap_or(0)
+}
+
 /// A training session's deadline is checked between steps: this much short of the budget still
 /// counts as done.
 const BUDGET_SLACK_S: f64 = 30.0;
@@ -385,14 +394,15 @@ fn write_report(dir: &Path, s: &Settings) -> Result<PathBuf> {
         o.cue_keypoints
     );
     r.push_str(&format!(
-        "data: {} train, {} val, {} cal scenes (seed {}); {} fresh test scenes (seed {})\n\ntraining: {:.1} min, `cpu` config, lr 1e-3 with 200 warm-up steps and cosine decay, 128 candidates\n\n",
+        "data: {} train, {} val, {} cal scenes (seed {}); {} fresh test scenes (seed {})\n\ntraining: {:.1} min, {} steps, `cpu` config, lr 1e-3 with 200 warm-up steps and cosine decay, 128 candidates\n\n",
         s.scenes,
         s.val_scenes,
         s.cal_scenes,
         s.seed,
         s.test_scenes,
         s.seed + TEST_SEED_OFFSET,
-        trained_seconds(&dir.join("run")) / 60.0
+        trained_seconds(&dir.join("run")) / 60.0,
+        trained_steps(&dir.join("run"))
     ));
     r.push_str(&format!("{}\n\n", meta.calibration_note()));
     if let Some(c) = &meta.certification {

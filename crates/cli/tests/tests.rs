@@ -754,6 +754,22 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert_eq!(files("json"), wrong_count, "{v}");
     assert_eq!(files("png"), wrong_count);
     assert_eq!(files("ply"), wrong_count);
+    // The view-dependent measurement needs enough fitting cases, and says so.
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--view-temperatures",
+        "--dry-run",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("needs at least 30 fitting cases"),
+        "{}",
+        stderr(&o)
+    );
     // A rerun certifying with the kept temperatures refuses the data they were fitted on.
     let o = opde(&[
         "calibrate",

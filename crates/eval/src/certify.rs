@@ -131,6 +131,19 @@ pub fn clopper_pearson_upper(k: usize, n: usize, alpha: f64) -> f64 {
 
 /// Certifies a threshold for one rule (see the module docs).
 pub fn certify(cases: &[ScoredCase], target: f64, alpha: f64) -> Result<Certificate, EvalError> {
+    certify_at_least(cases, target, alpha, f32::NEG_INFINITY)
+}
+
+/// Like [`certify`], with no threshold looser than `floor`: the fixed sequence stops before the
+/// first threshold below it. The precision guarantee is the same (a shorter fixed sequence), and
+/// no single decision rests on a confidence below `floor` — a set of decisions can be 99 % right
+/// while its least confident members are near coin flips, and those are the ones to re-orient.
+pub fn certify_at_least(
+    cases: &[ScoredCase],
+    target: f64,
+    alpha: f64,
+    floor: f32,
+) -> Result<Certificate, EvalError> {
     let open_unit = |x: f64| x > 0.0 && x < 1.0;
     if !(open_unit(target) && open_unit(alpha)) {
         return Err(EvalError::Invalid(format!(
@@ -152,6 +165,9 @@ pub fn certify(cases: &[ScoredCase], target: f64, alpha: f64) -> Result<Certific
     while m < sorted.len() {
         // All cases tied with the m-th decide together.
         let threshold = sorted[m].confidence;
+        if threshold < floor {
+            break;
+        }
         while m < sorted.len() && sorted[m].confidence >= threshold {
             errors += usize::from(!sorted[m].correct);
             m += 1;

@@ -18,8 +18,8 @@ pub use calibration::{
     mean_reflection_nll,
 };
 pub use certify::{
-    Bootstrap, Certificate, ScoredCase, binomial_cdf, certify, clopper_pearson_lower,
-    clopper_pearson_upper, min_decisions, scene_bootstrap, score_case,
+    Bootstrap, Certificate, ScoredCase, binomial_cdf, certify, certify_at_least,
+    clopper_pearson_lower, clopper_pearson_upper, min_decisions, scene_bootstrap, score_case,
 };
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};

@@ -8,7 +8,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use crate::certify::ScoredCase;
-use crate::plot::{Figure, PlotError, draw_legend, save};
+use crate::plot::{Figure, PlotError, save};
 
 /// Equal-width bins over [0, 1] in reliability diagrams and the ECE.
 pub const RELIABILITY_BINS: usize = 10;
@@ -116,6 +116,7 @@ fn draw_panel<DB: DrawingBackend>(
         .y_desc("share of decisions right")
         .label_style(("sans-serif", 12))
         .axis_desc_style(("sans-serif", 13))
+        .light_line_style(WHITE)
         .draw()?;
     chart
         .draw_series(LineSeries::new(
@@ -124,9 +125,10 @@ fn draw_panel<DB: DrawingBackend>(
         ))?
         .label("perfectly calibrated")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.4)));
-    for (cases, colour, name, dx) in [
-        (&panel.before, BEFORE, "before (T = 1)", -0.012),
-        (&panel.after, AFTER, "after (fitted T)", 0.012),
+    // Counts above-left of the points before, below-right after, so the two do not overlap.
+    for (cases, colour, name, (dx, dy)) in [
+        (&panel.before, BEFORE, "before (T = 1)", (-0.05, 0.03)),
+        (&panel.after, AFTER, "after (fitted T)", (0.015, -0.04)),
     ] {
         let rel = reliability(cases, bins);
         let points: Vec<(f64, f64)> = rel
@@ -144,12 +146,18 @@ fn draw_panel<DB: DrawingBackend>(
         chart.draw_series(rel.iter().map(|b| {
             Text::new(
                 format!("{}", b.count),
-                (b.mean_confidence + dx, (b.accuracy + 0.03).min(1.06)),
+                (b.mean_confidence + dx, (b.accuracy + dy).clamp(0.01, 1.06)),
                 ("sans-serif", 11).into_font().color(&colour),
             )
         }))?;
     }
-    draw_legend(&mut chart)
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
 }
 
 /// Draws a reliability diagram per panel, side by side, to `path` (.png or .svg).

@@ -134,3 +134,32 @@ fn an_over_sharpened_model_is_not_certified() {
         ),
     }
 }
+
+#[test]
+fn a_floor_keeps_the_least_confident_decisions_out() {
+    // 1000 right decisions at 0.99, then 200 at 0.6 of which 2 are wrong: together 99.8 % right,
+    // so the plain certifier decides all; with a floor of 0.9 only the confident ones decide.
+    let mut cases: Vec<ScoredCase> = (0..1000)
+        .map(|_| ScoredCase {
+            confidence: 0.99,
+            correct: true,
+        })
+        .collect();
+    cases.extend((0..200).map(|i| ScoredCase {
+        confidence: 0.6,
+        correct: i >= 2,
+    }));
+    let plain = certify(&cases, 0.99, 0.05).expect("valid");
+    assert_eq!(
+        (plain.threshold, plain.decisions, plain.errors),
+        (Some(0.6), 1200, 2)
+    );
+    let floored = opde_eval::certify_at_least(&cases, 0.99, 0.05, 0.9).expect("valid");
+    assert_eq!(
+        (floored.threshold, floored.decisions, floored.errors),
+        (Some(0.99), 1000, 0)
+    );
+    // A floor above every confidence certifies nothing.
+    let none = opde_eval::certify_at_least(&cases, 0.99, 0.05, 0.995).expect("valid");
+    assert_eq!(none.threshold, None);
+}

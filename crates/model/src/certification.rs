@@ -64,6 +64,9 @@ pub struct CertifiedRule {
 pub struct Certification {
     pub target: f64,
     pub alpha: f64,
+    /// The loosest threshold certification could pick (`opde calibrate --min-tau`).
+    #[serde(default)]
+    pub min_tau: f32,
     /// The temperatures the thresholds hold for: new temperatures void them.
     pub revolution_temperature: f32,
     pub reflection_temperature: f32,

@@ -47,6 +47,7 @@ fn certification(revolution_temperature: f32) -> Certification {
     Certification {
         target: 0.99,
         alpha: 0.05,
+        min_tau: 0.9,
         revolution_temperature,
         reflection_temperature: 0.8,
         data: DataRef::Digest(SplitDigest {
