@@ -76,15 +76,7 @@ impl SynthObject {
             });
         }
         mesh.validate()?;
-        let physics = PhysicsPart::new(&mesh, spec.frame().axis_obj());
-        let watertight = mesh.is_watertight();
-        Ok(Self {
-            obj_id,
-            mesh,
-            spec,
-            physics,
-            watertight,
-        })
+        Ok(Self::assemble(mesh, spec, obj_id))
     }
 
     pub fn from_mesh(
@@ -104,15 +96,20 @@ impl SynthObject {
             axis_source,
             opde_data::object_spec::DEFAULT_KEYPOINTS,
         )?;
+        Ok(Self::assemble(mesh, spec, obj_id))
+    }
+
+    /// A checked mesh and its spec, with the physics collider about the spec's axis.
+    fn assemble(mesh: TriMesh, spec: ObjectSpec, obj_id: u32) -> Self {
         let physics = PhysicsPart::new(&mesh, spec.frame().axis_obj());
         let watertight = mesh.is_watertight();
-        Ok(Self {
+        Self {
             obj_id,
             mesh,
             spec,
             physics,
             watertight,
-        })
+        }
     }
 
     /// The largest extent of the part (mm): the bin must be wider than this.
