@@ -1065,6 +1065,18 @@ fn catalogue() -> Vec<Case> {
             &["calibration temperatures", "rerun opde calibrate"],
         ),
         model_case(
+            "model_certified_threshold_7",
+            meta_with(|v| {
+                v["certification"]["rules"][0]["certificate"]["threshold"] = 7.0.into();
+            }),
+            weights(),
+            &[
+                "certification is not usable",
+                "outside (0, 1]",
+                "rerun opde calibrate",
+            ],
+        ),
+        model_case(
             "model_a_billion_points",
             meta_with(|v| v["config"]["points"] = 1_000_000_000u64.into()),
             weights(),

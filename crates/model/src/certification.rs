@@ -79,6 +79,26 @@ pub struct Certification {
 }
 
 impl Certification {
+    /// What makes a certification unusable (a hand-edited or damaged model.json), if anything:
+    /// target and α outside (0, 1), a threshold outside (0, 1].
+    pub fn invalid(&self) -> Option<String> {
+        let open_unit = |x: f64| x > 0.0 && x < 1.0;
+        if !open_unit(self.target) || !open_unit(self.alpha) {
+            return Some(format!(
+                "target {} and α {} must lie strictly between 0 and 1",
+                self.target, self.alpha
+            ));
+        }
+        self.rules
+            .iter()
+            .find_map(|r| match r.certificate.threshold {
+                Some(t) if !(t > 0.0 && t <= 1.0) => {
+                    Some(format!("the {} threshold is {t}, outside (0, 1]", r.rule))
+                }
+                _ => None,
+            })
+    }
+
     pub fn rule(&self, label: &str, window_deg: Option<f32>) -> Option<&CertifiedRule> {
         self.rules
             .iter()

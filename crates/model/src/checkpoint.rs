@@ -154,6 +154,14 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
             ),
         ));
     }
+    if let Some(c) = &meta.certification
+        && let Some(why) = c.invalid()
+    {
+        return Err(err(
+            &meta_path,
+            format!("its certification is not usable ({why}): rerun opde calibrate"),
+        ));
+    }
     if meta.format != MODEL_FORMAT {
         return Err(err(
             &meta_path,
