@@ -13,7 +13,7 @@ use opde_eval::{
     ScoredCase, Temperatures, certify_at_least, expected_calibration_error, fit_temperatures,
     mean_nlls, plot_reliability, scene_bootstrap,
 };
-use opde_geom::CandidateGrid;
+use opde_geom::{Bin, CandidateGrid};
 use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{
     Calibration, Certification, CertifiedRule, DataRef, ModelError, Predictor, check_object,
@@ -274,21 +274,42 @@ fn fit(
     Ok((t, calibration))
 }
 
-/// Every case's confidence and correctness under `policy` at temperatures `t`.
-fn scored(
-    policy: &Policy,
+/// A held-out case under some temperatures: its scene, calibrated distribution and true bin.
+struct Calibrated {
+    scene: u32,
+    d: PoseDistribution,
+    truth: Bin,
+}
+
+/// Every case's distribution under its temperatures (`t` per case), computed once for all rules.
+fn calibrated(
     grid: &CandidateGrid,
-    t: &Temperatures,
     cases: &[HeldOut],
-) -> Result<Vec<(u32, ScoredCase)>> {
+    t: impl Fn(&HeldOut) -> Temperatures,
+) -> Result<Vec<Calibrated>> {
     cases
         .iter()
         .map(|h| {
-            let d = PoseDistribution::from_logits(*grid, &t.apply(&h.case.logits, HALVES))?;
-            let truth = grid.bin(h.case.truth).expect("index from the grid");
-            Ok((h.scene, opde_eval::score_case(policy, &d, truth)?))
+            Ok(Calibrated {
+                scene: h.scene,
+                d: PoseDistribution::from_logits(*grid, &t(h).apply(&h.case.logits, HALVES))?,
+                truth: grid.bin(h.case.truth).expect("index from the grid"),
+            })
         })
         .collect()
+}
+
+/// Every case's confidence and correctness under `policy`, with its scene.
+fn scored(policy: &Policy, cases: &[Calibrated]) -> Result<Vec<(u32, ScoredCase)>> {
+    cases
+        .iter()
+        .map(|c| Ok((c.scene, opde_eval::score_case(policy, &c.d, c.truth)?)))
+        .collect()
+}
+
+/// [`scored`] without the scenes.
+fn confidences(policy: &Policy, cases: &[Calibrated]) -> Result<Vec<ScoredCase>> {
+    Ok(scored(policy, cases)?.into_iter().map(|(_, c)| c).collect())
 }
 
 fn certify_rules(
@@ -321,9 +342,10 @@ fn certify_rules(
         "| rule | certified τ | decided | wrong | coverage % | precision ≥ (one-sided {:.0} %) | scene bootstrap: 5th pct. of the bound |\n|---|---|---|---|---|---|---|",
         (1.0 - a.alpha) * 100.0
     );
+    let cal = calibrated(grid, cases, |_| *t)?;
     let mut rules = Vec::new();
     for policy in policies {
-        let s = scored(policy, grid, t, cases)?;
+        let s = scored(policy, &cal)?;
         let plain: Vec<ScoredCase> = s.iter().map(|(_, c)| *c).collect();
         let certificate = certify_at_least(&plain, a.target, a.alpha, a.min_tau)?;
         let bootstrap = certificate
@@ -402,8 +424,9 @@ fn no_cal_split(
     let scenes = ds.scene_ids(&a.split)?.len().max(1);
     let per_scene = cases.len() as f64 / scenes as f64;
     let need = opde_eval::min_decisions(a.target, a.alpha) as f64;
+    let fitted = calibrated(grid, cases, |_| *t)?;
     for policy in policies {
-        let s = scored(policy, grid, t, cases)?;
+        let s = scored(policy, &fitted)?;
         let coverage = s
             .iter()
             .filter(|(_, c)| c.confidence >= a.target as f32)
@@ -439,19 +462,15 @@ fn reliability_panels(
     if cases.is_empty() {
         return Ok(Vec::new());
     }
-    let plain = |t: &Temperatures, p: &Policy| -> Result<Vec<ScoredCase>> {
-        Ok(scored(p, grid, t, cases)?
-            .into_iter()
-            .map(|(_, c)| c)
-            .collect())
-    };
+    let before = calibrated(grid, cases, |_| Temperatures::default())?;
+    let after = calibrated(grid, cases, |_| *t)?;
     policies
         .iter()
         .map(|p| {
             Ok(ReliabilityPanel {
                 task: p.label(),
-                before: plain(&Temperatures::default(), p)?,
-                after: plain(t, p)?,
+                before: confidences(p, &before)?,
+                after: confidences(p, &after)?,
             })
         })
         .collect()
@@ -561,19 +580,15 @@ fn by_crop_points(
         nll(&|_| *global),
         nll(&per_case)
     );
+    let (global_cal, view_cal) = (
+        calibrated(grid, cal_cases, |_| *global)?,
+        calibrated(grid, cal_cases, per_case)?,
+    );
     for policy in policies {
-        let score = |t: &dyn Fn(&HeldOut) -> Temperatures| -> Result<Vec<ScoredCase>> {
-            cal_cases
-                .iter()
-                .map(|h| {
-                    let d =
-                        PoseDistribution::from_logits(*grid, &t(h).apply(&h.case.logits, HALVES))?;
-                    let truth = grid.bin(h.case.truth).expect("index from the grid");
-                    Ok(opde_eval::score_case(policy, &d, truth)?)
-                })
-                .collect()
-        };
-        let (g, v) = (score(&|_| *global)?, score(&per_case)?);
+        let (g, v) = (
+            confidences(policy, &global_cal)?,
+            confidences(policy, &view_cal)?,
+        );
         let (cg, cv) = (
             certify_at_least(&g, a.target, a.alpha, a.min_tau)?,
             certify_at_least(&v, a.target, a.alpha, a.min_tau)?,

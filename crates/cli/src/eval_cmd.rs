@@ -31,10 +31,6 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let mut labels = vec!["reflection", "pose"];
     labels.extend(a.also.iter().map(String::as_str));
     let rules = predictor.meta().rules(&labels, a.window_deg, a.tau)?;
-    let grid = *predictor.grid();
-    for r in &rules {
-        r.policy.validate(grid.revolutions())?;
-    }
     let ds = BopDataset::new(&a.data);
     let (obj_id, spec) = ds.object(a.obj_id.or(predictor.meta().obj_id))?;
     check_object(predictor.meta(), &spec)?;

@@ -233,21 +233,26 @@ fn write_state(path: &Path, state: &State) -> Result<()> {
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 
+/// A number in one of the run's `last/` checkpoint files (`None` without a checkpoint).
+fn checkpoint_number(run: &Path, file: &str, key: &str) -> Option<serde_json::Value> {
+    let bytes = std::fs::read(run.join("last").join(file)).ok()?;
+    serde_json::from_slice::<serde_json::Value>(&bytes)
+        .ok()?
+        .get(key)
+        .cloned()
+}
+
 /// Seconds the run in `run/` has trained so far (0 without a checkpoint).
 fn trained_seconds(run: &Path) -> f64 {
-    std::fs::read(run.join("last").join(opde_model::train::run::TIMING_FILE))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .and_then(|v| v.get("elapsed_s").and_then(serde_json::Value::as_f64))
+    checkpoint_number(run, opde_model::train::run::TIMING_FILE, "elapsed_s")
+        .and_then(|v| v.as_f64())
         .unwrap_or(0.0)
 }
 
 /// Steps the run in `run/` has taken (0 without a checkpoint).
 fn trained_steps(run: &Path) -> u64 {
-    std::fs::read(run.join("last").join("state.json"))
-        .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-        .and_then(|v| v.get("step").and_then(serde_json::Value::as_u64))
+    checkpoint_number(run, "state.json", "step")
+        .and_then(|v| v.as_u64())
         .unwrap_or(0)
 }
 

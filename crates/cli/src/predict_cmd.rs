@@ -55,12 +55,7 @@ pub fn check_policy(a: &PolicyArgs) -> Result<()> {
 pub fn rules_of(a: &PolicyArgs, meta: &ModelMeta, also: &[&str]) -> Result<Vec<Rule>> {
     let mut labels = vec![a.policy.as_str()];
     labels.extend(also.iter().filter(|l| **l != a.policy));
-    let rules = meta.rules(&labels, a.window_deg, a.tau)?;
-    for r in &rules {
-        r.policy
-            .validate(opde_geom::CandidateGrid::default().revolutions())?;
-    }
-    Ok(rules)
+    Ok(meta.rules(&labels, a.window_deg, a.tau)?)
 }
 
 impl Settings {

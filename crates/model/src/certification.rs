@@ -139,6 +139,8 @@ impl ModelMeta {
     /// - else a model with a certification: the certified threshold, or nothing decided where
     ///   the rule was not certified (or was certified under other temperatures or another window);
     /// - else (an uncertified model): τ = 0.99, and the header says it is not certified.
+    ///
+    /// Each rule is checked against the grid (τ, window, fold) as given.
     pub fn rules(
         &self,
         labels: &[&str],
@@ -149,6 +151,7 @@ impl ModelMeta {
             .iter()
             .map(|label| {
                 let policy = Policy::from_name(label, tau.unwrap_or(DEFAULT_TAU), window_deg)?;
+                policy.validate(opde_geom::CandidateGrid::default().revolutions())?;
                 Ok(self.rule_for(policy, tau.is_some()))
             })
             .collect()
