@@ -95,7 +95,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         }
         None => {
             let cases = fit_cases.clone().unwrap_or_default();
-            no_cal_split(&a, &policies, &grid, &temps, &cases, &ds)?;
+            no_cal_split(&a, &policies, &grid, &temps, &cases)?;
             (cases, a.split.clone())
         }
     };
@@ -274,6 +274,13 @@ fn fit(
     Ok((t, calibration))
 }
 
+/// Cases per scene among the scenes the cases came from (with `--limit`, not every scene of
+/// the split gave cases).
+fn cases_per_scene(cases: &[HeldOut]) -> f64 {
+    let scenes: std::collections::BTreeSet<u32> = cases.iter().map(|h| h.scene).collect();
+    cases.len() as f64 / scenes.len().max(1) as f64
+}
+
 /// A held-out case under some temperatures: its scene, calibrated distribution and true bin.
 struct Calibrated {
     scene: u32,
@@ -327,7 +334,7 @@ fn certify_rules(
             a.cal_split
         );
     }
-    let per_scene = cases.len() as f64 / digest.scenes.max(1) as f64;
+    let per_scene = cases_per_scene(cases);
     outln!(
         "certification on {} ({}): {} cases ({per_scene:.1} per scene), precision target {:.1} % with {:.0} % confidence (≥ {} decisions all right), no threshold below {}, one initial pose per instance\n",
         a.cal_split,
@@ -411,7 +418,6 @@ fn no_cal_split(
     grid: &CandidateGrid,
     t: &Temperatures,
     cases: &[HeldOut],
-    ds: &BopDataset,
 ) -> Result<()> {
     eprintln!(
         "warning: {} has no {:?} split: the decision thresholds are not certified, and every rule decides at τ = 0.99 unproven",
@@ -421,8 +427,7 @@ fn no_cal_split(
     if cases.is_empty() {
         return Ok(());
     }
-    let scenes = ds.scene_ids(&a.split)?.len().max(1);
-    let per_scene = cases.len() as f64 / scenes as f64;
+    let per_scene = cases_per_scene(cases);
     let need = opde_eval::min_decisions(a.target, a.alpha) as f64;
     let fitted = calibrated(grid, cases, |_| *t)?;
     for policy in policies {
