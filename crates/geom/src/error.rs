@@ -34,6 +34,10 @@ pub enum GeomError {
     MeshLooksLikeMetres { extent_mm: f32 },
     #[error("the grid step {step_deg}° does not divide 360° into a whole number of revolutions")]
     BadGridStep { step_deg: f32 },
+    #[error(
+        "the grid step {step_deg}° is finer than the 0.1° opde supports (3,600 revolutions): a damaged or mistyped config"
+    )]
+    GridTooFine { step_deg: f32 },
     #[error("the symmetry axis must be a non-zero, finite direction, got {axis:?}")]
     BadAxis { axis: [f32; 3] },
     #[error("{what} must be positive and finite, got {value}")]

@@ -31,11 +31,18 @@ impl Default for CandidateGrid {
     }
 }
 
+/// The finest revolution step a grid may have: 3,600 revolutions, 7,200 bins (a finer one is a
+/// damaged config, and would ask for billions of candidates).
+pub const MIN_GRID_STEP_DEG: f32 = 0.1;
+
 impl CandidateGrid {
     /// A grid with the given revolution step; 360 / step must be a whole number.
     pub fn new(step_deg: f32) -> Result<Self, GeomError> {
         if !(step_deg.is_finite() && step_deg > 0.0 && step_deg <= 360.0) {
             return Err(GeomError::BadGridStep { step_deg });
+        }
+        if step_deg < MIN_GRID_STEP_DEG {
+            return Err(GeomError::GridTooFine { step_deg });
         }
         let n = 360.0 / step_deg;
         let revolutions = n.round();

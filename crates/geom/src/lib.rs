@@ -21,7 +21,7 @@ pub use filter::{
     crop_sphere, crop_sphere_indices, normalise, resample, resample_indices, voxel_downsample,
 };
 pub use fps::farthest_point_sampling;
-pub use grid::{Bin, CandidateGrid};
+pub use grid::{Bin, CandidateGrid, MIN_GRID_STEP_DEG};
 pub use knn::{KdIndex, Neighbour};
 pub use mesh::TriMesh;
 pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals, estimate_normals_at};

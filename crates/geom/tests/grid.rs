@@ -40,6 +40,22 @@ fn a_step_that_does_not_divide_360_is_an_error() {
     assert_eq!(CandidateGrid::new(2.5).expect("divides 360").len(), 288);
 }
 
+/// Regression (fuzzer, model_json oom): a model.json with `grid_step_deg: 1e-30` "divided"
+/// 360° into 3.6e32 revolutions, saturated to u32::MAX, and asked for 64 GiB of candidates.
+#[test]
+fn regression_a_tiny_grid_step_asked_for_billions_of_bins() {
+    for step in [1e-30, 1e-3, 0.05] {
+        assert!(
+            matches!(CandidateGrid::new(step), Err(GeomError::GridTooFine { .. })),
+            "{step}"
+        );
+    }
+    assert_eq!(
+        CandidateGrid::new(0.1).expect("the finest").revolutions(),
+        3600
+    );
+}
+
 /// `Ry(180°)·Rz(a) = Rz(−a)·Ry(180°)`: the identity DESIGN.md warns about, pinned.
 #[test]
 fn flip_then_twist_equals_reverse_twist_then_flip() {
