@@ -44,6 +44,82 @@ pub enum Command {
     /// A fresh simulated bin of object-2, a pose estimator's errors, the shipped model's
     /// decisions per part, and plots: opde end to end in one command.
     Demo(DemoArgs),
+    /// The bin-picking cell, simulated: the paper's strategy (insert the most certain insertable
+    /// part, align a certain one, flip when nothing is certain) against the previous system
+    /// that inserts the estimator's pose as it is, over many seeded bins; the paper's table.
+    Cell(CellArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CellArgs {
+    /// The part: builtin:object-1, builtin:object-2 or an object spec (.json).
+    #[arg(long, default_value = "builtin:object-1")]
+    pub part: String,
+    /// Model folder (default for a built-in part: the shipped models/NAME).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The task an insertion needs: reflection or pose (reflection and revolution within
+    /// --window-deg). Default: pose for object-2, reflection otherwise.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Certainty threshold; by default the model's certified threshold for the task (an
+    /// uncertified task decides nothing, so the strategy only flips). Named in the header.
+    #[arg(long)]
+    pub tau: Option<f32>,
+    /// Window of the pose task, degrees.
+    #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
+    pub window_deg: f32,
+    /// Which strategies to run: both, distribution (opde's) or baseline (the estimator's pose
+    /// as it is).
+    #[arg(long, default_value = "both")]
+    pub strategy: String,
+    /// Give the baseline the previous system's in-hand check: a second camera catches a wrong
+    /// pose in the hand and the part is dropped back (one grasp spent).
+    #[arg(long)]
+    pub in_hand_check: bool,
+    /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
+    #[arg(long, default_value_t = 20)]
+    pub seeds: u64,
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
+    /// Parts dropped into each bin (enough that the baseline, wrong on about half, can reach K).
+    #[arg(long, default_value_t = 30)]
+    pub parts: usize,
+    /// Correct insertions an episode stops after (K).
+    #[arg(long, default_value_t = 10)]
+    pub insertions: usize,
+    /// Grasps an episode stops after at the latest (default 4 × K).
+    #[arg(long)]
+    pub grasp_budget: Option<usize>,
+    /// The estimator's rate of swapped ends (default 0.5: the symmetric body cannot tell them
+    /// apart; the paper measured 0.864 for its object-1 estimator and 0.538 for object-2).
+    #[arg(long)]
+    pub wrong_reflection: Option<f32>,
+    /// The estimator's rate of a revolution locked onto the truth (else uniform; default 1 −
+    /// the wrong-reflection rate).
+    #[arg(long)]
+    pub revolution_right: Option<f32>,
+    /// σ of a locked revolution's error, degrees.
+    #[arg(long, default_value_t = 3.0)]
+    pub revolution_sigma: f32,
+    /// Poses the gripper inserts from: lying:DEG (axis within DEG of horizontal) or
+    /// upright:DEG (axis within DEG of vertical, decided face up). Default by shape: lying:30
+    /// for a part longer than its diameter, else upright:20.
+    #[arg(long)]
+    pub insertable: Option<String>,
+    /// Parts seen less than this share of their pixels are not detected.
+    #[arg(long, default_value_t = 0.5)]
+    pub min_visib: f32,
+    /// Folder for the pictures (one strip per strategy: the bin before each step of the first
+    /// --pictures bins) and summary.json.
+    #[arg(long, default_value = "opde-cell")]
+    pub out: PathBuf,
+    /// Bins per strategy drawn as a strip.
+    #[arg(long, default_value_t = 1)]
+    pub pictures: u64,
+    /// Write every step of every episode here as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -3,6 +3,7 @@
 mod args;
 mod builtin;
 mod calibrate_cmd;
+mod cell_cmd;
 mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
@@ -47,6 +48,7 @@ pub fn dispatch(command: args::Command) -> anyhow::Result<()> {
         args::Command::Train(a) => train_cmd::run(a),
         args::Command::Demo(a) => demo_cmd::run(a),
         args::Command::Onboard(a) => onboard_cmd::run(a),
+        args::Command::Cell(a) => cell_cmd::run(a),
     }
 }
 

@@ -31,7 +31,8 @@ pub enum PlotError {
     },
 }
 
-fn register() {
+/// Registers the bundled DejaVu Sans as plotters' "sans-serif" (once; every plot calls it).
+pub fn register_bundled_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The bundled font is valid; registration cannot fail for it.
@@ -97,7 +98,7 @@ where
 
 /// Renders `figure` to `path`: .svg, or .png (8-bit RGB).
 pub(crate) fn save(path: &Path, size: (u32, u32), figure: &impl Figure) -> Result<(), PlotError> {
-    register();
+    register_bundled_font();
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|source| PlotError::Io {
             path: path.to_path_buf(),

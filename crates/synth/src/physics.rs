@@ -20,7 +20,7 @@ const DT: f32 = 1.0 / 240.0;
 /// At most this many steps (10 s simulated) before giving up on settling.
 const MAX_STEPS: usize = 2400;
 /// After this many steps (1 s) the damping rises to let the pile come to rest.
-const SETTLE_AFTER_STEPS: usize = 240;
+pub const SETTLE_AFTER_STEPS: usize = 240;
 const SETTLE_LINEAR_DAMPING: f32 = 5.0;
 const SETTLE_ANGULAR_DAMPING: f32 = 20.0;
 /// In the settling phase a part sleeps (is frozen) once its farthest point has moved slower
@@ -237,130 +237,282 @@ pub fn drop_parts(
     scene: u32,
     rng: &mut impl Rng,
 ) -> Result<Settled, SynthError> {
-    let cell = spawn_cell(parts);
-    let [w, d, h] = bin.inner_mm;
-    let mut world = bin_world(bin, 3.0 * cell);
-
-    let (nx, ny) = (
-        ((w / cell).floor() as usize).max(1),
-        ((d / cell).floor() as usize).max(1),
-    );
-    let mut order: Vec<usize> = counts
-        .iter()
-        .enumerate()
-        .flat_map(|(k, &n)| std::iter::repeat_n(k, n))
-        .collect();
-    shuffle(&mut order, rng);
-    let mut handles = Vec::with_capacity(order.len());
-    for (i, &k) in order.iter().enumerate() {
-        let layer = i / (nx * ny);
-        let slot = i % (nx * ny);
-        let (gx, gy) = (slot % nx, slot / nx);
-        // Cells are at least `cell` wide; jitter within the slack keeps neighbours apart.
-        let (cw, cd) = (w / nx as f32, d / ny as f32);
-        let x = -w / 2.0 + cw * (gx as f32 + 0.5) + (cw - cell) * (rng.random::<f32>() - 0.5);
-        let y = -d / 2.0 + cd * (gy as f32 + 0.5) + (cd - cell) * (rng.random::<f32>() - 0.5);
-        let z = h + cell * (layer as f32 + 0.5);
-        let q = random_rotation(rng);
-        let start = Isometry3::from_parts(Translation3::new(x, y, z), q);
-        handles.push((add_part(&mut world, parts[k], &start), k));
-    }
-
-    let poses_now = |world: &PhysicsWorld| -> Vec<Pose> {
-        handles
-            .iter()
-            .map(|(hd, _)| from_rapier(world.bodies[*hd].position()))
-            .collect()
-    };
-    // Which part each handle is (the spawn order).
-    let kinds = &order;
-    let mut before = poses_now(&world);
-    let mut steps = 0;
-    let mut last_motion = (f32::INFINITY, f32::INFINITY);
-    let mut final_poses: Option<Vec<Pose>> = None;
-    let mut rest_check = (0.0, 0.0);
-    while steps < MAX_STEPS {
-        if steps >= SETTLE_AFTER_STEPS {
-            for (hd, k) in &handles {
-                stop_spin(&mut world.bodies[*hd], parts[*k].axis);
-            }
-        }
-        world.step();
-        steps += 1;
-        if steps == SETTLE_AFTER_STEPS {
-            // Once the pile has formed: rapier has no rolling resistance, so strong damping
-            // stands in for it, and parts that barely move are put to sleep (frozen): slender
-            // parts lying in contact otherwise jitter on at a few mm/s with tiny amplitude.
-            for (hd, _) in &handles {
-                settle_mode(&mut world.bodies[*hd], true);
-            }
-        }
-        if steps % REST_CHECK_STEPS == 0 {
-            let now = poses_now(&world);
-            last_motion = pile_motion(parts, kinds, &before, &now);
-            before = now;
-            if handles
-                .iter()
-                .all(|(hd, _)| world.bodies[*hd].is_sleeping())
-            {
-                // Asleep is not yet at rest: a part may have been frozen while slowly tipping.
-                // Wake the pile, let it run without sleeping, and keep it only if nothing moves.
-                let asleep = poses_now(&world);
-                for (hd, _) in &handles {
-                    settle_mode(&mut world.bodies[*hd], false);
-                }
-                for _ in 0..VERIFY_STEPS {
-                    for (hd, k) in &handles {
-                        stop_spin(&mut world.bodies[*hd], parts[*k].axis);
-                    }
-                    world.step();
-                }
-                steps += VERIFY_STEPS;
-                let (moved, tilt) = pile_motion(parts, kinds, &asleep, &poses_now(&world));
-                if moved < REST_MOVE_MM && tilt < REST_TILT_DEG {
-                    final_poses = Some(asleep);
-                    rest_check = (moved, tilt);
-                    break;
-                }
-                last_motion = (moved, tilt);
-                for (hd, _) in &handles {
-                    settle_mode(&mut world.bodies[*hd], true);
-                }
-            }
-        }
-    }
-    // A pile that never fell asleep but creeps less than the rest thresholds per check window
-    // is at rest as far as the annotation goes (the depth is rendered from these same poses).
-    if final_poses.is_none() && last_motion.0 < REST_MOVE_MM && last_motion.1 < REST_TILT_DEG {
-        final_poses = Some(poses_now(&world));
-        rest_check = last_motion;
-    }
-    let Some(final_poses) = final_poses else {
-        return Err(SynthError::Unsettled {
-            scene,
-            detail: format!(
-                "after {steps} steps the pile still moves: a part by {:.2} mm or tilts {:.2}°",
-                last_motion.0, last_motion.1
-            ),
-        });
-    };
-    let mut poses = Vec::new();
-    let mut kept_kinds = Vec::new();
-    for (&k, pose) in kinds.iter().zip(final_poses) {
-        // The middle of the part (its model origin may lie on its surface).
-        let c = (pose * parts[k].middle_mm).coords;
-        // Inside the real bin: within its walls and below its rim (plus half a part).
-        if c.x.abs() < w / 2.0 && c.y.abs() < d / 2.0 && c.z > 0.0 && c.z < h + cell / 2.0 {
+    let mut pile = Pile::drop(parts, counts, bin, rng);
+    let rest = pile.settle(SETTLE_AFTER_STEPS, MAX_STEPS, scene)?;
+    let (mut poses, mut kinds) = (Vec::new(), Vec::new());
+    for (i, pose) in pile.present().into_iter().zip(rest.poses) {
+        if pile.in_bin(i, &pose) {
             poses.push(pose);
-            kept_kinds.push(k);
+            kinds.push(pile.kind(i));
         }
     }
     Ok(Settled {
         poses,
-        kinds: kept_kinds,
-        steps,
-        rest_check,
+        kinds,
+        steps: rest.steps,
+        rest_check: rest.rest_check,
     })
+}
+
+/// A pile of parts in the bin that stays simulated between actions: the drop that makes a
+/// scene, and the bin-picking cell, which removes parts, puts others back in new poses and lets
+/// the pile settle again (only what moved is simulated; the rest sleeps).
+pub struct Pile {
+    parts: Vec<PhysicsPart>,
+    bin: BinConfig,
+    world: PhysicsWorld,
+    /// Per part, in spawn order: its body (`None` once removed) and which of `parts` it is.
+    bodies: Vec<(Option<RigidBodyHandle>, usize)>,
+    /// Parts that moved since the pile was last at rest: the ones the rest check wakes.
+    moved: Vec<bool>,
+}
+
+impl Pile {
+    /// Spawns `counts[k]` copies of `parts[k]` above the bin (not yet simulated).
+    pub fn drop(
+        parts: &[&PhysicsPart],
+        counts: &[usize],
+        bin: &BinConfig,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let cell = spawn_cell(parts);
+        let [w, d, h] = bin.inner_mm;
+        let mut world = bin_world(bin, 3.0 * cell);
+
+        let (nx, ny) = (
+            ((w / cell).floor() as usize).max(1),
+            ((d / cell).floor() as usize).max(1),
+        );
+        let mut order: Vec<usize> = counts
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &n)| std::iter::repeat_n(k, n))
+            .collect();
+        shuffle(&mut order, rng);
+        let mut bodies = Vec::with_capacity(order.len());
+        for (i, &k) in order.iter().enumerate() {
+            let layer = i / (nx * ny);
+            let slot = i % (nx * ny);
+            let (gx, gy) = (slot % nx, slot / nx);
+            // Cells are at least `cell` wide; jitter within the slack keeps neighbours apart.
+            let (cw, cd) = (w / nx as f32, d / ny as f32);
+            let x = -w / 2.0 + cw * (gx as f32 + 0.5) + (cw - cell) * (rng.random::<f32>() - 0.5);
+            let y = -d / 2.0 + cd * (gy as f32 + 0.5) + (cd - cell) * (rng.random::<f32>() - 0.5);
+            let z = h + cell * (layer as f32 + 0.5);
+            let q = random_rotation(rng);
+            let start = Isometry3::from_parts(Translation3::new(x, y, z), q);
+            bodies.push((Some(add_part(&mut world, parts[k], &start)), k));
+        }
+        let moved = vec![true; bodies.len()];
+        Self {
+            parts: parts.iter().map(|&p| p.clone()).collect(),
+            bin: *bin,
+            world,
+            bodies,
+            moved,
+        }
+    }
+
+    /// Parts ever spawned (removed ones keep their index).
+    pub fn len(&self) -> usize {
+        self.bodies.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// Whether part `i` is still in the pile.
+    pub fn contains(&self, i: usize) -> bool {
+        self.bodies.get(i).is_some_and(|b| b.0.is_some())
+    }
+
+    /// The parts still in the pile.
+    pub fn present(&self) -> Vec<usize> {
+        (0..self.bodies.len())
+            .filter(|&i| self.contains(i))
+            .collect()
+    }
+
+    /// Which of the given parts part `i` is.
+    pub fn kind(&self, i: usize) -> usize {
+        self.bodies[i].1
+    }
+
+    /// `world_from_obj` of part `i` (mm); the last pose it had if removed.
+    ///
+    /// # Panics
+    /// If `i` was removed.
+    pub fn pose(&self, i: usize) -> Pose {
+        let h = self.bodies[i].0.expect("a part still in the pile");
+        from_rapier(self.world.bodies[h].position())
+    }
+
+    /// Takes part `i` out of the pile (a grasp that lifts it away); parts resting on it wake.
+    pub fn remove(&mut self, i: usize) {
+        if let Some(h) = self.bodies[i].0.take() {
+            self.world.remove_body(h);
+            self.wake_all_near();
+        }
+    }
+
+    /// Puts part `i` at `world_from_obj` at rest (a gripper letting go of it), to fall from there.
+    pub fn place(&mut self, i: usize, world_from_obj: &Pose) {
+        if let Some(h) = self.bodies[i].0 {
+            let body = &mut self.world.bodies[h];
+            body.set_position(to_rapier(world_from_obj), true);
+            body.set_linvel(Vector::ZERO, true);
+            body.set_angvel(Vector::ZERO, true);
+            settle_mode(body, true);
+            body.wake_up(true);
+            self.moved[i] = true;
+        }
+    }
+
+    /// Marks every part as possibly moved (after a removal the parts it touched may slide).
+    fn wake_all_near(&mut self) {
+        for (m, (h, _)) in self.moved.iter_mut().zip(&self.bodies) {
+            if let Some(h) = h {
+                *m |= !self.world.bodies[*h].is_sleeping();
+            }
+        }
+    }
+
+    /// Whether part `i` at `world_from_obj` has its middle inside the real bin: within its
+    /// walls and below its rim (plus half a part).
+    pub fn in_bin(&self, i: usize, world_from_obj: &Pose) -> bool {
+        let cell = spawn_cell(&self.parts.iter().collect::<Vec<_>>());
+        let [w, d, h] = self.bin.inner_mm;
+        let c = (world_from_obj * self.parts[self.kind(i)].middle_mm).coords;
+        c.x.abs() < w / 2.0 && c.y.abs() < d / 2.0 && c.z > 0.0 && c.z < h + cell / 2.0
+    }
+
+    fn handles(&self) -> impl Iterator<Item = (usize, RigidBodyHandle, usize)> + '_ {
+        self.bodies
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &(h, k))| h.map(|h| (i, h, k)))
+    }
+
+    fn poses_now(&self) -> Vec<Pose> {
+        self.handles()
+            .map(|(_, h, _)| from_rapier(self.world.bodies[h].position()))
+            .collect()
+    }
+
+    fn stop_spins(&mut self) {
+        let hs: Vec<_> = self.handles().collect();
+        for (_, h, k) in hs {
+            stop_spin(&mut self.world.bodies[h], self.parts[k].axis);
+        }
+    }
+
+    /// Sets the settling regime on the parts that moved (with eager sleep, or without sleep to
+    /// verify rest).
+    fn settle_moved(&mut self, eager_sleep: bool) {
+        let hs: Vec<_> = self.handles().collect();
+        for (i, h, _) in hs {
+            if self.moved[i] {
+                settle_mode(&mut self.world.bodies[h], eager_sleep);
+            }
+        }
+    }
+
+    /// Simulates until the pile is at rest: the first `free_steps` steps with the drop's light
+    /// damping, then strongly damped with eager sleep; a pile asleep is verified by running the
+    /// parts that moved without sleep for 0.5 s. Afterwards nothing counts as moved.
+    pub fn settle(
+        &mut self,
+        free_steps: usize,
+        max_steps: usize,
+        scene: u32,
+    ) -> Result<Rest, SynthError> {
+        // (Shared shapes: the clone is a few reference counts.)
+        let owned = self.parts.clone();
+        let parts: Vec<&PhysicsPart> = owned.iter().collect();
+        let kinds: Vec<usize> = self.handles().map(|(_, _, k)| k).collect();
+        let mut before = self.poses_now();
+        let mut steps = 0;
+        let mut last_motion = (f32::INFINITY, f32::INFINITY);
+        let mut rest: Option<(Vec<Pose>, (f32, f32))> = None;
+        if free_steps == 0 {
+            self.settle_moved(true);
+        }
+        while steps < max_steps {
+            if steps >= free_steps {
+                self.stop_spins();
+            }
+            self.world.step();
+            steps += 1;
+            if steps == free_steps {
+                // Once the pile has formed: rapier has no rolling resistance, so strong damping
+                // stands in for it, and parts that barely move are put to sleep (frozen):
+                // slender parts lying in contact otherwise jitter on at a few mm/s with tiny
+                // amplitude.
+                self.settle_moved(true);
+            }
+            if steps % REST_CHECK_STEPS == 0 {
+                let now = self.poses_now();
+                last_motion = pile_motion(&parts, &kinds, &before, &now);
+                before = now;
+                self.wake_all_near();
+                if self
+                    .handles()
+                    .all(|(_, h, _)| self.world.bodies[h].is_sleeping())
+                {
+                    // Asleep is not yet at rest: a part may have been frozen while slowly
+                    // tipping. Wake what moved, let it run without sleeping, and keep the pile
+                    // only if nothing moves.
+                    let asleep = self.poses_now();
+                    self.settle_moved(false);
+                    for _ in 0..VERIFY_STEPS {
+                        self.stop_spins();
+                        self.world.step();
+                    }
+                    steps += VERIFY_STEPS;
+                    let (moved, tilt) = pile_motion(&parts, &kinds, &asleep, &self.poses_now());
+                    if moved < REST_MOVE_MM && tilt < REST_TILT_DEG {
+                        rest = Some((asleep, (moved, tilt)));
+                        break;
+                    }
+                    last_motion = (moved, tilt);
+                    self.settle_moved(true);
+                }
+            }
+        }
+        // A pile that never fell asleep but creeps less than the rest thresholds per check
+        // window is at rest as far as the annotation goes (the depth is rendered from these
+        // same poses).
+        if rest.is_none() && last_motion.0 < REST_MOVE_MM && last_motion.1 < REST_TILT_DEG {
+            rest = Some((self.poses_now(), last_motion));
+        }
+        let Some((poses, rest_check)) = rest else {
+            return Err(SynthError::Unsettled {
+                scene,
+                detail: format!(
+                    "after {steps} steps the pile still moves: a part by {:.2} mm or tilts {:.2}°",
+                    last_motion.0, last_motion.1
+                ),
+            });
+        };
+        // What moved goes back to the eager-sleep regime and falls asleep again once stepped.
+        self.settle_moved(true);
+        self.moved.iter_mut().for_each(|m| *m = false);
+        Ok(Rest {
+            steps,
+            rest_check,
+            poses,
+        })
+    }
+}
+
+/// A pile at rest, as [`Pile::settle`] found it.
+pub struct Rest {
+    pub steps: usize,
+    /// Largest displacement (mm) and axis tilt (degrees) of a part in the rest check.
+    pub rest_check: (f32, f32),
+    /// `world_from_obj` of each present part (in [`Pile::present`] order) when it fell asleep.
+    pub poses: Vec<Pose>,
 }
 
 /// A uniformly random rotation (Shoemake's method, from three uniforms).

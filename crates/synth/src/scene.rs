@@ -90,6 +90,24 @@ pub struct Scene {
     pub drops: u32,
 }
 
+/// The noise-free frame of the bin (floor, walls, table; id [`NO_PART`]) and the given parts,
+/// each `(mesh, cam_from_obj, id)`, seen by `camera` from `cam_from_world`.
+pub fn render_bin<'m>(
+    bin: &BinConfig,
+    camera: &CameraConfig,
+    cam_from_world: &Pose,
+    parts: impl IntoIterator<Item = (&'m TriMesh, Pose, u16)>,
+) -> Frame {
+    let mut raster = Rasteriser::new(camera.width, camera.height, camera.intrinsics);
+    for m in bin.render_meshes() {
+        raster.draw(&m, cam_from_world, NO_PART);
+    }
+    for (mesh, cam_from_obj, id) in parts {
+        raster.draw(mesh, &cam_from_obj, id);
+    }
+    raster.finish()
+}
+
 pub fn make_scene(
     r: &SceneRecipe,
     scene_id: u32,
@@ -122,21 +140,18 @@ pub fn make_scene(
     let t = Instant::now();
     let cam_from_world = r.camera.sample_pose(rng);
     let (w, h, k) = (r.camera.width, r.camera.height, r.camera.intrinsics);
-    let mut raster = Rasteriser::new(w, h, k);
-    for m in r.bin.render_meshes() {
-        raster.draw(&m, &cam_from_world, NO_PART);
-    }
     let mut annotated = Vec::new();
+    let mut drawn = Vec::new();
     for (pose, &kind) in settled.poses.iter().zip(&settled.kinds) {
         let cam_from_obj = cam_from_world * pose;
         if kind == 0 {
             annotated.push(cam_from_obj);
-            raster.draw(&r.object.mesh, &cam_from_obj, annotated.len() as u16);
+            drawn.push((&r.object.mesh, cam_from_obj, annotated.len() as u16));
         } else if let Some((mesh, _)) = r.distractor {
-            raster.draw(mesh, &cam_from_obj, DISTRACTOR_ID);
+            drawn.push((mesh, cam_from_obj, DISTRACTOR_ID));
         }
     }
-    let clean = raster.finish();
+    let clean = render_bin(r.bin, r.camera, &cam_from_world, drawn);
     let fulls: Vec<Coverage> = annotated
         .iter()
         .map(|p| coverage(&r.object.mesh, p, &k, w, h))

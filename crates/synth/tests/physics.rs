@@ -84,3 +84,40 @@ fn the_same_seed_settles_the_same_way() {
     assert_eq!(run(4), run(4));
     assert_ne!(run(4), run(5));
 }
+
+/// Golden: a seeded drop's settled poses (the physics stream every dataset is made from). Taken
+/// before `Pile` took over the drop loop, so the refactor is pinned to change nothing.
+#[test]
+fn drop_golden() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let settled = drop_parts(
+        &[&object.physics],
+        &[6],
+        &BinConfig::default(),
+        0,
+        &mut ChaCha8Rng::seed_from_u64(7),
+    )
+    .expect("settles");
+    let t: Vec<[f32; 3]> = settled
+        .poses
+        .iter()
+        .map(|p| p.translation.vector.into())
+        .collect();
+    assert_eq!(settled.poses.len(), GOLDEN_DROP.len());
+    for (got, want) in t.iter().zip(GOLDEN_DROP) {
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-3, "{got:?} vs {want:?}");
+        }
+    }
+    assert_eq!(settled.steps, GOLDEN_DROP_STEPS);
+}
+
+const GOLDEN_DROP: [[f32; 3]; 6] = [
+    [-84.88159, -56.67704, 9.921041],
+    [-68.9996, -50.040356, 9.941501],
+    [29.34245, -54.92022, 9.956268],
+    [44.909832, -54.31077, 9.958435],
+    [76.263756, -65.46216, 9.962018],
+    [-78.86329, -13.214422, -0.04979735],
+];
+const GOLDEN_DROP_STEPS: usize = 420;

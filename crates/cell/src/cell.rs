@@ -1,0 +1,619 @@
+//! The simulated cell: a pile kept in the physics between grasps, the fixed camera above it, the
+//! pose estimator, and the judge. The truth (the pile's poses, which part a detection is) stays
+//! in here; the strategy gets an [`Observation`] and the beliefs made from it.
+
+use std::time::Instant;
+
+use nalgebra::Point3;
+use opde_data::depth::DepthImage;
+use opde_data::intrinsics::Intrinsics;
+use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
+use opde_model::bop_views::case_seed;
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::dataset::DEPTH_SCALE;
+use opde_synth::noise::{NoiseConfig, apply_noise, quantise};
+use opde_synth::object::SynthObject;
+use opde_synth::physics::{Pile, random_rotation};
+use opde_synth::render::{Frame, coverage};
+use opde_synth::scene::render_bin;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::check_range;
+use crate::gripper::{DepthView, GraspGeometry, Gripper, Insertability};
+use crate::picture::{Panel, panel};
+use crate::scorer::{Belief, Scorer};
+use crate::strategy::{Action, ActionKind, Strategy};
+use crate::{CellError, Estimator};
+
+/// Simulation steps a re-settle may take (10 s simulated).
+const MAX_SETTLE_STEPS: usize = 2400;
+/// Drops tried before giving up on a pile that will not settle (as a scene's drop does).
+const MAX_DROPS: u32 = 8;
+/// Where a caught part is dropped back from (mm above the surface under it).
+const CAUGHT_DROP_MM: f32 = 10.0;
+/// Stream offsets: the strategy's and the in-hand check's randomness apart from the world's.
+const STRATEGY_STREAM: u64 = 0x5354_5241_5445_4759;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CellConfig {
+    /// Parts dropped into the bin at the start.
+    pub parts: usize,
+    /// Correct insertions to stop after (K).
+    pub insertions: usize,
+    /// Grasps to stop after at the latest (failed ones count).
+    pub grasp_budget: usize,
+    /// Parts seen less than this share of their pixels are not detected.
+    pub min_visib: f32,
+    pub estimator: Estimator,
+    pub gripper: Gripper,
+    pub insertability: Insertability,
+    /// The previous system's in-hand check: a part about to be inserted wrongly is caught (a
+    /// second camera sees it in the hand) and put back by a random drop instead.
+    pub in_hand_check: bool,
+    pub camera: CameraConfig,
+    pub noise: NoiseConfig,
+    pub bin: BinConfig,
+}
+
+impl CellConfig {
+    pub fn validate(&self) -> Result<(), CellError> {
+        check_range(self.parts as f64, 1.0, 200.0, "the parts dropped", "1–200")?;
+        check_range(
+            self.insertions as f64,
+            1.0,
+            1000.0,
+            "the insertions",
+            "1–1000",
+        )?;
+        check_range(
+            self.grasp_budget as f64,
+            1.0,
+            10_000.0,
+            "the grasp budget",
+            "1–10000",
+        )?;
+        check_range(
+            self.min_visib.into(),
+            0.0,
+            1.0,
+            "the minimum visibility",
+            "0–1",
+        )?;
+        self.estimator.validate()?;
+        self.gripper.validate()?;
+        self.bin.validate()?;
+        Ok(())
+    }
+}
+
+/// One part the estimator found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// The estimator's initial pose.
+    pub cam_from_obj_init: Pose,
+    /// Pixels of the part in view (its detection mask).
+    pub visible_px: usize,
+}
+
+/// What the strategy may look at: the depth the camera took, its cloud, the camera's pose in the
+/// cell (calibrated), and the estimator's detections. No truth.
+pub struct Observation {
+    pub width: u32,
+    pub height: u32,
+    pub intrinsics: Intrinsics,
+    pub cam_from_world: Pose,
+    /// The noisy depth, mm (0: no data).
+    pub depth_mm: Vec<f32>,
+    pub cloud: PointCloud,
+    pub detections: Vec<Detection>,
+}
+
+impl Observation {
+    pub fn view(&self) -> DepthView<'_> {
+        DepthView {
+            width: self.width,
+            height: self.height,
+            intrinsics: self.intrinsics,
+            cam_from_world: self.cam_from_world,
+            depth_mm: &self.depth_mm,
+            ignore: None,
+        }
+    }
+}
+
+/// How a step ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "result", rename_all = "kebab-case")]
+pub enum StepResult {
+    Inserted {
+        correct: bool,
+    },
+    /// The in-hand check caught a wrong insertion; the part was dropped back.
+    Caught,
+    /// Re-placed; whether the part truly is insertable now.
+    Aligned {
+        insertable_now: bool,
+    },
+    Flipped,
+    /// The grasp did not hold: `occluded` (something above the part) or `missed` (the believed
+    /// grasp point is off the part).
+    Failed {
+        why: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    pub step: usize,
+    pub action: ActionKind,
+    /// Index of the grasped detection in this step's observation.
+    pub detection: usize,
+    pub confidence: f32,
+    pub certain: bool,
+    pub detections: usize,
+    pub certain_detections: usize,
+    #[serde(flatten)]
+    pub result: StepResult,
+    /// Parts left in the bin after the step (and parts that fell out of it).
+    pub parts_left: usize,
+    pub fell_out: usize,
+    pub physics_steps: usize,
+    pub seconds: f64,
+}
+
+/// Why an episode stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stop {
+    /// K correct insertions made.
+    Done,
+    /// The grasp budget ran out first.
+    Budget,
+    /// Nothing left to grasp (no detection, or every grasp point failed).
+    Empty,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    pub seed: u64,
+    pub strategy: String,
+    pub grasps: usize,
+    pub correct: usize,
+    pub incorrect: usize,
+    pub failures: usize,
+    pub inserts: usize,
+    pub aligns: usize,
+    pub flips: usize,
+    pub caught: usize,
+    /// Alignments after which the part was truly insertable.
+    pub aligned_insertable: usize,
+    pub fell_out: usize,
+    pub stop: Stop,
+    pub seconds: f64,
+    pub steps: Vec<StepRecord>,
+}
+
+pub struct Cell<'a> {
+    object: &'a SynthObject,
+    config: CellConfig,
+    frame: SymmetryFrame,
+    grid: CandidateGrid,
+    vertices: Vec<Point3<f32>>,
+    pile: Pile,
+    cam_from_world: Pose,
+    /// The world's randomness: the drop, the camera, sensor noise, the estimator.
+    rng: ChaCha8Rng,
+    /// The last observation's truth: which pile part each detection is, and its clean render.
+    sources: Vec<usize>,
+    clean: Option<Frame>,
+    fell_out: usize,
+}
+
+impl<'a> Cell<'a> {
+    /// Drops `config.parts` copies of `object` (seeded) and mounts the camera above the bin.
+    pub fn new(
+        object: &'a SynthObject,
+        config: CellConfig,
+        grid: CandidateGrid,
+        seed: u64,
+    ) -> Result<Self, CellError> {
+        config.validate()?;
+        config.bin.check_fits(2.0 * object.spec.radius_mm)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // A pile that does not come to rest is dropped again (the stream goes on, so this stays
+        // deterministic).
+        let mut attempt = 1;
+        let pile = loop {
+            let mut pile = Pile::drop(&[&object.physics], &[config.parts], &config.bin, &mut rng);
+            match pile.settle(opde_synth::physics::SETTLE_AFTER_STEPS, MAX_SETTLE_STEPS, 0) {
+                Ok(_) => break pile,
+                Err(opde_synth::SynthError::Unsettled { .. }) if attempt < MAX_DROPS => {
+                    attempt += 1
+                }
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let mut cell = Self {
+            object,
+            frame: object.spec.frame(),
+            grid,
+            vertices: object.mesh.vertices.clone(),
+            pile,
+            cam_from_world: config.camera.sample_pose(&mut rng),
+            config,
+            rng,
+            sources: Vec::new(),
+            clean: None,
+            fell_out: 0,
+        };
+        cell.remove_fallen();
+        Ok(cell)
+    }
+
+    pub fn geometry(&self) -> GraspGeometry<'_> {
+        GraspGeometry {
+            vertices: &self.vertices,
+            frame: self.frame,
+            radius_mm: self.object.spec.axis_radius_mm,
+        }
+    }
+
+    /// Parts still in the bin.
+    pub fn parts_left(&self) -> usize {
+        self.pile.present().len()
+    }
+
+    /// `world_from_obj` of every part in the bin (the truth; for tests and pictures).
+    pub fn truth(&self) -> Vec<Pose> {
+        self.pile
+            .present()
+            .iter()
+            .map(|&i| self.pile.pose(i))
+            .collect()
+    }
+
+    /// Moves every part in the bin to the given poses (the truth scrambled, for the test that
+    /// the strategy never reads it).
+    pub fn set_truth(&mut self, poses: &[Pose]) {
+        for (i, p) in self.pile.present().into_iter().zip(poses) {
+            self.pile.place(i, p);
+        }
+    }
+
+    /// Renders the bin, adds the sensor's noise and runs the estimator on every part in view.
+    pub fn observe(&mut self) -> Result<Observation, CellError> {
+        let cam = &self.config.camera;
+        let present = self.pile.present();
+        let poses: Vec<Pose> = present
+            .iter()
+            .map(|&i| self.cam_from_world * self.pile.pose(i))
+            .collect();
+        let clean = render_bin(
+            &self.config.bin,
+            cam,
+            &self.cam_from_world,
+            present
+                .iter()
+                .zip(&poses)
+                .map(|(&i, p)| (&self.object.mesh, *p, (i + 1) as u16)),
+        );
+        let mut visible = vec![0usize; self.pile.len() + 1];
+        for &id in &clean.ids {
+            if let Some(v) = visible.get_mut(id as usize) {
+                *v += 1;
+            }
+        }
+        let mut noisy = clean.depth_mm.clone();
+        if !self.config.noise.is_none() {
+            apply_noise(
+                &mut noisy,
+                cam.width,
+                cam.height,
+                &self.config.noise,
+                &mut self.rng,
+            );
+        }
+        let depth = quantise(&noisy, DEPTH_SCALE);
+        let depth_mm: Vec<f32> = depth.iter().map(|&d| d as f32 * DEPTH_SCALE).collect();
+        let cloud = opde_data::depth::depth_to_cloud(
+            &DepthImage {
+                width: cam.width,
+                height: cam.height,
+                data: depth,
+            },
+            &cam.intrinsics,
+            DEPTH_SCALE,
+        )
+        .to_cloud();
+        self.sources.clear();
+        let mut detections = Vec::new();
+        for (&i, cam_from_obj) in present.iter().zip(&poses) {
+            let seen = visible[i + 1];
+            if seen == 0 {
+                continue;
+            }
+            let full = coverage(
+                &self.object.mesh,
+                cam_from_obj,
+                &cam.intrinsics,
+                cam.width,
+                cam.height,
+            )
+            .count();
+            if full == 0 || (seen as f32) < self.config.min_visib * full as f32 {
+                continue;
+            }
+            let init = self
+                .config
+                .estimator
+                .initial_pose(cam_from_obj, &self.frame, &mut self.rng);
+            detections.push(Detection {
+                cam_from_obj_init: init,
+                visible_px: seen,
+            });
+            self.sources.push(i);
+        }
+        self.clean = Some(clean);
+        Ok(Observation {
+            width: cam.width,
+            height: cam.height,
+            intrinsics: cam.intrinsics,
+            cam_from_world: self.cam_from_world,
+            depth_mm,
+            cloud,
+            detections,
+        })
+    }
+
+    /// Carries out `action` on the part behind its detection, judges it, and lets the pile
+    /// settle. Returns the result and the physics steps taken.
+    pub fn execute(
+        &mut self,
+        action: &Action,
+        obs: &Observation,
+        belief: &Belief,
+    ) -> Result<(StepResult, usize), CellError> {
+        let src = self.sources[action.detection];
+        let world_from_obj = self.pile.pose(src);
+        let clean = self.clean.as_ref().expect("observe() before execute()");
+        let view = DepthView {
+            width: clean.width,
+            height: clean.height,
+            intrinsics: self.config.camera.intrinsics,
+            cam_from_world: self.cam_from_world,
+            depth_mm: &clean.depth_mm,
+            ignore: Some((&clean.ids, (src + 1) as u16)),
+        };
+        // (Built from the fields, not `self.geometry()`, so the rng below stays borrowable.)
+        let geometry = GraspGeometry {
+            vertices: &self.vertices,
+            frame: self.frame,
+            radius_mm: self.object.spec.axis_radius_mm,
+        };
+        let gripper = self.config.gripper;
+        if !geometry.approach_free(&world_from_obj, &view, &gripper, gripper.clearance_mm) {
+            return Ok((failed("occluded"), 0));
+        }
+        let offset = (geometry.grasp_point(&action.world_from_obj_believed)
+            - geometry.grasp_point(&world_from_obj))
+        .norm();
+        if offset > gripper.max_offset_mm {
+            return Ok((failed("missed"), 0));
+        }
+        // The part in the hand: what the gripper does to the believed pose it does to the true.
+        let held =
+            |release: &Pose| release * action.world_from_obj_believed.inverse() * world_from_obj;
+        let result = match action.kind {
+            ActionKind::Insert => {
+                let correct = insertion_correct(
+                    belief,
+                    &obs.detections[action.detection].cam_from_obj_init,
+                    &(self.cam_from_world * world_from_obj),
+                    &self.grid,
+                    &self.frame,
+                );
+                if !correct && self.config.in_hand_check {
+                    let turn = random_rotation(&mut self.rng);
+                    let release = geometry.release_pose(
+                        &action.world_from_obj_believed,
+                        turn,
+                        &obs.view(),
+                        &gripper,
+                        self.config.bin.inner_mm,
+                        CAUGHT_DROP_MM,
+                    );
+                    self.pile.place(src, &held(&release));
+                    StepResult::Caught
+                } else {
+                    self.pile.remove(src);
+                    StepResult::Inserted { correct }
+                }
+            }
+            ActionKind::Align | ActionKind::Flip => {
+                let release = action.release.expect("a re-orientation has a release pose");
+                self.pile.place(src, &held(&release));
+                if action.kind == ActionKind::Flip {
+                    StepResult::Flipped
+                } else {
+                    StepResult::Aligned {
+                        insertable_now: false,
+                    }
+                }
+            }
+        };
+        // A pile still creeping after 10 s gets 10 s more before the step counts as an error.
+        let rest = match self.pile.settle(0, MAX_SETTLE_STEPS, 0) {
+            Err(opde_synth::SynthError::Unsettled { .. }) => {
+                self.pile.settle(0, MAX_SETTLE_STEPS, 0)?
+            }
+            r => r?,
+        };
+        self.remove_fallen();
+        let result = match result {
+            StepResult::Aligned { .. } => StepResult::Aligned {
+                insertable_now: self.pile.contains(src)
+                    && self
+                        .config
+                        .insertability
+                        .allows(&self.pile.pose(src), &self.frame),
+            },
+            r => r,
+        };
+        Ok((result, rest.steps))
+    }
+
+    /// Parts that left the bin (a flip that bounced out) are gone from the cell.
+    fn remove_fallen(&mut self) {
+        for i in self.pile.present() {
+            if !self.pile.in_bin(i, &self.pile.pose(i)) {
+                self.pile.remove(i);
+                self.fell_out += 1;
+            }
+        }
+    }
+
+    /// The step's picture: the observed depth with the chosen part's believed outline, coloured
+    /// by what happened.
+    pub fn panel(
+        &self,
+        obs: &Observation,
+        action: &Action,
+        result: &StepResult,
+        step: usize,
+    ) -> Panel {
+        let cam = &self.config.camera;
+        let cam_from_obj = self.cam_from_world * action.world_from_obj_believed;
+        let outline = coverage(
+            &self.object.mesh,
+            &cam_from_obj,
+            &cam.intrinsics,
+            cam.width,
+            cam.height,
+        );
+        let crop = crate::picture::bin_crop(&self.config.bin, cam, &self.cam_from_world);
+        let (colour, what) = crate::picture::describe(action, result);
+        panel(obs, crop, &outline, colour, &format!("{step}: {what}"))
+    }
+}
+
+/// The judge of an insertion: the part truly at `cam_from_obj_true` is inserted rightly when
+/// its ground-truth bin, seen from the initial pose the belief was made from, lies in what the
+/// belief decided (its reflection; for the pose task also its revolution window). An uncertain
+/// belief is never right to insert.
+pub fn insertion_correct(
+    belief: &Belief,
+    cam_from_obj_init: &Pose,
+    cam_from_obj_true: &Pose,
+    grid: &CandidateGrid,
+    frame: &SymmetryFrame,
+) -> bool {
+    let truth = grid.ground_truth_bin(cam_from_obj_init, cam_from_obj_true, frame);
+    belief
+        .outcome
+        .is_correct(truth, grid.revolutions())
+        .unwrap_or(false)
+}
+
+fn failed(why: &str) -> StepResult {
+    StepResult::Failed { why: why.into() }
+}
+
+/// Runs the strategy in the cell until `config.insertions` correct insertions, the grasp budget,
+/// or an empty bin. `on_step` sees every step (for a progress bar, and a panel when `pictures`).
+pub fn run_episode(
+    object: &SynthObject,
+    config: CellConfig,
+    scorer: &Scorer,
+    seed: u64,
+    pictures: bool,
+    mut on_step: impl FnMut(&StepRecord, Option<Panel>),
+) -> Result<Episode, CellError> {
+    let started = Instant::now();
+    let mut cell = Cell::new(object, config, scorer.grid(), seed)?;
+    let mut strategy = Strategy::new(config.insertability, config.gripper, seed ^ STRATEGY_STREAM);
+    let mut ep = Episode {
+        seed,
+        strategy: scorer.name().into(),
+        grasps: 0,
+        correct: 0,
+        incorrect: 0,
+        failures: 0,
+        inserts: 0,
+        aligns: 0,
+        flips: 0,
+        caught: 0,
+        aligned_insertable: 0,
+        fell_out: 0,
+        stop: Stop::Budget,
+        seconds: 0.0,
+        steps: Vec::new(),
+    };
+    while ep.correct < config.insertions && ep.grasps < config.grasp_budget {
+        let t = Instant::now();
+        let obs = cell.observe()?;
+        let beliefs = obs
+            .detections
+            .iter()
+            .enumerate()
+            .map(|(d, det)| {
+                let seed = case_seed(seed, ep.grasps as u32, 0, d, 0);
+                scorer.believe(&obs.cloud, &det.cam_from_obj_init, &cell.frame, seed)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let geometry = cell.geometry();
+        let Some(action) = strategy.choose(&obs, &beliefs, &geometry, config.bin.inner_mm) else {
+            ep.stop = Stop::Empty;
+            break;
+        };
+        let belief = &beliefs[action.detection];
+        let (result, physics_steps) = cell.execute(&action, &obs, belief)?;
+        let succeeded = !matches!(result, StepResult::Failed { .. });
+        strategy.grasp_done(&action, &cell.geometry(), succeeded);
+        ep.grasps += 1;
+        match &action.kind {
+            ActionKind::Insert => ep.inserts += 1,
+            ActionKind::Align => ep.aligns += 1,
+            ActionKind::Flip => ep.flips += 1,
+        }
+        match &result {
+            StepResult::Inserted { correct: true } => ep.correct += 1,
+            StepResult::Inserted { correct: false } => ep.incorrect += 1,
+            StepResult::Caught => ep.caught += 1,
+            StepResult::Aligned { insertable_now } => {
+                ep.aligned_insertable += usize::from(*insertable_now)
+            }
+            StepResult::Flipped => {}
+            StepResult::Failed { .. } => ep.failures += 1,
+        }
+        let record = StepRecord {
+            step: ep.grasps,
+            action: action.kind,
+            detection: action.detection,
+            confidence: action.confidence,
+            certain: belief.is_certain(),
+            detections: obs.detections.len(),
+            certain_detections: beliefs.iter().filter(|b| b.is_certain()).count(),
+            result,
+            parts_left: cell.parts_left(),
+            fell_out: cell.fell_out,
+            physics_steps,
+            seconds: t.elapsed().as_secs_f64(),
+        };
+        let picture = pictures.then(|| cell.panel(&obs, &action, &record.result, ep.grasps));
+        on_step(&record, picture);
+        ep.steps.push(record);
+        if cell.parts_left() == 0 {
+            ep.stop = Stop::Empty;
+            break;
+        }
+    }
+    if ep.correct >= config.insertions {
+        ep.stop = Stop::Done;
+    }
+    ep.fell_out = cell.fell_out;
+    ep.seconds = started.elapsed().as_secs_f64();
+    Ok(ep)
+}

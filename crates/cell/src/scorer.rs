@@ -1,0 +1,146 @@
+//! What the strategy believes about each detected part: opde's distribution and the task's
+//! decision, or (the baseline) the estimator's pose taken as it is.
+
+use opde_eval::{Decision, Outcome, Rule, Window};
+use opde_geom::{Bin, CandidateGrid, PointCloud, Pose, SymmetryFrame};
+use opde_model::Predictor;
+
+use crate::CellError;
+
+/// One detected part as the strategy sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Belief {
+    /// The decision for the task (certain or not) relative to the initial pose.
+    pub outcome: Outcome,
+    /// The rule's own confidence (mass) in that decision; 1 for the baseline.
+    pub confidence: f32,
+    /// The believed pose: the decided candidate when certain, else the initial pose.
+    pub cam_from_obj: Pose,
+}
+
+impl Belief {
+    pub fn is_certain(&self) -> bool {
+        self.outcome.is_certain()
+    }
+}
+
+/// How a detection becomes a belief.
+pub enum Scorer<'a> {
+    /// opde: the model's distribution, decided by the task's rule (its certified threshold).
+    Distribution {
+        predictor: &'a Predictor,
+        rule: Rule,
+    },
+    /// The previous system: the estimator's pose is believed as it is, for a task's window
+    /// (`None`: the reflection task).
+    AsEstimated {
+        window_deg: Option<f32>,
+        grid: CandidateGrid,
+    },
+}
+
+impl Scorer<'_> {
+    /// The grid decisions are made on (and judged against).
+    pub fn grid(&self) -> CandidateGrid {
+        match self {
+            Scorer::Distribution { predictor, .. } => *predictor.grid(),
+            Scorer::AsEstimated { grid, .. } => *grid,
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scorer::Distribution { .. } => "distribution",
+            Scorer::AsEstimated { .. } => "baseline",
+        }
+    }
+
+    /// The belief about the part detected at `cam_from_obj_init` in `cloud`.
+    pub fn believe(
+        &self,
+        cloud: &PointCloud,
+        cam_from_obj_init: &Pose,
+        frame: &SymmetryFrame,
+        seed: u64,
+    ) -> Result<Belief, CellError> {
+        match self {
+            Scorer::AsEstimated { window_deg, grid } => {
+                let decision = match window_deg {
+                    None => Decision::Reflection {
+                        reflection: 0,
+                        mass: 1.0,
+                    },
+                    Some(w) => Decision::Pose {
+                        window: centred_window(grid, *w),
+                    },
+                };
+                Ok(Belief {
+                    outcome: Outcome::Certain(decision),
+                    confidence: 1.0,
+                    cam_from_obj: *cam_from_obj_init,
+                })
+            }
+            Scorer::Distribution { predictor, rule } => {
+                let grid = *predictor.grid();
+                let d = match predictor.predict(cloud, cam_from_obj_init, seed) {
+                    Ok(p) => p.distribution,
+                    // Too few points in the crop: nothing to believe, like a hidden part.
+                    Err(e) => {
+                        return Ok(Belief {
+                            outcome: Outcome::Uncertain {
+                                reason: e.to_string(),
+                                best_mass: 0.0,
+                            },
+                            confidence: 0.0,
+                            cam_from_obj: *cam_from_obj_init,
+                        });
+                    }
+                };
+                let outcome = rule.decide(&d)?;
+                let confidence = outcome.confidence();
+                let bin = match &outcome {
+                    Outcome::Certain(Decision::Reflection { reflection, .. }) => {
+                        let half = d.half(*reflection);
+                        let a = (0..half.len())
+                            .max_by(|&i, &j| half[i].total_cmp(&half[j]))
+                            .unwrap_or(0);
+                        Bin {
+                            reflection: *reflection,
+                            revolution: a as u32,
+                        }
+                    }
+                    Outcome::Certain(Decision::Pose { window }) => Bin {
+                        reflection: window.reflection,
+                        revolution: (window.start + window.len / 2) % grid.revolutions(),
+                    },
+                    Outcome::Certain(Decision::NFold { windows, .. }) => Bin {
+                        reflection: windows[0].reflection,
+                        revolution: (windows[0].start + windows[0].len / 2) % grid.revolutions(),
+                    },
+                    Outcome::Uncertain { .. } => Bin {
+                        reflection: 0,
+                        revolution: 0,
+                    },
+                };
+                Ok(Belief {
+                    cam_from_obj: grid.candidate(cam_from_obj_init, frame, bin),
+                    outcome,
+                    confidence,
+                })
+            }
+        }
+    }
+}
+
+/// The grid's window of `window_deg` centred on revolution 0 of reflection 0: the
+/// estimator's own pose as a pose decision.
+fn centred_window(grid: &CandidateGrid, window_deg: f32) -> Window {
+    let b = grid.revolutions();
+    let len = ((window_deg / grid.step_deg()).ceil() as u32).clamp(1, b);
+    Window {
+        reflection: 0,
+        start: (b - len / 2) % b,
+        len,
+        mass: 1.0,
+    }
+}

@@ -1,0 +1,42 @@
+use std::path::PathBuf;
+
+use opde_cell::{CellConfig, Estimator, Gripper, Insertability};
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::noise::NoiseConfig;
+
+/// A tiny cell: a few parts in a small bin under the small camera, so an episode takes seconds.
+pub fn tiny(parts: usize, insertability: Insertability) -> CellConfig {
+    CellConfig {
+        parts,
+        insertions: parts,
+        grasp_budget: 3 * parts,
+        min_visib: 0.5,
+        estimator: Estimator::coin_flip(),
+        gripper: Gripper::default(),
+        insertability,
+        in_hand_check: false,
+        camera: CameraConfig::small(),
+        noise: NoiseConfig::default(),
+        bin: BinConfig {
+            inner_mm: [120.0, 90.0, 40.0],
+            wall_mm: 5.0,
+        },
+    }
+}
+
+/// An estimator that is always right (no swapped ends, the revolution exact, no noise).
+pub fn perfect() -> Estimator {
+    Estimator {
+        wrong_reflection: 0.0,
+        revolution_right: 1.0,
+        revolution_sigma_deg: 0.0,
+        noise: opde_geom::PoseNoise::NONE,
+    }
+}
+
+pub fn shipped(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models")
+        .join(name)
+}

@@ -1,0 +1,153 @@
+//! Whole episodes in a tiny cell: a step of each kind, a never-certain policy flipping to its
+//! budget, the strategy blind to the truth, and determinism for a seed.
+
+use opde_cell::{
+    ActionKind, Cell, Episode, Insertability, Scorer, StepResult, Stop, Strategy, run_episode,
+};
+use opde_geom::CandidateGrid;
+use opde_model::{Predictor, device_by_name};
+use opde_synth::object::SynthObject;
+
+use crate::common::{perfect, shipped, tiny};
+
+fn baseline(window_deg: Option<f32>) -> Scorer<'static> {
+    Scorer::AsEstimated {
+        window_deg,
+        grid: CandidateGrid::default(),
+    }
+}
+
+fn kinds(ep: &Episode) -> Vec<ActionKind> {
+    ep.steps.iter().map(|s| s.action).collect()
+}
+
+#[test]
+fn a_trusted_estimator_inserts_every_part_rightly() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
+    config.estimator = perfect();
+    let ep = run_episode(&object, config, &baseline(None), 11, false, |_, _| {}).expect("runs");
+    assert!(ep.inserts >= 1, "{:?}", kinds(&ep));
+    assert_eq!(ep.incorrect, 0, "{ep:#?}");
+    assert_eq!(ep.correct + ep.failures + ep.aligns + ep.flips, ep.grasps);
+}
+
+#[test]
+fn a_certain_part_that_is_not_insertable_is_aligned_and_then_is() {
+    let object = SynthObject::load("builtin:object-2", 2).expect("built in");
+    let mut config = tiny(4, Insertability::Upright { max_deg: 20.0 });
+    config.estimator = perfect();
+    let (mut aligns, mut made_insertable) = (0, 0);
+    for seed in 1..=3 {
+        let ep = run_episode(
+            &object,
+            config,
+            &baseline(Some(15.0)),
+            seed,
+            false,
+            |_, _| {},
+        )
+        .expect("runs");
+        assert_eq!(
+            ep.incorrect, 0,
+            "a perfect estimator never inserts wrongly: {ep:#?}"
+        );
+        aligns += ep.aligns;
+        made_insertable += ep.aligned_insertable;
+        // An aligned part comes next and is inserted: the step after an alignment that made
+        // the part insertable is an insertion.
+        for w in ep.steps.windows(2) {
+            if w[0].result
+                == (StepResult::Aligned {
+                    insertable_now: true,
+                })
+            {
+                assert_eq!(w[1].action, ActionKind::Insert, "{:?}", kinds(&ep));
+            }
+        }
+    }
+    assert!(
+        aligns >= 1 && made_insertable >= 1,
+        "{aligns} aligns, {made_insertable} made insertable"
+    );
+}
+
+#[test]
+fn a_policy_that_is_never_certain_flips_until_its_budget() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let predictor = Predictor::load(&shipped("object-1"), &device_by_name("cpu").expect("cpu"))
+        .expect("the shipped model");
+    // object-1's pose rule is not certified: it decides nothing.
+    let rule = predictor
+        .meta()
+        .rules(&["pose"], 15.0, None)
+        .expect("rules")
+        .remove(0);
+    assert!(!rule.decides());
+    let scorer = Scorer::Distribution {
+        predictor: &predictor,
+        rule,
+    };
+    let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
+    config.grasp_budget = 3;
+    let ep = run_episode(&object, config, &scorer, 5, false, |_, _| {}).expect("runs");
+    assert_eq!(ep.stop, Stop::Budget);
+    assert_eq!(ep.grasps, 3);
+    assert_eq!(ep.flips, 3, "{:?}", kinds(&ep));
+    assert_eq!(ep.inserts + ep.correct + ep.incorrect, 0);
+    assert!(ep.steps.iter().all(|s| s.certain_detections == 0));
+}
+
+/// The strategy sees only the observation and the beliefs: moving every part after the
+/// observation was made leaves its choice as it was.
+#[test]
+fn scrambling_the_truth_after_the_drop_leaves_the_chosen_action_unchanged() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let config = tiny(5, Insertability::Lying { max_deg: 30.0 });
+    let grid = CandidateGrid::default();
+    let scorer = baseline(None);
+    let mut cell = Cell::new(&object, config, grid, 8).expect("drops");
+    let obs = cell.observe().expect("observes");
+    assert!(!obs.detections.is_empty());
+    let beliefs: Vec<_> = obs
+        .detections
+        .iter()
+        .map(|d| scorer.believe(&obs.cloud, &d.cam_from_obj_init, &object.spec.frame(), 0))
+        .collect::<Result<_, _>>()
+        .expect("believes");
+    let choose = |cell: &Cell| {
+        Strategy::new(config.insertability, config.gripper, 99).choose(
+            &obs,
+            &beliefs,
+            &cell.geometry(),
+            config.bin.inner_mm,
+        )
+    };
+    let before = choose(&cell);
+    let truth = cell.truth();
+    let scrambled: Vec<_> = truth
+        .iter()
+        .rev()
+        .map(|p| opde_geom::Pose::from_parts(p.translation, p.rotation.inverse()))
+        .collect();
+    cell.set_truth(&scrambled);
+    assert_ne!(cell.truth(), truth);
+    assert_eq!(choose(&cell), before);
+    assert!(before.is_some());
+}
+
+#[test]
+fn the_same_seed_runs_the_same_episode() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let config = tiny(4, Insertability::Lying { max_deg: 30.0 });
+    let run = |seed| {
+        let mut ep =
+            run_episode(&object, config, &baseline(None), seed, false, |_, _| {}).expect("runs");
+        ep.seconds = 0.0;
+        ep.steps.iter_mut().for_each(|s| s.seconds = 0.0);
+        ep
+    };
+    let a = run(21);
+    assert_eq!(a, run(21));
+    assert_ne!(a.steps, run(22).steps);
+}

@@ -1,0 +1,5 @@
+//! opde-cell's tests: one binary, a module per concern.
+
+mod common;
+mod episodes;
+mod rules;

@@ -1,0 +1,267 @@
+//! `opde cell`: the bin-picking cell simulated (opde-cell) for a part and its model, both
+//! strategies over the same seeded bins, the paper's bin-picking table, a strip per strategy.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use opde_cell::{
+    CellConfig, Episode, Estimator, Gripper, Insertability, Panel, Scorer, Summary,
+    binomial_two_sided, run_episode, write_strip,
+};
+use opde_model::{Predictor, check_object, device_by_name};
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::noise::NoiseConfig;
+use opde_synth::object::SynthObject;
+
+use crate::args::CellArgs;
+use crate::out::outln;
+
+/// Columns of a strip.
+const STRIP_COLUMNS: usize = 5;
+
+/// The shipped model of a built-in part: `models/NAME` in the working directory, else in this
+/// source tree.
+pub fn shipped_model(name: &str) -> PathBuf {
+    let local = Path::new("models").join(name);
+    if local.join("model.json").exists() {
+        return local;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models")
+        .join(name)
+}
+
+/// The validated settings of one `opde cell` run.
+struct Settings {
+    object: SynthObject,
+    model: PathBuf,
+    task: String,
+    strategies: Vec<&'static str>,
+    config: CellConfig,
+    seeds: std::ops::Range<u64>,
+    pictures: u64,
+}
+
+impl Settings {
+    fn from_args(a: &CellArgs) -> Result<Self> {
+        let object = SynthObject::load(&a.part, 1)?;
+        let name = object.spec.name.clone();
+        let builtin = a.part.starts_with(opde_synth::parts::BUILTIN_PREFIX);
+        let model = match (&a.model, builtin) {
+            (Some(m), _) => m.clone(),
+            (None, true) => shipped_model(&name),
+            (None, false) => bail!("--model is needed for a part that is not built in"),
+        };
+        let task = a.task.clone().unwrap_or_else(|| {
+            if name == "object-2" {
+                "pose"
+            } else {
+                "reflection"
+            }
+            .into()
+        });
+        if task != "reflection" && task != "pose" {
+            bail!("--task must be reflection or pose, got {task:?}");
+        }
+        let strategies = match a.strategy.as_str() {
+            "both" => vec!["distribution", "baseline"],
+            "distribution" => vec!["distribution"],
+            "baseline" => vec!["baseline"],
+            s => bail!("--strategy must be both, distribution or baseline, got {s:?}"),
+        };
+        if a.seeds == 0 || a.seeds > 10_000 {
+            bail!("--seeds must be within 1..=10000, got {}", a.seeds);
+        }
+        let mut estimator = Estimator::coin_flip();
+        if let Some(w) = a.wrong_reflection {
+            estimator.wrong_reflection = w;
+            estimator.revolution_right = 1.0 - w;
+        }
+        if let Some(r) = a.revolution_right {
+            estimator.revolution_right = r;
+        }
+        estimator.revolution_sigma_deg = a.revolution_sigma;
+        let [lo, hi] = object.spec.axis_extent_mm;
+        let insertability = match &a.insertable {
+            Some(s) => Insertability::parse(s).map_err(|m| anyhow::anyhow!("--insertable: {m}"))?,
+            None => Insertability::for_shape(hi - lo, object.spec.axis_radius_mm),
+        };
+        let config = CellConfig {
+            parts: a.parts,
+            insertions: a.insertions,
+            grasp_budget: a.grasp_budget.unwrap_or(4 * a.insertions),
+            min_visib: a.min_visib,
+            estimator,
+            gripper: Gripper::default(),
+            insertability,
+            in_hand_check: a.in_hand_check,
+            camera: CameraConfig::zivid(),
+            noise: NoiseConfig::default(),
+            bin: BinConfig::default(),
+        };
+        config.validate()?;
+        Ok(Self {
+            object,
+            model,
+            task,
+            strategies,
+            config,
+            seeds: a.first_seed..a.first_seed.saturating_add(a.seeds),
+            pictures: a.pictures,
+        })
+    }
+}
+
+pub fn run(a: CellArgs) -> Result<()> {
+    let started = Instant::now();
+    let s = Settings::from_args(&a)?;
+    let predictor = Predictor::load(&s.model, &device_by_name("cpu")?)
+        .with_context(|| format!("the cell needs a model of the part: {}", s.model.display()))?;
+    check_object(predictor.meta(), &s.object.spec)?;
+    let rule = predictor
+        .meta()
+        .rules(&[s.task.as_str()], a.window_deg, a.tau)?
+        .remove(0);
+    let window = (s.task == "pose").then_some(a.window_deg);
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
+    let c = &s.config;
+    outln!(
+        "cell: {} × {} in a {:.0} × {:.0} × {:.0} mm bin, Zivid-like camera, sensor noise on; model {}",
+        c.parts,
+        s.object.spec.name,
+        c.bin.inner_mm[0],
+        c.bin.inner_mm[1],
+        c.bin.inner_mm[2],
+        s.model.display()
+    );
+    outln!("  task {}: {}", s.task, rule.describe());
+    outln!(
+        "  estimator: ends swapped {:.1} %, revolution locked {:.1} % (σ {}°) else uniform, noise {} mm / {}° / {}°",
+        100.0 * c.estimator.wrong_reflection,
+        100.0 * c.estimator.revolution_right,
+        c.estimator.revolution_sigma_deg,
+        c.estimator.noise.translation_mm,
+        c.estimator.noise.tilt_deg,
+        c.estimator.noise.twist_deg
+    );
+    outln!(
+        "  insertable: {}; top-down gripper, ±90° wrist, {} mm finger room; stop at {} correct insertions or {} grasps; bins seeds {}..={}{}",
+        c.insertability.describe(),
+        c.gripper.finger_mm,
+        c.insertions,
+        c.grasp_budget,
+        s.seeds.start,
+        s.seeds.end - 1,
+        if c.in_hand_check {
+            "; baseline with an in-hand check"
+        } else {
+            ""
+        }
+    );
+
+    let episodes_total = s.strategies.len() as u64 * (s.seeds.end - s.seeds.start);
+    let bar = ProgressBar::new(episodes_total).with_style(
+        ProgressStyle::with_template(
+            "{spinner} cell [{bar:30}] {pos}/{len} bins, ETA {eta}  {msg}",
+        )?
+        .progress_chars("=> "),
+    );
+    let mut all: Vec<(String, Vec<Episode>)> = Vec::new();
+    let mut strips = Vec::new();
+    for &strategy in &s.strategies {
+        let scorer = match strategy {
+            "distribution" => Scorer::Distribution {
+                predictor: &predictor,
+                rule: rule.clone(),
+            },
+            _ => Scorer::AsEstimated {
+                window_deg: window,
+                grid: *predictor.grid(),
+            },
+        };
+        let mut episodes = Vec::new();
+        for seed in s.seeds.clone() {
+            let pictures = seed - s.seeds.start < s.pictures;
+            let mut panels: Vec<Panel> = Vec::new();
+            let (mut right, mut wrong) = (0, 0);
+            let ep = run_episode(&s.object, *c, &scorer, seed, pictures, |r, p| {
+                if let opde_cell::StepResult::Inserted { correct } = r.result {
+                    if correct { right += 1 } else { wrong += 1 }
+                }
+                bar.set_message(format!(
+                    "{strategy}, bin {seed}: grasp {}, {right} right, {wrong} wrong insertions",
+                    r.step
+                ));
+                panels.extend(p);
+            })
+            .with_context(|| format!("{strategy}, bin seed {seed}"))?;
+            if !panels.is_empty() {
+                let path = a.out.join(format!("strip-{strategy}-seed{seed}.png"));
+                let heading = format!(
+                    "{} · {strategy} · bin seed {seed}: {} grasps, {} right, {} wrong insertions, {} failures",
+                    s.object.spec.name, ep.grasps, ep.correct, ep.incorrect, ep.failures
+                );
+                write_strip(&path, &heading, &panels, STRIP_COLUMNS)?;
+                strips.push(path);
+            }
+            episodes.push(ep);
+            bar.inc(1);
+        }
+        all.push((strategy.to_string(), episodes));
+    }
+    bar.finish_and_clear();
+
+    let summaries: Vec<Summary> = all.iter().map(|(n, e)| Summary::of(n, e)).collect();
+    outln!();
+    outln!(
+        "{} bins per strategy, mean per bin (range); the rate pooled over all insertions:",
+        s.seeds.end - s.seeds.start
+    );
+    outln!("{}", Summary::markdown_header());
+    for sm in &summaries {
+        outln!("{}", sm.markdown_row());
+    }
+    if let Some(b) = summaries.iter().find(|x| x.strategy == "baseline") {
+        let n = b.incorrect.total + b.correct.total;
+        if n > 0 && !c.in_hand_check {
+            let p0 = c.estimator.wrong_rate(window);
+            outln!(
+                "baseline vs its estimator: {} wrong in {n} insertions, expected rate {:.1} %: exact two-sided binomial p = {:.3}",
+                b.incorrect.total,
+                100.0 * p0,
+                binomial_two_sided(b.incorrect.total, n, p0)
+            );
+        }
+    }
+    if let Some(d) = summaries.iter().find(|x| x.strategy == "distribution")
+        && d.inserts.total == 0
+    {
+        outln!(
+            "distribution: no pose was certain enough to insert ({}); the strategy flipped until its budget: re-orienting is what it does when in doubt",
+            rule.describe()
+        );
+    }
+    let summary_path = a.out.join("summary.json");
+    let json = serde_json::json!({ "config": c, "task": s.task, "rule": rule.describe(), "summaries": summaries });
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
+        .with_context(|| format!("{}: cannot write the summary", summary_path.display()))?;
+    if let Some(path) = &a.json {
+        let steps: Vec<_> = all.iter().flat_map(|(_, e)| e).collect();
+        std::fs::write(path, serde_json::to_string_pretty(&steps)?)
+            .with_context(|| format!("{}: cannot write the step log", path.display()))?;
+        outln!("step log: {}", path.display());
+    }
+    for p in &strips {
+        outln!("strip: {}", p.display());
+    }
+    outln!(
+        "summary: {}; done in {:.1} s",
+        summary_path.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
