@@ -17,7 +17,7 @@ use opde_synth::object::SynthObject;
 use opde_synth::physics::{Pile, random_rotation};
 use opde_synth::render::{Frame, coverage};
 use opde_synth::scene::render_bin;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -50,9 +50,10 @@ pub struct CellConfig {
     pub estimator: Estimator,
     pub gripper: Gripper,
     pub insertability: Insertability,
-    /// The previous system's in-hand check: a part about to be inserted wrongly is caught (a
-    /// second camera sees it in the hand) and put back by a random drop instead.
-    pub in_hand_check: bool,
+    /// The previous system's in-hand check, by the share of wrong poses it catches: a part
+    /// about to be inserted wrongly is caught (a second camera sees it in the hand) and put
+    /// back by a random drop instead. `None`: no check.
+    pub in_hand_check: Option<f32>,
     pub camera: CameraConfig,
     pub noise: NoiseConfig,
     pub bin: BinConfig,
@@ -161,7 +162,28 @@ pub struct StepRecord {
     pub parts_left: usize,
     pub fell_out: usize,
     pub physics_steps: usize,
+    /// False when the pile still crept after the step and was imaged as it was.
+    pub settled: bool,
     pub seconds: f64,
+}
+
+/// What [`Cell::execute`] did.
+pub struct Executed {
+    pub result: StepResult,
+    /// Physics steps the pile took to settle.
+    pub physics_steps: usize,
+    /// False when the pile still crept after 20 s simulated and was imaged as it was.
+    pub settled: bool,
+}
+
+impl Executed {
+    fn nothing_moved(result: StepResult) -> Self {
+        Self {
+            result,
+            physics_steps: 0,
+            settled: true,
+        }
+    }
 }
 
 /// Why an episode stopped.
@@ -369,13 +391,13 @@ impl<'a> Cell<'a> {
     }
 
     /// Carries out `action` on the part behind its detection, judges it, and lets the pile
-    /// settle. Returns the result and the physics steps taken.
+    /// settle.
     pub fn execute(
         &mut self,
         action: &Action,
         obs: &Observation,
         belief: &Belief,
-    ) -> Result<(StepResult, usize), CellError> {
+    ) -> Result<Executed, CellError> {
         let src = self.sources[action.detection];
         let world_from_obj = self.pile.pose(src);
         let clean = self.clean.as_ref().expect("observe() before execute()");
@@ -395,13 +417,13 @@ impl<'a> Cell<'a> {
         };
         let gripper = self.config.gripper;
         if !geometry.approach_free(&world_from_obj, &view, &gripper, gripper.clearance_mm) {
-            return Ok((failed("occluded"), 0));
+            return Ok(Executed::nothing_moved(failed("occluded")));
         }
         let offset = (geometry.grasp_point(&action.world_from_obj_believed)
             - geometry.grasp_point(&world_from_obj))
         .norm();
         if offset > gripper.max_offset_mm {
-            return Ok((failed("missed"), 0));
+            return Ok(Executed::nothing_moved(failed("missed")));
         }
         // The part in the hand: what the gripper does to the believed pose it does to the true.
         let held =
@@ -415,7 +437,12 @@ impl<'a> Cell<'a> {
                     &self.grid,
                     &self.frame,
                 );
-                if !correct && self.config.in_hand_check {
+                let caught = !correct
+                    && self
+                        .config
+                        .in_hand_check
+                        .is_some_and(|rate| self.rng.random::<f32>() < rate);
+                if caught {
                     let turn = random_rotation(&mut self.rng);
                     let release = geometry.release_pose(
                         &action.world_from_obj_believed,
@@ -444,13 +471,25 @@ impl<'a> Cell<'a> {
                 }
             }
         };
-        // A pile still creeping after 10 s gets 10 s more before the step counts as an error.
-        let rest = match self.pile.settle(0, MAX_SETTLE_STEPS, 0) {
-            Err(opde_synth::SynthError::Unsettled { .. }) => {
-                self.pile.settle(0, MAX_SETTLE_STEPS, 0)?
+        // A pile still creeping after 10 s gets 10 s more; one that creeps on (rapier's resting
+        // contacts can: a part tilting a few degrees over seconds) is imaged as it is, which is
+        // what a real cell would do; the step records it.
+        let mut settled = true;
+        let mut steps = 0;
+        for _ in 0..2 {
+            match self.pile.settle(0, MAX_SETTLE_STEPS, 0) {
+                Ok(rest) => {
+                    steps += rest.steps;
+                    settled = true;
+                    break;
+                }
+                Err(opde_synth::SynthError::Unsettled { .. }) => {
+                    steps += MAX_SETTLE_STEPS;
+                    settled = false;
+                }
+                Err(e) => return Err(e.into()),
             }
-            r => r?,
-        };
+        }
         self.remove_fallen();
         let result = match result {
             StepResult::Aligned { .. } => StepResult::Aligned {
@@ -462,7 +501,11 @@ impl<'a> Cell<'a> {
             },
             r => r,
         };
-        Ok((result, rest.steps))
+        Ok(Executed {
+            result,
+            physics_steps: steps,
+            settled,
+        })
     }
 
     /// Parts that left the bin (a flip that bounced out) are gone from the cell.
@@ -569,7 +612,11 @@ pub fn run_episode(
             break;
         };
         let belief = &beliefs[action.detection];
-        let (result, physics_steps) = cell.execute(&action, &obs, belief)?;
+        let Executed {
+            result,
+            physics_steps,
+            settled,
+        } = cell.execute(&action, &obs, belief)?;
         let succeeded = !matches!(result, StepResult::Failed { .. });
         strategy.grasp_done(&action, &cell.geometry(), succeeded);
         ep.grasps += 1;
@@ -600,6 +647,7 @@ pub fn run_episode(
             parts_left: cell.parts_left(),
             fell_out: cell.fell_out,
             physics_steps,
+            settled,
             seconds: t.elapsed().as_secs_f64(),
         };
         let picture = pictures.then(|| cell.panel(&obs, &action, &record.result, ep.grasps));

@@ -20,7 +20,7 @@ mod strategy;
 mod summary;
 
 pub use cell::{
-    Cell, CellConfig, Detection, Episode, Observation, StepRecord, StepResult, Stop,
+    Cell, CellConfig, Detection, Episode, Executed, Observation, StepRecord, StepResult, Stop,
     insertion_correct, run_episode,
 };
 pub use error::CellError;

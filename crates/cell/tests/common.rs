@@ -15,7 +15,7 @@ pub fn tiny(parts: usize, insertability: Insertability) -> CellConfig {
         estimator: Estimator::coin_flip(),
         gripper: Gripper::default(),
         insertability,
-        in_hand_check: false,
+        in_hand_check: None,
         camera: CameraConfig::small(),
         noise: NoiseConfig::default(),
         bin: BinConfig {

@@ -151,3 +151,19 @@ fn the_same_seed_runs_the_same_episode() {
     assert_eq!(a, run(21));
     assert_ne!(a.steps, run(22).steps);
 }
+
+/// Regression: a pile that still crept after a caught part was dropped back (bin seed 6 of the
+/// default object-1 cell, its first grasp: a part tilting 4° over 20 s simulated) aborted the
+/// whole run with "the physics did not settle"; now the cell images it as it is and says so.
+#[test]
+fn regression_a_creeping_pile_aborted_the_run() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let mut config = tiny(30, Insertability::Lying { max_deg: 30.0 });
+    config.camera = opde_synth::camera::CameraConfig::zivid();
+    config.bin = opde_synth::bin::BinConfig::default();
+    config.in_hand_check = Some(1.0);
+    config.grasp_budget = 1;
+    let ep = run_episode(&object, config, &baseline(None), 6, false, |_, _| {}).expect("runs on");
+    assert_eq!(ep.steps[0].result, StepResult::Caught);
+    assert!(!ep.steps[0].settled);
+}

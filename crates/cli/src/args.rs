@@ -73,10 +73,11 @@ pub struct CellArgs {
     /// as it is).
     #[arg(long, default_value = "both")]
     pub strategy: String,
-    /// Give the baseline the previous system's in-hand check: a second camera catches a wrong
-    /// pose in the hand and the part is dropped back (one grasp spent).
-    #[arg(long)]
-    pub in_hand_check: bool,
+    /// Give the baseline the previous system's in-hand check, catching this share of the wrong
+    /// poses (1: every one): a second camera sees the part in the hand and a caught one is
+    /// dropped back (one grasp and one in-hand image spent). `--in-hand-check` alone: 1.
+    #[arg(long, num_args = 0..=1, default_missing_value = "1")]
+    pub in_hand_check: Option<f32>,
     /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,

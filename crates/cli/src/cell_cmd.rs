@@ -156,11 +156,10 @@ pub fn run(a: CellArgs) -> Result<()> {
         c.grasp_budget,
         s.seeds.start,
         s.seeds.end - 1,
-        if c.in_hand_check {
-            "; baseline with an in-hand check"
-        } else {
-            ""
-        }
+        c.in_hand_check.map_or(String::new(), |r| format!(
+            "; baseline with an in-hand check catching {:.0} % of wrong poses",
+            100.0 * r
+        ))
     );
 
     let episodes_total = s.strategies.len() as u64 * (s.seeds.end - s.seeds.start);
@@ -188,7 +187,13 @@ pub fn run(a: CellArgs) -> Result<()> {
             let pictures = seed - s.seeds.start < s.pictures;
             let mut panels: Vec<Panel> = Vec::new();
             let (mut right, mut wrong) = (0, 0);
-            let ep = run_episode(&s.object, *c, &scorer, seed, pictures, |r, p| {
+            // The in-hand check is the previous system's hardware: the distribution strategy
+            // runs without it.
+            let mut config = *c;
+            if strategy == "distribution" {
+                config.in_hand_check = None;
+            }
+            let ep = run_episode(&s.object, config, &scorer, seed, pictures, |r, p| {
                 if let opde_cell::StepResult::Inserted { correct } = r.result {
                     if correct { right += 1 } else { wrong += 1 }
                 }
@@ -227,7 +232,7 @@ pub fn run(a: CellArgs) -> Result<()> {
     }
     if let Some(b) = summaries.iter().find(|x| x.strategy == "baseline") {
         let n = b.incorrect.total + b.correct.total;
-        if n > 0 && !c.in_hand_check {
+        if n > 0 && c.in_hand_check.is_none() {
             let p0 = c.estimator.wrong_rate(window);
             outln!(
                 "baseline vs its estimator: {} wrong in {n} insertions, expected rate {:.1} %: exact two-sided binomial p = {:.3}",

@@ -982,3 +982,51 @@ fn demo_runs_the_shipped_model_on_a_fresh_bin() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `opde cell` end to end on a small bin: the table, the strip, the step log and the binomial
+/// line a user reads.
+#[test]
+fn cell_runs_both_strategies_and_prints_the_table() {
+    let out = scratch("cell");
+    let log = out.join("steps.json");
+    let o = opde(&[
+        "cell",
+        "--parts",
+        "4",
+        "--insertions",
+        "2",
+        "--seeds",
+        "1",
+        "--first-seed",
+        "3",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--json",
+        log.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    for want in [
+        "task reflection: reflection: τ",
+        "certified",
+        "estimator: ends swapped 50.0 %",
+        "| distribution | ",
+        "| baseline | ",
+        "incorrect / insertions (95 % CI)",
+        "exact two-sided binomial p",
+        "strip-distribution-seed3.png",
+    ] {
+        assert!(text.contains(want), "{want:?} missing from:\n{text}");
+    }
+    assert!(out.join("strip-baseline-seed3.png").exists());
+    let steps: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&log).expect("log")).expect("json");
+    let episodes = steps.as_array().expect("a list of episodes");
+    assert_eq!(episodes.len(), 2);
+    for e in episodes {
+        let n = e["steps"].as_array().expect("steps").len();
+        assert_eq!(n as u64, e["grasps"].as_u64().expect("grasps"));
+        assert!(n >= 2, "{e}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
