@@ -36,6 +36,7 @@ const MAX_DROPS: u32 = 8;
 const CAUGHT_DROP_MM: f32 = 10.0;
 /// Stream offsets: the strategy's and the in-hand check's randomness apart from the world's.
 const STRATEGY_STREAM: u64 = 0x5354_5241_5445_4759;
+const CHECK_STREAM: u64 = 0x494e_4841_4e44_4348;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CellConfig {
@@ -226,8 +227,11 @@ pub struct Cell<'a> {
     vertices: Vec<Point3<f32>>,
     pile: Pile,
     cam_from_world: Pose,
-    /// The world's randomness: the drop, the camera, sensor noise, the estimator.
+    /// The world's randomness: the drop, the camera, sensor noise, the estimator, drops.
     rng: ChaCha8Rng,
+    /// Whether the in-hand check catches a wrong pose (its own stream, so that a check with
+    /// another catch rate leaves the world's draws as they were).
+    check_rng: ChaCha8Rng,
     /// The last observation's truth: which pile part each detection is, and its clean render.
     sources: Vec<usize>,
     clean: Option<Frame>,
@@ -267,6 +271,7 @@ impl<'a> Cell<'a> {
             cam_from_world: config.camera.sample_pose(&mut rng),
             config,
             rng,
+            check_rng: ChaCha8Rng::seed_from_u64(seed ^ CHECK_STREAM),
             sources: Vec::new(),
             clean: None,
             fell_out: 0,
@@ -441,7 +446,7 @@ impl<'a> Cell<'a> {
                     && self
                         .config
                         .in_hand_check
-                        .is_some_and(|rate| self.rng.random::<f32>() < rate);
+                        .is_some_and(|rate| self.check_rng.random::<f32>() < rate);
                 if caught {
                     let turn = random_rotation(&mut self.rng);
                     let release = geometry.release_pose(
