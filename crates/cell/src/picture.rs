@@ -43,11 +43,12 @@ pub fn bin_crop(
     let [w, d, h] = bin.inner_mm;
     let k = &camera.intrinsics;
     let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
-    for (x, y, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+    // The interior's eight corners: floor and rim.
+    for (sx, sy, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
         .into_iter()
         .flat_map(|(sx, sy)| [(sx, sy, 0.0), (sx, sy, h)])
     {
-        let p = cam_from_world * nalgebra::Point3::new(sx_mm(x, w), sx_mm(y, d), z);
+        let p = cam_from_world * nalgebra::Point3::new(sx * w / 2.0, sy * d / 2.0, z);
         if p.z > 1.0 {
             let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
             (x0, y0, x1, y1) = (x0.min(u), y0.min(v), x1.max(u), y1.max(v));
@@ -61,10 +62,6 @@ pub fn bin_crop(
     } else {
         [x0, y0, x1, y1]
     }
-}
-
-fn sx_mm(sign: f32, extent: f32) -> f32 {
-    sign * extent / 2.0
 }
 
 /// The colour and words for what a step did.

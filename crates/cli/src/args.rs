@@ -81,6 +81,7 @@ pub struct CellArgs {
     /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,
+    /// Seed of the first bin.
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
     /// Parts dropped into each bin (enough that the baseline, wrong on about half, can reach K).
