@@ -395,17 +395,14 @@ impl<'a> Cell<'a> {
         })
     }
 
-    /// Carries out `action` on the part behind its detection, judges it, and lets the pile
-    /// settle.
-    pub fn execute(
-        &mut self,
-        action: &Action,
-        obs: &Observation,
-        belief: &Belief,
-    ) -> Result<Executed, CellError> {
+    /// Why the grasp of `action` would not hold, judged on the truth of the last observation:
+    /// `occluded` when the approach to the believed pose (where the gripper goes) is blocked by
+    /// the true surfaces of everything but the part itself — the strategy's own footprint test,
+    /// on the noise-free render — or `missed` when the believed grasp point is off the true one
+    /// by more than the gripper's tolerance.
+    pub fn grasp_fails(&self, action: &Action) -> Option<&'static str> {
         let src = self.sources[action.detection];
-        let world_from_obj = self.pile.pose(src);
-        let clean = self.clean.as_ref().expect("observe() before execute()");
+        let clean = self.clean.as_ref().expect("observe() before a grasp");
         let view = DepthView {
             width: clean.width,
             height: clean.height,
@@ -414,6 +411,29 @@ impl<'a> Cell<'a> {
             depth_mm: &clean.depth_mm,
             ignore: Some((&clean.ids, (src + 1) as u16)),
         };
+        let geometry = self.geometry();
+        let believed = &action.world_from_obj_believed;
+        if !geometry.approach_free(believed, &view, &self.config.gripper) {
+            return Some("occluded");
+        }
+        let offset =
+            (geometry.grasp_point(believed) - geometry.grasp_point(&self.pile.pose(src))).norm();
+        (offset > self.config.gripper.max_offset_mm).then_some("missed")
+    }
+
+    /// Carries out `action` on the part behind its detection, judges it, and lets the pile
+    /// settle.
+    pub fn execute(
+        &mut self,
+        action: &Action,
+        obs: &Observation,
+        belief: &Belief,
+    ) -> Result<Executed, CellError> {
+        if let Some(why) = self.grasp_fails(action) {
+            return Ok(Executed::nothing_moved(failed(why)));
+        }
+        let src = self.sources[action.detection];
+        let world_from_obj = self.pile.pose(src);
         // (Built from the fields, not `self.geometry()`, so the rng below stays borrowable.)
         let geometry = GraspGeometry {
             vertices: &self.vertices,
@@ -421,15 +441,6 @@ impl<'a> Cell<'a> {
             radius_mm: self.object.spec.axis_radius_mm,
         };
         let gripper = self.config.gripper;
-        if !geometry.approach_free(&world_from_obj, &view, &gripper, gripper.clearance_mm) {
-            return Ok(Executed::nothing_moved(failed("occluded")));
-        }
-        let offset = (geometry.grasp_point(&action.world_from_obj_believed)
-            - geometry.grasp_point(&world_from_obj))
-        .norm();
-        if offset > gripper.max_offset_mm {
-            return Ok(Executed::nothing_moved(failed("missed")));
-        }
         // The part in the hand: what the gripper does to the believed pose it does to the true.
         let held =
             |release: &Pose| release * action.world_from_obj_believed.inverse() * world_from_obj;

@@ -1,9 +1,9 @@
 //! The top-down gripper: where it grasps a part, whether its approach is free, which poses it can
 //! insert from (with its ±90° wrist), and the pose an alignment puts a part in.
 //!
-//! The same footprint test serves both sides of the cell: the strategy asks it of the observed
-//! depth and the believed pose; the cell asks it of the noise-free render and the true pose to
-//! decide whether the grasp really holds.
+//! The same footprint test serves both sides of the cell, always at the believed pose (where the
+//! gripper goes): the strategy asks it of the observed depth; the cell asks it of the noise-free
+//! render of everything but the part itself to decide whether the grasp really gets through.
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use opde_data::intrinsics::Intrinsics;
@@ -238,20 +238,20 @@ impl GraspGeometry<'_> {
         self.radius_mm + gripper.finger_mm
     }
 
-    /// Whether the approach to a part at `world_from_obj` is free in `view`: fewer than
-    /// `blocking_px` pixels of the footprint lie higher than the part's top plus `clearance`.
+    /// Whether the approach to a part believed at `world_from_obj` is free in `view`: fewer
+    /// than `blocking_px` pixels of the footprint lie higher than its believed top plus the
+    /// clearance.
     pub fn approach_free(
         &self,
         world_from_obj: &Pose,
         view: &DepthView,
         gripper: &Gripper,
-        clearance_mm: f32,
     ) -> bool {
         let top = self.z_range(world_from_obj).0;
         let above = view
             .heights_within(&self.grasp_point(world_from_obj), self.footprint(gripper))
             .into_iter()
-            .filter(|&z| z > top + clearance_mm)
+            .filter(|&z| z > top + gripper.clearance_mm)
             .count();
         above < gripper.blocking_px
     }

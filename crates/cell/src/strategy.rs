@@ -111,12 +111,7 @@ impl Strategy {
                 Candidate {
                     i,
                     world_from_obj,
-                    free: part.approach_free(
-                        &world_from_obj,
-                        &view,
-                        &self.gripper,
-                        self.gripper.clearance_mm,
-                    ),
+                    free: part.approach_free(&world_from_obj, &view, &self.gripper),
                 }
             })
             .filter(|c| {

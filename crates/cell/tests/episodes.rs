@@ -167,3 +167,39 @@ fn regression_a_creeping_pile_aborted_the_run() {
     assert_eq!(ep.steps[0].result, StepResult::Caught);
     assert!(!ep.steps[0].settled);
 }
+
+/// Regression: the judge tested the approach at the part's *true* top while the strategy tested
+/// it at the believed top, so a part believed 2 mm higher than it is looked free to the strategy
+/// and was blocked for the judge (object-2, 30 pucks: 9.2 of 40 flips per bin failed). With the
+/// sensor noise off the two tests see the same surfaces, so a grasp that looks free must get
+/// through unless it misses — here with every belief 2.5 mm too high (an estimator's 2.5 σ).
+#[test]
+fn regression_the_judge_tested_the_approach_at_the_true_top() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let mut config = tiny(30, Insertability::Upright { max_deg: 20.0 });
+    config.camera = opde_synth::camera::CameraConfig::zivid();
+    config.bin = opde_synth::bin::BinConfig::default();
+    config.noise = opde_synth::noise::NoiseConfig::none();
+    let mut cell = Cell::new(&object, config, CandidateGrid::default(), 1).expect("drops");
+    let obs = cell.observe().expect("observes");
+    let geometry = cell.geometry();
+    let world_from_cam = obs.cam_from_world.inverse();
+    let mut free = 0;
+    for (d, det) in obs.detections.iter().enumerate() {
+        let believed =
+            nalgebra::Translation3::new(0.0, 0.0, 2.5) * world_from_cam * det.cam_from_obj_init;
+        if !geometry.approach_free(&believed, &obs.view(), &config.gripper) {
+            continue;
+        }
+        free += 1;
+        let action = opde_cell::Action {
+            kind: ActionKind::Flip,
+            detection: d,
+            world_from_obj_believed: believed,
+            release: None,
+            confidence: 0.0,
+        };
+        assert_ne!(cell.grasp_fails(&action), Some("occluded"), "detection {d}");
+    }
+    assert!(free >= 5, "{free} free-looking detections");
+}
