@@ -149,17 +149,18 @@ impl Strategy {
         if let Some(c) = best(&|c| certain(c) && insertable(c)) {
             return Some(action(ActionKind::Insert, c, None));
         }
+        let gripper = self.gripper;
+        let release = |c: &Candidate, turn, drop_mm| {
+            let at = &c.world_from_obj;
+            Some(part.release_pose(at, turn, &view, &gripper, bin_inner_mm, drop_mm))
+        };
         if let Some(c) = best(&|c| certain(c) && !insertable(c)) {
             let turn = self.insertability.alignment(&c.world_from_obj, &part.frame);
-            let release = part.release_pose(
-                &c.world_from_obj,
-                turn,
-                &view,
-                &self.gripper,
-                bin_inner_mm,
-                ALIGN_DROP_MM,
-            );
-            return Some(action(ActionKind::Align, c, Some(release)));
+            return Some(action(
+                ActionKind::Align,
+                c,
+                release(c, turn, ALIGN_DROP_MM),
+            ));
         }
         // Nothing certain: flip the most visible part (whose approach is free if any is).
         let by_visibility = |pick: &dyn Fn(&Candidate) -> bool| {
@@ -170,14 +171,6 @@ impl Strategy {
         };
         let c = by_visibility(&|c| c.free).or_else(|| by_visibility(&|_| true))?;
         let turn: UnitQuaternion<f32> = opde_synth::physics::random_rotation(&mut self.rng);
-        let release = part.release_pose(
-            &c.world_from_obj,
-            turn,
-            &view,
-            &self.gripper,
-            bin_inner_mm,
-            FLIP_DROP_MM,
-        );
-        Some(action(ActionKind::Flip, c, Some(release)))
+        Some(action(ActionKind::Flip, c, release(c, turn, FLIP_DROP_MM)))
     }
 }
