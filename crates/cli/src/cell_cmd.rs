@@ -222,9 +222,10 @@ pub fn run(a: CellArgs) -> Result<()> {
 
     let summaries: Vec<Summary> = all.iter().map(|(n, e)| Summary::of(n, e)).collect();
     outln!();
+    let bins = s.seeds.end - s.seeds.start;
     outln!(
-        "{} bins per strategy, mean per bin (range); the rate pooled over all insertions:",
-        s.seeds.end - s.seeds.start
+        "{bins} bin{} per strategy, mean per bin (range); the rate pooled over all insertions:",
+        if bins == 1 { "" } else { "s" }
     );
     outln!("{}", Summary::markdown_header());
     for sm in &summaries {
