@@ -14,7 +14,7 @@ use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::DEPTH_SCALE;
 use opde_synth::noise::{NoiseConfig, apply_noise, quantise};
 use opde_synth::object::SynthObject;
-use opde_synth::physics::{Pile, random_rotation};
+use opde_synth::physics::{MAX_STEPS, Pile, drop_until_settled, random_rotation};
 use opde_synth::render::{Frame, coverage};
 use opde_synth::scene::render_bin;
 use rand::{Rng, SeedableRng};
@@ -28,10 +28,6 @@ use crate::scorer::{Belief, Scorer};
 use crate::strategy::{Action, ActionKind, Strategy};
 use crate::{CellError, Estimator};
 
-/// Simulation steps a re-settle may take (10 s simulated).
-const MAX_SETTLE_STEPS: usize = 2400;
-/// Drops tried before giving up on a pile that will not settle (as a scene's drop does).
-const MAX_DROPS: u32 = 8;
 /// Where a caught part is dropped back from (mm above the surface under it).
 const CAUGHT_DROP_MM: f32 = 10.0;
 /// Stream offsets: the strategy's and the in-hand check's randomness apart from the world's.
@@ -219,6 +215,29 @@ pub struct Episode {
     pub steps: Vec<StepRecord>,
 }
 
+impl Episode {
+    /// Adds a step: one grasp, counted by its action and its result.
+    fn count(&mut self, step: StepRecord) {
+        self.grasps += 1;
+        match step.action {
+            ActionKind::Insert => self.inserts += 1,
+            ActionKind::Align => self.aligns += 1,
+            ActionKind::Flip => self.flips += 1,
+        }
+        match step.result {
+            StepResult::Inserted { correct: true } => self.correct += 1,
+            StepResult::Inserted { correct: false } => self.incorrect += 1,
+            StepResult::Caught => self.caught += 1,
+            StepResult::Aligned { insertable_now } => {
+                self.aligned_insertable += usize::from(insertable_now)
+            }
+            StepResult::Flipped => {}
+            StepResult::Failed { .. } => self.failures += 1,
+        }
+        self.steps.push(step);
+    }
+}
+
 pub struct Cell<'a> {
     object: &'a SynthObject,
     config: CellConfig,
@@ -249,19 +268,13 @@ impl<'a> Cell<'a> {
         config.validate()?;
         config.bin.check_fits(2.0 * object.spec.radius_mm)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // A pile that does not come to rest is dropped again (the stream goes on, so this stays
-        // deterministic).
-        let mut attempt = 1;
-        let pile = loop {
-            let mut pile = Pile::drop(&[&object.physics], &[config.parts], &config.bin, &mut rng);
-            match pile.settle(opde_synth::physics::SETTLE_AFTER_STEPS, MAX_SETTLE_STEPS, 0) {
-                Ok(_) => break pile,
-                Err(opde_synth::SynthError::Unsettled { .. }) if attempt < MAX_DROPS => {
-                    attempt += 1
-                }
-                Err(e) => return Err(e.into()),
-            }
-        };
+        let (pile, _, _) = drop_until_settled(
+            &[&object.physics],
+            &[config.parts],
+            &config.bin,
+            0,
+            &mut rng,
+        )?;
         let mut cell = Self {
             object,
             frame: object.spec.frame(),
@@ -434,17 +447,10 @@ impl<'a> Cell<'a> {
         }
         let src = self.sources[action.detection];
         let world_from_obj = self.pile.pose(src);
-        // (Built from the fields, not `self.geometry()`, so the rng below stays borrowable.)
-        let geometry = GraspGeometry {
-            vertices: &self.vertices,
-            frame: self.frame,
-            radius_mm: self.object.spec.axis_radius_mm,
-        };
-        let gripper = self.config.gripper;
         // The part in the hand: what the gripper does to the believed pose it does to the true.
         let held =
             |release: &Pose| release * action.world_from_obj_believed.inverse() * world_from_obj;
-        let result = match action.kind {
+        let release = match action.kind {
             ActionKind::Insert => {
                 let correct = insertion_correct(
                     belief,
@@ -458,70 +464,69 @@ impl<'a> Cell<'a> {
                         .config
                         .in_hand_check
                         .is_some_and(|rate| self.check_rng.random::<f32>() < rate);
-                if caught {
-                    let turn = random_rotation(&mut self.rng);
-                    let release = geometry.release_pose(
-                        &action.world_from_obj_believed,
-                        turn,
-                        &obs.view(),
-                        &gripper,
-                        self.config.bin.inner_mm,
-                        CAUGHT_DROP_MM,
-                    );
-                    self.pile.place(src, &held(&release));
-                    StepResult::Caught
-                } else {
+                if !caught {
                     self.pile.remove(src);
-                    StepResult::Inserted { correct }
+                    return self.settle(StepResult::Inserted { correct });
                 }
+                let turn = random_rotation(&mut self.rng);
+                self.geometry().release_pose(
+                    &action.world_from_obj_believed,
+                    turn,
+                    &obs.view(),
+                    &self.config.gripper,
+                    self.config.bin.inner_mm,
+                    CAUGHT_DROP_MM,
+                )
             }
             ActionKind::Align | ActionKind::Flip => {
-                let release = action.release.expect("a re-orientation has a release pose");
-                self.pile.place(src, &held(&release));
-                if action.kind == ActionKind::Flip {
-                    StepResult::Flipped
-                } else {
-                    StepResult::Aligned {
-                        insertable_now: false,
-                    }
-                }
+                action.release.expect("a re-orientation has a release pose")
             }
         };
+        self.pile.place(src, &held(&release));
+        let mut executed = self.settle(match action.kind {
+            ActionKind::Insert => StepResult::Caught,
+            ActionKind::Flip => StepResult::Flipped,
+            ActionKind::Align => StepResult::Aligned {
+                insertable_now: false,
+            },
+        })?;
+        // Whether an alignment worked is known once the part has come to rest.
+        if let StepResult::Aligned { insertable_now } = &mut executed.result {
+            *insertable_now = self.pile.contains(src)
+                && self
+                    .config
+                    .insertability
+                    .allows(&self.pile.pose(src), &self.frame);
+        }
+        Ok(executed)
+    }
+
+    /// Lets the pile settle after an action that ended in `result`; parts that fell out of the
+    /// bin are gone.
+    fn settle(&mut self, result: StepResult) -> Result<Executed, CellError> {
         // A pile still creeping after 10 s gets 10 s more; one that creeps on (rapier's resting
         // contacts can: a part tilting a few degrees over seconds) is imaged as it is, which is
         // what a real cell would do; the step records it.
-        let mut settled = true;
-        let mut steps = 0;
+        let mut executed = Executed {
+            result,
+            physics_steps: 0,
+            settled: false,
+        };
         for _ in 0..2 {
-            match self.pile.settle(0, MAX_SETTLE_STEPS, 0) {
+            match self.pile.settle(0, MAX_STEPS, 0) {
                 Ok(rest) => {
-                    steps += rest.steps;
-                    settled = true;
+                    executed.physics_steps += rest.steps;
+                    executed.settled = true;
                     break;
                 }
                 Err(opde_synth::SynthError::Unsettled { .. }) => {
-                    steps += MAX_SETTLE_STEPS;
-                    settled = false;
+                    executed.physics_steps += MAX_STEPS
                 }
                 Err(e) => return Err(e.into()),
             }
         }
         self.remove_fallen();
-        let result = match result {
-            StepResult::Aligned { .. } => StepResult::Aligned {
-                insertable_now: self.pile.contains(src)
-                    && self
-                        .config
-                        .insertability
-                        .allows(&self.pile.pose(src), &self.frame),
-            },
-            r => r,
-        };
-        Ok(Executed {
-            result,
-            physics_steps: steps,
-            settled,
-        })
+        Ok(executed)
     }
 
     /// Parts that left the bin (a flip that bounced out) are gone from the cell.
@@ -581,14 +586,15 @@ fn failed(why: &str) -> StepResult {
 }
 
 /// Runs the strategy in the cell until `config.insertions` correct insertions, the grasp budget,
-/// or an empty bin. `on_step` sees every step (for a progress bar, and a panel when `pictures`).
+/// or an empty bin. `on_step` sees the episode after every step (its last step just recorded:
+/// for a progress bar), and that step's panel when `pictures`.
 pub fn run_episode(
     object: &SynthObject,
     config: CellConfig,
     scorer: &Scorer,
     seed: u64,
     pictures: bool,
-    mut on_step: impl FnMut(&StepRecord, Option<Panel>),
+    mut on_step: impl FnMut(&Episode, Option<Panel>),
 ) -> Result<Episode, CellError> {
     let started = Instant::now();
     let mut cell = Cell::new(object, config, scorer.grid(), seed)?;
@@ -635,24 +641,8 @@ pub fn run_episode(
         } = cell.execute(&action, &obs, belief)?;
         let succeeded = !matches!(result, StepResult::Failed { .. });
         strategy.grasp_done(&action, &cell.geometry(), succeeded);
-        ep.grasps += 1;
-        match &action.kind {
-            ActionKind::Insert => ep.inserts += 1,
-            ActionKind::Align => ep.aligns += 1,
-            ActionKind::Flip => ep.flips += 1,
-        }
-        match &result {
-            StepResult::Inserted { correct: true } => ep.correct += 1,
-            StepResult::Inserted { correct: false } => ep.incorrect += 1,
-            StepResult::Caught => ep.caught += 1,
-            StepResult::Aligned { insertable_now } => {
-                ep.aligned_insertable += usize::from(*insertable_now)
-            }
-            StepResult::Flipped => {}
-            StepResult::Failed { .. } => ep.failures += 1,
-        }
         let record = StepRecord {
-            step: ep.grasps,
+            step: ep.grasps + 1,
             action: action.kind,
             detection: action.detection,
             confidence: action.confidence,
@@ -666,9 +656,9 @@ pub fn run_episode(
             settled,
             seconds: t.elapsed().as_secs_f64(),
         };
-        let picture = pictures.then(|| cell.panel(&obs, &action, &record.result, ep.grasps));
-        on_step(&record, picture);
-        ep.steps.push(record);
+        let picture = pictures.then(|| cell.panel(&obs, &action, &record.result, record.step));
+        ep.count(record);
+        on_step(&ep, picture);
         if cell.parts_left() == 0 {
             ep.stop = Stop::Empty;
             break;

@@ -176,7 +176,7 @@ impl DepthView<'_> {
         // Surfaces above the centre are nearer the camera and look larger: half again as many
         // pixels as the radius at the centre's depth is ample for a part's height.
         let r_px = 1.5 * radius * k.fx.max(k.fy) / c.z + 2.0;
-        let (u, v) = (k.fx * c.x / c.z + k.cx, k.fy * c.y / c.z + k.cy);
+        let (u, v) = k.project(&c);
         let (x0, x1) = ((u - r_px).floor().max(0.0), (u + r_px).ceil());
         let (y0, y1) = ((v - r_px).floor().max(0.0), (v + r_px).ceil());
         let (x1, y1) = (
@@ -194,12 +194,7 @@ impl DepthView<'_> {
                 if z <= 0.0 || self.ignore.is_some_and(|(ids, id)| ids[i] == id) {
                     continue;
                 }
-                let p_cam = Point3::new(
-                    (x as f32 - k.cx) * z / k.fx,
-                    (y as f32 - k.cy) * z / k.fy,
-                    z,
-                );
-                let p = world_from_cam * p_cam;
+                let p = world_from_cam * k.back_project(x as f32, y as f32, z);
                 if (p.x - centre.x).hypot(p.y - centre.y) <= radius {
                     out.push(p.z);
                 }
@@ -258,8 +253,8 @@ impl GraspGeometry<'_> {
 
     /// Where to let go of a part held at `world_from_obj` so that it ends up rotated by
     /// `rotation` (world frame, about its grasp point), above its spot: the part's lowest point
-    /// `drop_mm` above the highest surface seen in the footprint, the grasp point kept
-    /// `margin` inside the bin's walls.
+    /// `drop_mm` above the highest surface seen in the footprint, the grasp point kept a
+    /// footprint inside the bin's walls.
     pub fn release_pose(
         &self,
         world_from_obj: &Pose,
@@ -274,10 +269,7 @@ impl GraspGeometry<'_> {
             .heights_within(&c, self.footprint(gripper))
             .into_iter()
             .fold(0.0f32, f32::max);
-        // Rotate about the grasp point.
-        let turned = Pose::from_parts(nalgebra::Translation3::from(c.coords), rotation)
-            * Pose::from_parts(nalgebra::Translation3::from(-c.coords), Default::default())
-            * world_from_obj;
+        let turned = Pose::rotation_wrt_point(rotation, c) * world_from_obj;
         let low = self.z_range(&turned).1;
         let reach = self.footprint(gripper);
         let (hx, hy) = (

@@ -50,7 +50,7 @@ pub fn bin_crop(
     {
         let p = cam_from_world * nalgebra::Point3::new(sx * w / 2.0, sy * d / 2.0, z);
         if p.z > 1.0 {
-            let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+            let (u, v) = k.project(&p);
             (x0, y0, x1, y1) = (x0.min(u), y0.min(v), x1.max(u), y1.max(v));
         }
     }
@@ -112,14 +112,8 @@ pub fn panel(
     // white), which shows the parts better than depth does.
     let world_from_cam = obs.cam_from_world.inverse();
     let k = &obs.intrinsics;
-    let height = |x: u32, y: u32, z: f32| {
-        let p = nalgebra::Point3::new(
-            (x as f32 - k.cx) * z / k.fx,
-            (y as f32 - k.cy) * z / k.fy,
-            z,
-        );
-        (world_from_cam * p).z
-    };
+    let height =
+        |x: u32, y: u32, z: f32| (world_from_cam * k.back_project(x as f32, y as f32, z)).z;
     let inside = |px: i64, py: i64| {
         px >= 0
             && py >= 0

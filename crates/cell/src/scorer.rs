@@ -109,14 +109,12 @@ impl Scorer<'_> {
                             revolution: a as u32,
                         }
                     }
-                    Outcome::Certain(Decision::Pose { window }) => Bin {
-                        reflection: window.reflection,
-                        revolution: (window.start + window.len / 2) % grid.revolutions(),
-                    },
-                    Outcome::Certain(Decision::NFold { windows, .. }) => Bin {
-                        reflection: windows[0].reflection,
-                        revolution: (windows[0].start + windows[0].len / 2) % grid.revolutions(),
-                    },
+                    Outcome::Certain(Decision::Pose { window }) => {
+                        window.centre_bin(grid.revolutions())
+                    }
+                    Outcome::Certain(Decision::NFold { windows, .. }) => {
+                        windows[0].centre_bin(grid.revolutions())
+                    }
                     Outcome::Uncertain { .. } => Bin {
                         reflection: 0,
                         revolution: 0,
@@ -136,7 +134,7 @@ impl Scorer<'_> {
 /// estimator's own pose as a pose decision.
 fn centred_window(grid: &CandidateGrid, window_deg: f32) -> Window {
     let b = grid.revolutions();
-    let len = ((window_deg / grid.step_deg()).ceil() as u32).clamp(1, b);
+    let len = Window::bins(grid, window_deg);
     Window {
         reflection: 0,
         start: (b - len / 2) % b,

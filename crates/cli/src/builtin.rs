@@ -1,6 +1,6 @@
 //! `builtin:NAME` parts, usable wherever a mesh is asked for (the meshes live in opde-synth).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use opde_geom::TriMesh;
@@ -25,4 +25,16 @@ pub fn default_name(spec: &str) -> String {
                 .unwrap_or("object")
                 .to_string()
         })
+}
+
+/// The shipped model of a built-in part: `models/NAME` in the working directory, else in this
+/// source tree.
+pub fn shipped_model(name: &str) -> PathBuf {
+    let local = Path::new("models").join(name);
+    if local.join("model.json").exists() {
+        return local;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../models")
+        .join(name)
 }

@@ -1,7 +1,7 @@
 //! `opde cell`: the bin-picking cell simulated (opde-cell) for a part and its model, both
 //! strategies over the same seeded bins, the paper's bin-picking table, a strip per strategy.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -17,22 +17,11 @@ use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
 
 use crate::args::CellArgs;
+use crate::builtin::shipped_model;
 use crate::out::outln;
 
 /// Columns of a strip.
 const STRIP_COLUMNS: usize = 5;
-
-/// The shipped model of a built-in part: `models/NAME` in the working directory, else in this
-/// source tree.
-pub fn shipped_model(name: &str) -> PathBuf {
-    let local = Path::new("models").join(name);
-    if local.join("model.json").exists() {
-        return local;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../models")
-        .join(name)
-}
 
 /// The validated settings of one `opde cell` run.
 struct Settings {
@@ -186,20 +175,16 @@ pub fn run(a: CellArgs) -> Result<()> {
         for seed in s.seeds.clone() {
             let pictures = seed - s.seeds.start < s.pictures;
             let mut panels: Vec<Panel> = Vec::new();
-            let (mut right, mut wrong) = (0, 0);
             // The in-hand check is the previous system's hardware: the distribution strategy
             // runs without it.
             let mut config = *c;
             if strategy == "distribution" {
                 config.in_hand_check = None;
             }
-            let ep = run_episode(&s.object, config, &scorer, seed, pictures, |r, p| {
-                if let opde_cell::StepResult::Inserted { correct } = r.result {
-                    if correct { right += 1 } else { wrong += 1 }
-                }
+            let ep = run_episode(&s.object, config, &scorer, seed, pictures, |so_far, p| {
                 bar.set_message(format!(
-                    "{strategy}, bin {seed}: grasp {}, {right} right, {wrong} wrong insertions",
-                    r.step
+                    "{strategy}, bin {seed}: grasp {}, {} right, {} wrong insertions",
+                    so_far.grasps, so_far.correct, so_far.incorrect
                 ));
                 panels.extend(p);
             })

@@ -3,7 +3,6 @@
 //! paper's noise), the shipped model's distribution and decision for every visible part, checked
 //! against the ground truth; a table, a summary and plots.
 
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -24,6 +23,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::args::DemoArgs;
+use crate::builtin::shipped_model;
 use crate::out::outln;
 use crate::predict_cmd::{check_policy, rules_of};
 
@@ -32,15 +32,6 @@ const ACT_CORRECT: [u8; 3] = [40, 200, 60];
 const ACT_WRONG: [u8; 3] = [230, 30, 30];
 const REFLECTION_SURE: [u8; 3] = [60, 120, 240];
 const REORIENT: [u8; 3] = [250, 190, 40];
-
-/// The shipped model: `models/object-2` in the working directory, else in this source tree.
-fn default_model() -> PathBuf {
-    let local = PathBuf::from("models/object-2");
-    if local.join("model.json").exists() {
-        return local;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2")
-}
 
 struct Row {
     id: usize,
@@ -66,7 +57,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         );
     }
     check_policy(&a.policy)?;
-    let model = a.model.clone().unwrap_or_else(default_model);
+    let model = a.model.clone().unwrap_or_else(|| shipped_model("object-2"));
     let predictor = Predictor::load(&model, &device_by_name("cpu")?)
         .with_context(|| format!("the demo needs the shipped model {}", model.display()))?;
     let object = SynthObject::load(PART, 1)?;

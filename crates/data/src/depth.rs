@@ -162,7 +162,7 @@ pub fn depth_to_cloud(depth: &DepthImage, k: &Intrinsics, depth_scale: f32) -> O
             }
             let (u, v) = ((i % w) as f32, (i / w) as f32);
             let z = d as f32 * depth_scale;
-            Point3::new((u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z)
+            k.back_project(u, v, z)
         })
         .collect();
     let normals = (0..w * h)

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -22,6 +23,19 @@ impl Intrinsics {
     /// Row-major 3×3 camera matrix, as BOP's `cam_K`.
     pub fn cam_k(&self) -> [f32; 9] {
         [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
+    }
+
+    /// The pixel `(u, v)` a camera-frame point (z > 0) projects to; pixel centres at integers.
+    #[inline]
+    pub fn project(&self, p: &Point3<f32>) -> (f32, f32) {
+        (self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy)
+    }
+
+    /// The camera-frame point seen at pixel `(u, v)` at depth `z`: `((u − cx)·z/fx,
+    /// (v − cy)·z/fy, z)`.
+    #[inline]
+    pub fn back_project(&self, u: f32, v: f32, z: f32) -> Point3<f32> {
+        Point3::new((u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z)
     }
 
     pub fn from_cam_k(k: &[f32; 9]) -> Self {

@@ -44,6 +44,20 @@ impl Window {
             && (bin.revolution + revolutions - self.start) % revolutions < self.len
     }
 
+    /// The number of bins a window of `window_deg` degrees spans on `grid`, `⌈w / step⌉` (at
+    /// least 1, at most a whole turn).
+    pub fn bins(grid: &CandidateGrid, window_deg: f32) -> u32 {
+        ((window_deg / grid.step_deg()).ceil() as u32).clamp(1, grid.revolutions())
+    }
+
+    /// The window's middle bin (for an even length, the later of the two middle ones).
+    pub fn centre_bin(&self, revolutions: u32) -> Bin {
+        Bin {
+            reflection: self.reflection,
+            revolution: (self.start + self.len / 2) % revolutions,
+        }
+    }
+
     /// The window's centre in degrees.
     pub fn centre_deg(&self, grid: &CandidateGrid) -> f32 {
         ((self.start as f32 + (self.len as f32 - 1.0) / 2.0) * grid.step_deg()) % 360.0
@@ -139,7 +153,7 @@ impl PoseDistribution {
 
     /// The number of bins a window of `window_deg` degrees spans, `⌈w / step⌉` (at least 1).
     pub fn window_bins(&self, window_deg: f32) -> u32 {
-        ((window_deg / self.grid.step_deg()).ceil() as u32).clamp(1, self.grid.revolutions())
+        Window::bins(&self.grid, window_deg)
     }
 
     /// The run of `⌈w/step⌉` consecutive bins within one half holding the most mass (DESIGN.md).

@@ -18,9 +18,12 @@ const DENSITY: f32 = 7800.0;
 /// Simulation step (s); small so that falling parts cannot tunnel through each other.
 const DT: f32 = 1.0 / 240.0;
 /// At most this many steps (10 s simulated) before giving up on settling.
-const MAX_STEPS: usize = 2400;
+pub const MAX_STEPS: usize = 2400;
+/// Drops tried before giving up on a pile that will not settle.
+/// (object-1 at 30 copies needs up to 4 now and then: scene 166 of seed 12 failed 3 in a row.)
+pub const MAX_DROPS: u32 = 8;
 /// After this many steps (1 s) the damping rises to let the pile come to rest.
-pub const SETTLE_AFTER_STEPS: usize = 240;
+const SETTLE_AFTER_STEPS: usize = 240;
 const SETTLE_LINEAR_DAMPING: f32 = 5.0;
 const SETTLE_ANGULAR_DAMPING: f32 = 20.0;
 /// In the settling phase a part sleeps (is frozen) once its farthest point has moved slower
@@ -239,19 +242,47 @@ pub fn drop_parts(
 ) -> Result<Settled, SynthError> {
     let mut pile = Pile::drop(parts, counts, bin, rng);
     let rest = pile.settle(SETTLE_AFTER_STEPS, MAX_STEPS, scene)?;
-    let (mut poses, mut kinds) = (Vec::new(), Vec::new());
-    for (i, pose) in pile.present().into_iter().zip(rest.poses) {
-        if pile.in_bin(i, &pose) {
-            poses.push(pose);
-            kinds.push(pile.kind(i));
+    Ok(Settled::in_bin(&pile, rest))
+}
+
+/// [`drop_parts`] until the pile comes to rest: a pile that does not is dropped again (the
+/// stream goes on, so this stays deterministic); `MAX_DROPS` failures in a row are an error.
+/// Returns the pile, how it came to rest, and the drops it took.
+pub fn drop_until_settled(
+    parts: &[&PhysicsPart],
+    counts: &[usize],
+    bin: &BinConfig,
+    scene: u32,
+    rng: &mut impl Rng,
+) -> Result<(Pile, Rest, u32), SynthError> {
+    let mut attempt = 1;
+    loop {
+        let mut pile = Pile::drop(parts, counts, bin, rng);
+        match pile.settle(SETTLE_AFTER_STEPS, MAX_STEPS, scene) {
+            Ok(rest) => return Ok((pile, rest, attempt)),
+            Err(SynthError::Unsettled { .. }) if attempt < MAX_DROPS => attempt += 1,
+            Err(e) => return Err(e),
         }
     }
-    Ok(Settled {
-        poses,
-        kinds,
-        steps: rest.steps,
-        rest_check: rest.rest_check,
-    })
+}
+
+impl Settled {
+    /// The parts of a pile at rest that stayed in the bin.
+    pub fn in_bin(pile: &Pile, rest: Rest) -> Self {
+        let (mut poses, mut kinds) = (Vec::new(), Vec::new());
+        for (i, pose) in pile.present().into_iter().zip(rest.poses) {
+            if pile.in_bin(i, &pose) {
+                poses.push(pose);
+                kinds.push(pile.kind(i));
+            }
+        }
+        Self {
+            poses,
+            kinds,
+            steps: rest.steps,
+            rest_check: rest.rest_check,
+        }
+    }
 }
 
 /// A pile of parts in the bin that stays simulated between actions: the drop that makes a
@@ -352,7 +383,7 @@ impl Pile {
     pub fn remove(&mut self, i: usize) {
         if let Some(h) = self.bodies[i].0.take() {
             self.world.remove_body(h);
-            self.wake_all_near();
+            self.mark_awake_as_moved();
         }
     }
 
@@ -369,8 +400,9 @@ impl Pile {
         }
     }
 
-    /// Marks every part as possibly moved (after a removal the parts it touched may slide).
-    fn wake_all_near(&mut self) {
+    /// Marks the parts that are awake as moved: those a removal or a falling part disturbed,
+    /// which the rest check must verify.
+    fn mark_awake_as_moved(&mut self) {
         for (m, (h, _)) in self.moved.iter_mut().zip(&self.bodies) {
             if let Some(h) = h {
                 *m |= !self.world.bodies[*h].is_sleeping();
@@ -455,7 +487,7 @@ impl Pile {
                 let now = self.poses_now();
                 last_motion = pile_motion(&parts, &kinds, &before, &now);
                 before = now;
-                self.wake_all_near();
+                self.mark_awake_as_moved();
                 if self
                     .handles()
                     .all(|(_, h, _)| self.world.bodies[h].is_sleeping())

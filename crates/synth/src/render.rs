@@ -170,7 +170,10 @@ fn screen_triangles(mesh: &TriMesh, cam_from_obj: &Pose, k: &Intrinsics) -> Vec<
             if c.iter().any(|p| p.z.is_nan() || p.z <= NEAR_MM) {
                 return None;
             }
-            Some(c.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z)))
+            Some(c.map(|p| {
+                let (u, v) = k.project(&p);
+                (u, v, 1.0 / p.z)
+            }))
         })
         .collect()
 }

@@ -11,12 +11,8 @@ use crate::bin::BinConfig;
 use crate::camera::CameraConfig;
 use crate::noise::{NoiseConfig, apply_noise, quantise};
 use crate::object::SynthObject;
-use crate::physics::{PhysicsPart, drop_parts};
+use crate::physics::{PhysicsPart, Settled, drop_until_settled};
 use crate::render::{Coverage, Frame, NO_PART, Rasteriser, coverage};
-
-/// Drops tried per scene before giving up on a pile that will not settle.
-/// (object-1 at 30 copies needs up to 4 now and then: scene 166 of seed 12 failed 3 in a row.)
-const MAX_DROPS: u32 = 8;
 
 /// Id in the instance image of distractor parts (rendered, not annotated).
 pub const DISTRACTOR_ID: u16 = u16::MAX;
@@ -125,16 +121,9 @@ pub fn make_scene(
     if let Some((_, p)) = r.distractor {
         parts.push(p);
     }
-    // A pile that does not come to rest within the time limit is dropped again (the stream
-    // goes on, so this stays deterministic); MAX_DROPS failures in a row are an error.
-    let mut attempt = 1;
-    let settled = loop {
-        match drop_parts(&parts, &[n, nd][..parts.len()], r.bin, scene_id, rng) {
-            Ok(s) => break s,
-            Err(SynthError::Unsettled { .. }) if attempt < MAX_DROPS => attempt += 1,
-            Err(e) => return Err(e),
-        }
-    };
+    let (pile, rest, attempt) =
+        drop_until_settled(&parts, &[n, nd][..parts.len()], r.bin, scene_id, rng)?;
+    let settled = Settled::in_bin(&pile, rest);
     times.physics = t.elapsed();
 
     let t = Instant::now();
