@@ -142,3 +142,28 @@ fn models_and_models_info_round_trip() {
     assert_eq!(read[&1].continuous_axis(), Some(Vector3::z()));
     assert_eq!(read[&2].continuous_axis(), None);
 }
+
+#[test]
+fn scene_noise_round_trips_and_rejects_nonsense() {
+    let dir = scratch("scene-noise");
+    assert_eq!(opde_data::bop::read_scene_noise(&dir).unwrap(), None);
+    let factors = BTreeMap::from([(0u32, 1.0031f32), (3, 0.9987)]);
+    opde_data::bop::write_scene_noise(&dir, &factors).unwrap();
+    assert_eq!(
+        opde_data::bop::read_scene_noise(&dir).unwrap(),
+        Some(factors)
+    );
+    let path = opde_data::bop::scene_noise_path(&dir);
+    for bad in [
+        r#"{"0": {"depth_factor": 1000.0}}"#,
+        r#"{"x": {"depth_factor": 1.0}}"#,
+        r#"{"0": {"depth_factor": "one"}}"#,
+        r#"{"0": "#,
+    ] {
+        std::fs::write(&path, bad).unwrap();
+        let e = opde_data::bop::read_scene_noise(&dir)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("scene_noise.json"), "{bad}: {e}");
+    }
+}

@@ -13,6 +13,7 @@ pub mod mesh;
 mod normals;
 mod perturb;
 pub mod pose;
+pub mod refine;
 mod symmetry;
 
 pub use cloud::{Bounds, PointCloud};

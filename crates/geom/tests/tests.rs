@@ -9,3 +9,4 @@ mod mesh;
 mod normals;
 mod perturb;
 mod pose;
+mod refine;

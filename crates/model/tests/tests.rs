@@ -5,4 +5,5 @@ mod certification;
 mod fixture;
 mod input;
 mod network;
+mod refine;
 mod train;

@@ -93,18 +93,23 @@ impl Default for NoiseConfig {
 }
 
 /// Applies noise in place to a depth image in mm (0 = no data), `width × height`, row-major.
+/// Returns the depth-scale factor applied (1 when the scale jitter did not fire): it moves every
+/// point along its ray, which no fit to the image can see, so evaluations of pose refinement
+/// measure against the truth moved the same way.
 pub fn apply_noise(
     depth: &mut [f32],
     width: u32,
     height: u32,
     cfg: &NoiseConfig,
     rng: &mut impl Rng,
-) {
+) -> f32 {
     let (w, h) = (width as i32, height as i32);
     let size = height as f32 / 1200.0;
+    let mut factor = 1.0;
     if rng.random::<f32>() < cfg.scale_p {
         let s = 1.0 + gaussian(rng, cfg.scale_sigma);
         depth.iter_mut().filter(|z| **z > 0.0).for_each(|z| *z *= s);
+        factor = s;
     }
     if rng.random::<f32>() < cfg.edge_p {
         let edges: Vec<usize> = (0..depth.len())
@@ -191,18 +196,21 @@ pub fn apply_noise(
             .filter(|z| **z > 0.0)
             .for_each(|z| *z = (*z + gaussian(rng, cfg.gaussian_sigma_mm)).max(f32::MIN_POSITIVE));
     }
+    factor
 }
 
-/// Noise on a 16-bit depth image (`value × depth_scale` = mm), for the trainer.
+/// Noise on a 16-bit depth image (`value × depth_scale` = mm), for the trainer; returns the
+/// depth-scale factor applied, as [`apply_noise`].
 pub fn apply_noise_u16(
     image: &mut DepthImage,
     depth_scale: f32,
     cfg: &NoiseConfig,
     rng: &mut impl Rng,
-) {
+) -> f32 {
     let mut mm: Vec<f32> = image.data.iter().map(|&d| d as f32 * depth_scale).collect();
-    apply_noise(&mut mm, image.width, image.height, cfg, rng);
+    let factor = apply_noise(&mut mm, image.width, image.height, cfg, rng);
     image.data = quantise(&mm, depth_scale);
+    factor
 }
 
 /// Depths in mm to 16-bit values (`round(z / depth_scale)`, saturating; 0 stays 0).

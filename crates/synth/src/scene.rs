@@ -80,6 +80,9 @@ pub struct Scene {
     /// The written depth image (noisy unless the noise is off).
     pub depth: Vec<u16>,
     pub instances: Vec<Instance>,
+    /// The depth-scale factor the noise applied (1 without): truth about the sensor, written to
+    /// `scene_noise.json` for evaluations, never read by the pipeline.
+    pub depth_factor: f32,
     pub times: StageTimes,
     pub physics_steps: usize,
     /// Drops it took to get a pile at rest.
@@ -149,9 +152,11 @@ pub fn make_scene(
 
     let t = Instant::now();
     let mut noisy = clean.depth_mm.clone();
-    if !r.noise.is_none() {
-        apply_noise(&mut noisy, w, h, r.noise, rng);
-    }
+    let depth_factor = if r.noise.is_none() {
+        1.0
+    } else {
+        apply_noise(&mut noisy, w, h, r.noise, rng)
+    };
     let depth = quantise(&noisy, r.depth_scale);
     times.noise = t.elapsed();
 
@@ -196,6 +201,7 @@ pub fn make_scene(
         clean,
         depth,
         instances,
+        depth_factor,
         times,
         physics_steps: settled.steps,
         drops: attempt,

@@ -1,11 +1,14 @@
 //! Writes a scene as a BOP scene folder: `scene_camera.json`, `scene_gt.json`,
 //! `scene_gt_info.json`, `depth/000000.png`, `mask/` and `mask_visib/` (one PNG per instance),
-//! and `preview/000000.png`. Each scene holds one image, id 0.
+//! `scene_noise.json` (opde's own: the sensor's depth-scale factor per image, truth that only
+//! evaluations read) and `preview/000000.png`. Each scene holds one image, id 0.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use opde_data::bop::{BopScene, GtInfo, GtInstance, SceneCamera, depth_path, mask_visib_path};
+use opde_data::bop::{
+    BopScene, GtInfo, GtInstance, SceneCamera, depth_path, mask_visib_path, write_scene_noise,
+};
 use opde_data::depth::{DepthImage, encode_depth_png};
 use opde_geom::pose::pose_to_rt;
 
@@ -85,6 +88,7 @@ pub fn write_scene(
         source,
     })?;
     bop.write(dir)?;
+    write_scene_noise(dir, &BTreeMap::from([(IMAGE_ID, scene.depth_factor)]))?;
 
     let image = DepthImage {
         width: w,

@@ -75,6 +75,14 @@ fn dataset_reads_back_and_visibility_matches_the_masks() {
             .expect("depth");
         assert_eq!((depth.width, depth.height), (640, 480));
         assert_eq!(scene.cameras[&IMAGE_ID].depth_scale, 0.1);
+        let factor = opde_data::bop::read_scene_noise(&dir)
+            .expect("readable")
+            .expect("written")[&IMAGE_ID];
+        if split == "train" {
+            assert_eq!(factor, 1.0, "train scenes are written without noise");
+        } else {
+            assert!((factor - 1.0).abs() < 0.02, "depth factor {factor}");
+        }
         for (k, gi) in info.iter().enumerate() {
             let all = mask_count(&mask_path(&dir, IMAGE_ID, k));
             let visib = mask_count(&mask_visib_path(&dir, IMAGE_ID, k));
@@ -93,7 +101,9 @@ fn dataset_reads_back_and_visibility_matches_the_masks() {
 
 /// Golden: the digest of every byte of a tiny dataset. It changes whenever the generator's
 /// output changes (parts, physics, camera, noise, encoders): update it deliberately, with a note.
-const GOLDEN_DIGEST: &str = "afaf7bd45eb4de8b36ddd794503c9610820d7bb89bea3bade1e21104e63b3db0";
+/// Last change: `scene_noise.json` added to every scene (issue 11); every other file's bytes
+/// unchanged (the digest without that file was the previous golden, afaf7bd4…).
+const GOLDEN_DIGEST: &str = "22cacdd11becc6981cee45aafada7058f6ae4e417a89e664566d6fd6adf300c5";
 
 #[test]
 fn same_seed_same_bytes_other_seed_other_bytes() {

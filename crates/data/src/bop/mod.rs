@@ -12,7 +12,10 @@ pub use models_info::{
     ContinuousSymmetry, ModelInfo, ModelsInfo, continuous_axis_beside, read_models_info,
     write_models_info,
 };
-pub use scene::{BopScene, GtInfo, GtInstance, SceneCamera};
+pub use scene::{
+    BopScene, GtInfo, GtInstance, SceneCamera, read_scene_noise, scene_noise_path,
+    write_scene_noise,
+};
 
 use std::path::{Path, PathBuf};
 

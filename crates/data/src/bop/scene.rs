@@ -176,3 +176,50 @@ impl BopScene {
         })
     }
 }
+
+/// `scene_noise.json` of a scene folder (opde's own, beside BOP's files).
+pub fn scene_noise_path(dir: &Path) -> std::path::PathBuf {
+    dir.join("scene_noise.json")
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct ImageNoise {
+    depth_factor: f32,
+}
+
+/// Writes the depth-scale factor the simulated sensor applied to each image: truth about the
+/// sensor (every point moved along its ray by it), for evaluations of pose refinement only.
+pub fn write_scene_noise(dir: &Path, factors: &BTreeMap<u32, f32>) -> Result<()> {
+    let map: BTreeMap<String, ImageNoise> = factors
+        .iter()
+        .map(|(id, &depth_factor)| (id.to_string(), ImageNoise { depth_factor }))
+        .collect();
+    write_json(&scene_noise_path(dir), &map)
+}
+
+/// The depth-scale factor per image from `scene_noise.json`; `None` when the scene has no such
+/// file (real data, datasets made before it existed).
+pub fn read_scene_noise(dir: &Path) -> Result<Option<BTreeMap<u32, f32>>> {
+    let path = scene_noise_path(dir);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let map: BTreeMap<String, ImageNoise> = read_json(&path)?;
+    let mut out = BTreeMap::new();
+    for (k, v) in map {
+        let id: u32 = k
+            .parse()
+            .map_err(|_| DataError::invalid(&path, format!("image id {k:?} is not a number")))?;
+        if !(v.depth_factor.is_finite() && (0.5..=2.0).contains(&v.depth_factor)) {
+            return Err(DataError::invalid(
+                &path,
+                format!(
+                    "depth_factor {} of image {id} is not within 0.5..2",
+                    v.depth_factor
+                ),
+            ));
+        }
+        out.insert(id, v.depth_factor);
+    }
+    Ok(Some(out))
+}

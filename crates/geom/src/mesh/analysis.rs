@@ -25,6 +25,12 @@ pub enum AxisChoice {
     Auto,
     /// This direction (object frame), through the surface centroid.
     Direction(Vector3<f32>),
+    /// This exact line (object frame): a part whose axis is known by construction (the
+    /// built-in parts, revolved about z) keeps it, whatever a cue does to the centroid.
+    Line {
+        point: Point3<f32>,
+        direction: Vector3<f32>,
+    },
 }
 
 /// How much the surface changes (mm, root mean square and maximum of the distance of moved
@@ -64,20 +70,30 @@ pub fn analyse_mesh(
     let samples = sample_surface(mesh, RESIDUAL_SAMPLES, seed)?.points;
     let (centroid, covariance) = surface_moments(mesh);
 
-    let candidates: Vec<Vector3<f32>> = match axis {
-        AxisChoice::Direction(d) => {
-            if !(d.iter().all(|c| c.is_finite()) && d.norm() > 1e-9) {
+    let checked = |d: Vector3<f32>| {
+        if d.iter().all(|c| c.is_finite()) && d.norm() > 1e-9 {
+            Ok(d.normalize())
+        } else {
+            Err(GeomError::BadAxis {
+                axis: [d.x, d.y, d.z],
+            })
+        }
+    };
+    let (through, candidates): (Point3<f32>, Vec<Vector3<f32>>) = match axis {
+        AxisChoice::Direction(d) => (centroid, vec![checked(d)?]),
+        AxisChoice::Line { point, direction } => {
+            if !point.coords.iter().all(|c| c.is_finite()) {
                 return Err(GeomError::BadAxis {
-                    axis: [d.x, d.y, d.z],
+                    axis: [point.x, point.y, point.z],
                 });
             }
-            vec![d.normalize()]
+            (point, vec![checked(direction)?])
         }
-        AxisChoice::Auto => principal_axes_by_isolation(&covariance),
+        AxisChoice::Auto => (centroid, principal_axes_by_isolation(&covariance)),
     };
     let mut best: Option<(SymmetryFrame, SymmetryResiduals)> = None;
     for dir in candidates {
-        let frame = frame_on_axis(mesh, &samples, centroid, dir)?;
+        let frame = frame_on_axis(mesh, &samples, through, dir)?;
         let residuals = symmetry_residuals(&samples, &distance, &frame);
         // Prefer the earlier (more isolated) axis unless another is clearly more symmetric.
         let better = best

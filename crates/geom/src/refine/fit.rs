@@ -1,0 +1,476 @@
+//! The axis fit: Gauss–Newton on five parameters (translation and the swing about x and y of the
+//! symmetry frame; the twist about the axis, the revolution, is never moved), from the initial
+//! pose, against two kinds of evidence the view offers:
+//!
+//! - **surface**: crop points near the revolution-invariant body, point to profile line (robust,
+//!   normals compatible), which pins depth and tilt and, for a part on its side, its position;
+//! - **contour**: the body's occluding contour (where the view ray grazes the surface, and rims
+//!   where a facing and a turned-away face meet) against the view's occluding edges at the same
+//!   depth, point to edge line: what pins the position of a part seen end-on, whose top face
+//!   says nothing about where it is sideways.
+//!
+//! A Gaussian prior at the initial pose (σ of the estimator's noise) keeps each direction the view
+//! cannot constrain where it was.
+
+use nalgebra::{Isometry3, SMatrix, SVector, Translation3, UnitQuaternion, Vector2, Vector3};
+use thiserror::Error;
+
+use super::body::{ProfilePoint, RevolutionBody};
+use super::view::ObservedView;
+use crate::pose::{Pose, twist_about_z};
+
+type Mat5 = SMatrix<f64, 5, 5>;
+type Vec5 = SVector<f64, 5>;
+
+/// Settings of the fit (defaults for a structured-light sensor and the paper's initial noise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefineConfig {
+    pub iterations: usize,
+    /// Robust scale of the surface and the contour residuals (mm).
+    pub surface_sigma_mm: f32,
+    pub contour_sigma_mm: f32,
+    /// The prior: σ of the initial pose's position (mm) and tilt (degrees).
+    pub prior_mm: f32,
+    pub prior_deg: f32,
+    /// Surface points used at most (spread evenly over the crop).
+    pub max_surface_points: usize,
+    /// Fewer surface points than this near the body: the fit fails.
+    pub min_surface_points: usize,
+    /// A fit that moves the axis farther (mm, degrees) from the initial pose has failed.
+    pub max_shift_mm: f32,
+    pub max_tilt_deg: f32,
+    /// A fit whose surface residuals stay above this (mm, root mean square) has not found the
+    /// part (typically 0.1–0.16 mm with the simulated Zivid's noise).
+    pub max_rms_mm: f32,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 12,
+            surface_sigma_mm: 0.25,
+            contour_sigma_mm: 0.15,
+            prior_mm: 1.0,
+            prior_deg: 3.0,
+            max_surface_points: 2000,
+            min_surface_points: 40,
+            max_shift_mm: 5.0,
+            max_tilt_deg: 12.0,
+            max_rms_mm: 0.25,
+        }
+    }
+}
+
+/// Why a fit gave no pose.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum RefineError {
+    #[error("only {found} crop points lie near the part's surface (at least {needed} needed)")]
+    TooFewPoints { found: usize, needed: usize },
+    #[error(
+        "the fit moved the axis {shift_mm:.1} mm and {tilt_deg:.1}° from the initial pose: more than an initial pose can be off"
+    )]
+    Diverged { shift_mm: f32, tilt_deg: f32 },
+    #[error("the fit's equations are singular")]
+    Singular,
+    #[error(
+        "the surface residuals stay at {rms_mm:.2} mm (at most {limit_mm:.2} mm): the view does not show the part's body where the initial pose puts it"
+    )]
+    PoorFit { rms_mm: f32, limit_mm: f32 },
+}
+
+/// The refined symmetry frame and what it rests on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisFit {
+    /// `cam_from_sym` refined: same twist about the axis as the initial one.
+    pub cam_from_sym: Pose,
+    pub surface_points: usize,
+    pub contour_points: usize,
+    /// Gauss–Newton iterations run.
+    pub iterations: usize,
+    /// Root mean square of the surface residuals of the points used (mm).
+    pub surface_rms_mm: f32,
+    /// The information of the data alone (Gauss–Newton JᵀWJ, order x, y, z in mm, swing x, y in
+    /// radians; symmetry frame), whose inverse is the fit's covariance.
+    pub information: [[f32; 5]; 5],
+}
+
+/// Crop points within this distance (mm) of the body at the initial pose take part.
+const NEAR_BODY_MM: f32 = 2.5;
+/// The surface residual is cut off beyond this (mm), narrowing per iteration to the last value.
+const SURFACE_CUT_MM: [f32; 2] = [2.0, 0.75];
+/// The contour's search radius (pixels), narrowing likewise.
+const CONTOUR_CUT_PX: [f32; 2] = [8.0, 2.5];
+/// An edge matches a contour point within this depth difference (mm).
+const CONTOUR_DEPTH_MM: f32 = 3.0;
+/// Rim contours are sampled this far apart along the rim (mm).
+const RIM_STEP_MM: f32 = 0.3;
+/// Observed normals at more than 60° from the body's are not on it.
+const NORMAL_COS: f32 = 0.5;
+
+fn schedule(range: [f32; 2], it: usize, iterations: usize) -> f32 {
+    let t = (it as f32 / (iterations.max(2) - 1) as f32 * 2.0).min(1.0);
+    range[0] + (range[1] - range[0]) * t
+}
+
+/// Refines `cam_from_sym_init` (the initial pose's symmetry frame, for one reflection half).
+pub fn refine_axis(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym_init: &Pose,
+    cfg: &RefineConfig,
+) -> Result<AxisFit, RefineError> {
+    let sym_from_cam = cam_from_sym_init.inverse();
+    let near: Vec<usize> = candidate_points(view, body, cam_from_sym_init)
+        .into_iter()
+        .filter(|&i| {
+            let q = sym_from_cam * view.points[i];
+            body.nearest(q.xy().coords.norm(), q.z).is_some_and(|b| {
+                (Vector2::new(q.xy().coords.norm(), q.z) - Vector2::new(b.rho, b.z)).norm()
+                    <= NEAR_BODY_MM
+            })
+        })
+        .collect();
+    if near.len() < cfg.min_surface_points {
+        return Err(RefineError::TooFewPoints {
+            found: near.len(),
+            needed: cfg.min_surface_points,
+        });
+    }
+    let stride = near.len().div_ceil(cfg.max_surface_points.max(1));
+    let used: Vec<usize> = near.iter().copied().step_by(stride).collect();
+
+    let prior = {
+        let t = 1.0 / (cfg.prior_mm as f64).powi(2);
+        let r = 1.0 / (cfg.prior_deg as f64).to_radians().powi(2);
+        Vec5::new(t, t, t, r, r)
+    };
+    let mut cam_from_sym = *cam_from_sym_init;
+    let mut last = (0usize, 0usize, 0.0f32, Mat5::zeros());
+    let mut iterations = 0;
+    for it in 0..cfg.iterations {
+        iterations = it + 1;
+        let surface_cut = schedule(SURFACE_CUT_MM, it, cfg.iterations);
+        let contour_cut = schedule(CONTOUR_CUT_PX, it, cfg.iterations);
+        let mut h = Mat5::zeros();
+        let mut g = Vec5::zeros();
+        let (ns, ss) = surface_terms(
+            view,
+            body,
+            &cam_from_sym,
+            &used,
+            surface_cut,
+            cfg,
+            &mut h,
+            &mut g,
+        );
+        let nc = contour_terms(view, body, &cam_from_sym, contour_cut, cfg, &mut h, &mut g);
+        last = (ns, nc, (ss / ns.max(1) as f64).sqrt() as f32, h);
+        // The prior on the deviation from the initial pose.
+        let dev = deviation(cam_from_sym_init, &cam_from_sym);
+        let mut hp = h;
+        for k in 0..5 {
+            hp[(k, k)] += prior[k] * (1.0 + 1e-3);
+            g[k] += prior[k] * dev[k];
+        }
+        let Some(step) = hp.cholesky().map(|c| c.solve(&(-g))) else {
+            return Err(RefineError::Singular);
+        };
+        cam_from_sym *= increment(&step);
+        if step.fixed_rows::<3>(0).norm() < 2e-3 && step.fixed_rows::<2>(3).norm() < 3e-5 {
+            break;
+        }
+    }
+    let (surface_points, contour_points, surface_rms_mm, h) = last;
+    if surface_points < cfg.min_surface_points {
+        return Err(RefineError::TooFewPoints {
+            found: surface_points,
+            needed: cfg.min_surface_points,
+        });
+    }
+    if surface_rms_mm > cfg.max_rms_mm {
+        return Err(RefineError::PoorFit {
+            rms_mm: surface_rms_mm,
+            limit_mm: cfg.max_rms_mm,
+        });
+    }
+    // No twist: the revolution stays the initial pose's.
+    let d = cam_from_sym_init.inverse() * cam_from_sym;
+    let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_about_z(&d.rotation));
+    let d = Isometry3::from_parts(d.translation, d.rotation * twist.inverse());
+    let cam_from_sym = cam_from_sym_init * d;
+    let shift_mm = d.translation.vector.norm();
+    let tilt_deg = d.rotation.angle().to_degrees();
+    if shift_mm > cfg.max_shift_mm || tilt_deg > cfg.max_tilt_deg {
+        return Err(RefineError::Diverged { shift_mm, tilt_deg });
+    }
+    Ok(AxisFit {
+        cam_from_sym,
+        surface_points,
+        contour_points,
+        iterations,
+        surface_rms_mm,
+        information: std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)] as f32)),
+    })
+}
+
+/// The view's points whose pixels fall in the image box of the body's bounding cylinder at the
+/// initial pose, grown by [`NEAR_BODY_MM`] (a box: cheaper than testing every crop point).
+fn candidate_points(view: &ObservedView, body: &RevolutionBody, cam_from_sym: &Pose) -> Vec<usize> {
+    let r = body.rho_max + NEAR_BODY_MM;
+    let (z0, z1) = (body.z_range.0 - NEAR_BODY_MM, body.z_range.1 + NEAR_BODY_MM);
+    let mut lo = nalgebra::Point2::new(f32::INFINITY, f32::INFINITY);
+    let mut hi = nalgebra::Point2::new(f32::NEG_INFINITY, f32::NEG_INFINITY);
+    for (x, y, z) in box_corners(r, z0, z1) {
+        let p = cam_from_sym * nalgebra::Point3::new(x, y, z);
+        if p.z <= 1e-3 {
+            return (0..view.points.len()).collect();
+        }
+        let uv = view.pinhole.project(&p);
+        lo = lo.inf(&uv);
+        hi = hi.sup(&uv);
+    }
+    view.points_in_box(lo, hi)
+}
+
+/// The eight corners of the box `[−r, r]² × [z0, z1]`.
+fn box_corners(r: f32, z0: f32, z1: f32) -> impl Iterator<Item = (f32, f32, f32)> {
+    (0..8).map(move |k| {
+        (
+            if k & 1 == 0 { -r } else { r },
+            if k & 2 == 0 { -r } else { r },
+            if k & 4 == 0 { z0 } else { z1 },
+        )
+    })
+}
+
+/// The five parameters of `init⁻¹ · now` (translation, swing x and y as a rotation vector).
+fn deviation(init: &Pose, now: &Pose) -> Vec5 {
+    let d = init.inverse() * now;
+    let t = d.translation.vector;
+    let w = d.rotation.scaled_axis();
+    Vec5::new(t.x as f64, t.y as f64, t.z as f64, w.x as f64, w.y as f64)
+}
+
+/// The symmetry-frame increment of a step: translation, then the swing.
+fn increment(step: &Vec5) -> Pose {
+    let s = step.map(|v| v as f32);
+    Isometry3::from_parts(
+        Translation3::new(s[0], s[1], s[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::new(s[3], s[4], 0.0)),
+    )
+}
+
+#[inline]
+fn cauchy(r: f64, sigma: f64) -> f64 {
+    let u = r / sigma;
+    1.0 / (sigma * sigma * (1.0 + u * u))
+}
+
+#[inline]
+fn accumulate(h: &mut Mat5, g: &mut Vec5, j: &Vec5, r: f64, w: f64) {
+    for a in 0..5 {
+        g[a] += w * r * j[a];
+        for b in a..5 {
+            h[(a, b)] += w * j[a] * j[b];
+        }
+    }
+    for a in 0..5 {
+        for b in 0..a {
+            h[(a, b)] = h[(b, a)];
+        }
+    }
+}
+
+/// Point-to-profile-line terms; returns how many points took part and their squared residuals.
+#[allow(clippy::too_many_arguments)]
+fn surface_terms(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym: &Pose,
+    used: &[usize],
+    cut_mm: f32,
+    cfg: &RefineConfig,
+    h: &mut Mat5,
+    g: &mut Vec5,
+) -> (usize, f64) {
+    let sym_from_cam = cam_from_sym.inverse();
+    let mut hs = Mat5::zeros();
+    let mut count = 0;
+    let mut squares = 0.0;
+    for &i in used {
+        let q = sym_from_cam * view.points[i];
+        let rho = q.xy().coords.norm();
+        let Some(b) = body.nearest(rho, q.z) else {
+            continue;
+        };
+        let (c, s) = if rho > 1e-6 {
+            (q.x / rho, q.y / rho)
+        } else {
+            (1.0, 0.0)
+        };
+        let n_obs = sym_from_cam.rotation * view.normals[i];
+        let (r, n3) = match b.crease {
+            // At a crease: point to point, the normal test against either face.
+            Some(nb) => {
+                let d = Vector2::new(rho - b.rho, q.z - b.z);
+                let len = d.norm();
+                let facing = [b.normal, nb]
+                    .iter()
+                    .any(|n| ProfilePoint::normal_turned(n, c, s).dot(&n_obs) >= NORMAL_COS);
+                if !facing || len < 1e-6 {
+                    continue;
+                }
+                (len, ProfilePoint::normal_turned(&(d / len), c, s))
+            }
+            None => {
+                let n3 = ProfilePoint::normal_turned(&b.normal, c, s);
+                if n3.dot(&n_obs) < NORMAL_COS {
+                    continue;
+                }
+                ((rho - b.rho) * b.normal.x + (q.z - b.z) * b.normal.y, n3)
+            }
+        };
+        if r.abs() > cut_mm {
+            continue;
+        }
+        let jw = n3.cross(&q.coords);
+        let j = Vec5::new(
+            -n3.x as f64,
+            -n3.y as f64,
+            -n3.z as f64,
+            jw.x as f64,
+            jw.y as f64,
+        );
+        let w = cauchy(r as f64, cfg.surface_sigma_mm as f64);
+        accumulate(&mut hs, g, &j, r as f64, w);
+        count += 1;
+        squares += (r * r) as f64;
+    }
+    *h += hs;
+    (count, squares)
+}
+
+/// The face with profile normal `n` at profile point `p` faces a camera at `camera_sym` (at
+/// distance `lateral` from the axis, in the direction φ₀) where `cos(φ − φ₀) > ` the value
+/// returned: below −1 everywhere, above 1 nowhere.
+fn facing_arc(
+    n: &Vector2<f32>,
+    p: &ProfilePoint,
+    camera_sym: &nalgebra::Point3<f32>,
+    lateral: f32,
+) -> f32 {
+    // n · (x − camera) < 0 ⇔ n_ρ·(ρ − A·cos(φ − φ₀)) + n_z·(z − c_z) < 0.
+    let k = n.x * p.rho + n.y * (p.z - camera_sym.z);
+    let a = n.x * lateral;
+    if a.abs() < 1e-9 {
+        return if k < 0.0 { -2.0 } else { 2.0 };
+    }
+    // k − a·cos < 0 ⇔ cos > k / a when a > 0; for a < 0 the face faces where cos < k / a,
+    // which this one-sided form cannot say: such faces (turned toward the axis) are treated
+    // as facing nowhere.
+    if a > 0.0 {
+        (k / a).clamp(-2.0, 2.0)
+    } else {
+        2.0
+    }
+}
+
+/// Contour-to-edge terms; returns how many contour points matched an edge.
+fn contour_terms(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym: &Pose,
+    cut_px: f32,
+    cfg: &RefineConfig,
+    h: &mut Mat5,
+    g: &mut Vec5,
+) -> usize {
+    let camera_sym = cam_from_sym.inverse() * nalgebra::Point3::origin();
+    let lateral = camera_sym.xy().coords.norm();
+    let phi0 = camera_sym.y.atan2(camera_sym.x);
+    let rot = cam_from_sym.rotation;
+    let f = view.pinhole.fx;
+    let mut count = 0;
+    let mut add = |p: &ProfilePoint, phi: f32, n_out: &Vector2<f32>| {
+        let (sin, cos) = phi.sin_cos();
+        let c = nalgebra::Point3::new(p.rho * cos, p.rho * sin, p.z);
+        let x = cam_from_sym * c;
+        if x.z <= 1e-3 {
+            return;
+        }
+        let n = rot * ProfilePoint::normal_turned(n_out, cos, sin);
+        let (a, b) = (x.x / x.z, x.y / x.z);
+        let Some(n_img) = Vector2::new(n.x - a * n.z, n.y - b * n.z).try_normalize(1e-6) else {
+            return;
+        };
+        let uv = view.pinhole.project(&x);
+        let Some(e) = view.nearest_edge(&uv) else {
+            return;
+        };
+        let d = uv - e.at;
+        if d.norm() > cut_px
+            || (e.depth - x.z).abs() > CONTOUR_DEPTH_MM
+            || n_img.dot(&e.outward) < 0.5
+        {
+            return;
+        }
+        let r = n_img.dot(&d) * x.z / f;
+        let jx = Vector3::new(n_img.x, n_img.y, -(n_img.x * a + n_img.y * b));
+        let w3 = rot.inverse() * jx;
+        let jw = c.coords.cross(&w3);
+        let j = Vec5::new(
+            w3.x as f64,
+            w3.y as f64,
+            w3.z as f64,
+            jw.x as f64,
+            jw.y as f64,
+        );
+        let w = cauchy(r as f64, cfg.contour_sigma_mm as f64);
+        accumulate(h, g, &j, r as f64, w);
+        count += 1;
+    };
+    for p in body.contour_points() {
+        match p.crease {
+            None => {
+                // Where the view ray grazes the surface: n · (p − camera) = 0.
+                if p.normal.x.abs() < 1e-3 || lateral < 1e-6 {
+                    continue;
+                }
+                let cpos = (p.normal.x * p.rho + p.normal.y * (p.z - camera_sym.z)) / p.normal.x;
+                if cpos.abs() > lateral {
+                    continue;
+                }
+                let delta = (cpos / lateral).acos();
+                for phi in [phi0 + delta, phi0 - delta] {
+                    add(p, phi, &p.normal);
+                }
+            }
+            Some(nb) => {
+                // A rim: one face turned toward the camera, the other away. Each face faces the
+                // camera on an arc about φ₀; the rim is a contour on their difference.
+                let arc_a = facing_arc(&p.normal, p, &camera_sym, lateral);
+                let arc_b = facing_arc(&nb, p, &camera_sym, lateral);
+                if arc_a == arc_b {
+                    continue;
+                }
+                let steps =
+                    ((std::f32::consts::TAU * p.rho / RIM_STEP_MM).ceil() as usize).clamp(8, 720);
+                let step = std::f32::consts::TAU / steps as f32;
+                let (sd, cd) = step.sin_cos();
+                // Angles relative to φ₀, by a rotation recurrence (no sin/cos per sample).
+                let (mut s_rel, mut c_rel) = (0.0f32, 1.0f32);
+                for _ in 0..steps {
+                    let in_a = c_rel > arc_a;
+                    let in_b = c_rel > arc_b;
+                    if in_a != in_b {
+                        let phi = phi0 + s_rel.atan2(c_rel);
+                        let away = if in_a { nb } else { p.normal };
+                        add(p, phi, &away);
+                    }
+                    (c_rel, s_rel) = (c_rel * cd - s_rel * sd, s_rel * cd + c_rel * sd);
+                }
+            }
+        }
+    }
+    count
+}

@@ -1,0 +1,13 @@
+//! Axis refinement: the initial pose's symmetry axis corrected (position and tilt, never the
+//! revolution) against the revolution-invariant body of the part and what the view shows of it.
+//! DESIGN.md, "Axis refinement".
+
+mod accuracy;
+mod body;
+mod fit;
+mod view;
+
+pub use accuracy::{AxisError, ViewClass};
+pub use body::{BODY_REACH_MM, CUT_ANGLES, ProfilePoint, RevolutionBody};
+pub use fit::{AxisFit, RefineConfig, RefineError, refine_axis};
+pub use view::{EDGE_REACH_PX, EDGE_STEP_MM, EdgePoint, ObservedView, Pinhole};

@@ -1,0 +1,277 @@
+//! Axis refinement on exact, ray-cast views of a cylinder on a floor: the body keeps what every
+//! revolution shares, the fit recovers position and tilt from the paper's initial noise and never
+//! moves the revolution.
+
+use opde_geom::mesh::revolve_profile;
+use opde_geom::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use opde_geom::pose::twist_about_z;
+use opde_geom::refine::{
+    AxisError, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
+};
+use opde_geom::{Pose, SymmetryFrame, TriMesh};
+use proptest::prelude::*;
+
+const RADIUS: f32 = 10.0;
+const HALF_HEIGHT: f32 = 7.0;
+const FLOOR_MM: f32 = 480.0;
+const PINHOLE: Pinhole = Pinhole {
+    fx: 1786.0,
+    fy: 1786.0,
+    cx: 984.0,
+    cy: 609.0,
+};
+
+/// A non-identity `obj_from_sym`: the mesh is modelled off its axis, as real CAD often is.
+fn obj_from_sym() -> Pose {
+    Isometry3::from_parts(
+        Translation3::new(4.5, -2.0, 7.0),
+        UnitQuaternion::from_euler_angles(0.4, -0.3, 1.1),
+    )
+}
+
+/// The cylinder (plus `extra`, symmetry frame) in the object frame, and its frame.
+fn part(extra: Option<TriMesh>) -> (TriMesh, SymmetryFrame) {
+    let mut sym = revolve_profile(
+        &[
+            (0.0, -HALF_HEIGHT),
+            (RADIUS, -HALF_HEIGHT),
+            (RADIUS, HALF_HEIGHT),
+            (0.0, HALF_HEIGHT),
+        ],
+        128,
+    );
+    if let Some(e) = extra {
+        let base = sym.vertices.len() as u32;
+        sym.vertices.extend(e.vertices);
+        sym.triangles
+            .extend(e.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+    let obj_from_sym = obj_from_sym();
+    (
+        sym.transformed(&obj_from_sym),
+        SymmetryFrame::from_obj_from_sym(obj_from_sym),
+    )
+}
+
+/// A closed box `lo..hi` (symmetry frame), outward faces.
+fn cuboid(lo: Point3<f32>, hi: Point3<f32>) -> TriMesh {
+    let v: Vec<Point3<f32>> = (0..8)
+        .map(|k| {
+            Point3::new(
+                if k & 1 == 0 { lo.x } else { hi.x },
+                if k & 2 == 0 { lo.y } else { hi.y },
+                if k & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect();
+    let t = vec![
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    TriMesh::new(v, t)
+}
+
+/// The exact view of the cylinder (pose `cam_from_sym`) on a floor at [`FLOOR_MM`], ray-cast
+/// pixel by pixel over the part's neighbourhood, with exact normals toward the camera.
+fn render(cam_from_sym: &Pose) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>) {
+    let centre = PINHOLE.project(&(cam_from_sym * Point3::origin()));
+    let sym_from_cam = cam_from_sym.inverse();
+    let reach = 110;
+    let (mut points, mut normals) = (Vec::new(), Vec::new());
+    for dv in -reach..=reach {
+        for du in -reach..=reach {
+            let (u, v) = (centre.x.round() + du as f32, centre.y.round() + dv as f32);
+            let ray = Vector3::new(
+                (u - PINHOLE.cx) / PINHOLE.fx,
+                (v - PINHOLE.cy) / PINHOLE.fy,
+                1.0,
+            );
+            let (mut best, mut normal) = (FLOOR_MM / ray.z, Vector3::new(0.0, 0.0, -1.0));
+            let o = sym_from_cam * Point3::origin();
+            let d = sym_from_cam.rotation * ray;
+            // Side wall: |o.xy + t d.xy| = R.
+            let (a, b, c) = (
+                d.x * d.x + d.y * d.y,
+                2.0 * (o.x * d.x + o.y * d.y),
+                o.x * o.x + o.y * o.y - RADIUS * RADIUS,
+            );
+            let disc = b * b - 4.0 * a * c;
+            if a > 1e-12 && disc >= 0.0 {
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                let p = o + d * t;
+                if t > 0.0 && p.z.abs() <= HALF_HEIGHT && t < best {
+                    best = t;
+                    normal = cam_from_sym.rotation * Vector3::new(p.x, p.y, 0.0).normalize();
+                }
+            }
+            for cap in [-HALF_HEIGHT, HALF_HEIGHT] {
+                if d.z.abs() > 1e-9 {
+                    let t = (cap - o.z) / d.z;
+                    let p = o + d * t;
+                    if t > 0.0 && p.xy().coords.norm() <= RADIUS && t < best {
+                        best = t;
+                        normal = cam_from_sym.rotation * Vector3::new(0.0, 0.0, cap.signum());
+                    }
+                }
+            }
+            let p = Point3::from(ray * best);
+            points.push(p);
+            normals.push(if normal.dot(&p.coords) > 0.0 {
+                -normal
+            } else {
+                normal
+            });
+        }
+    }
+    (points, normals)
+}
+
+/// The cylinder upright (axis toward the camera) or on its side, resting on the floor, off the
+/// optical axis as parts in a bin are.
+fn cam_from_sym_true(upright: bool, twist_deg: f32) -> Pose {
+    let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_deg.to_radians());
+    if upright {
+        Isometry3::from_parts(
+            Translation3::new(70.0, -40.0, FLOOR_MM - HALF_HEIGHT),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f32::consts::PI) * twist,
+        )
+    } else {
+        Isometry3::from_parts(
+            Translation3::new(-50.0, 30.0, FLOOR_MM - RADIUS),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f32::consts::FRAC_PI_2)
+                * twist,
+        )
+    }
+}
+
+fn axis_error(a: &Pose, b: &Pose) -> (f32, f32, f32) {
+    let e = AxisError::between(a, b);
+    (e.lateral_mm, e.axial_mm, e.tilt_deg)
+}
+
+fn perturbed(truth: &Pose, shift: Vector3<f32>, tilt: Vector3<f32>) -> Pose {
+    truth
+        * Isometry3::from_parts(
+            Translation3::from(shift),
+            UnitQuaternion::from_scaled_axis(
+                Vector3::new(tilt.x, tilt.y, 0.0).map(f32::to_radians),
+            ),
+        )
+}
+
+fn check_fit(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>) {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let truth = cam_from_sym_true(upright, 23.0);
+    let (points, normals) = render(&truth);
+    let view = ObservedView::new(&points, &normals, PINHOLE).unwrap();
+    let init = perturbed(&truth, shift, tilt_deg);
+    let fit = refine_axis(&view, &body, &init, &RefineConfig::default()).unwrap();
+    let before = axis_error(&init, &truth);
+    let (lateral, axial, tilt) = axis_error(&fit.cam_from_sym, &truth);
+    assert!(
+        lateral < 0.05 && tilt < 0.25,
+        "upright {upright}: before {before:?}, after lateral {lateral} mm, tilt {tilt}°"
+    );
+    assert!(
+        axial < 0.05,
+        "upright {upright}: axial {axial} mm (before {before:?})"
+    );
+    // The revolution is the initial pose's: init⁻¹ · refined has no twist about the axis.
+    let d = init.inverse() * fit.cam_from_sym;
+    assert!(
+        twist_about_z(&d.rotation).abs() < 1e-5,
+        "twist {}",
+        twist_about_z(&d.rotation)
+    );
+}
+
+#[test]
+fn the_body_of_a_cylinder_is_its_profile() {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    for p in body.points() {
+        let on_wall = (p.rho - RADIUS).abs() < 0.05 && p.z.abs() <= HALF_HEIGHT + 0.05;
+        let on_cap = (p.z.abs() - HALF_HEIGHT).abs() < 0.05 && p.rho <= RADIUS + 0.05;
+        assert!(
+            on_wall || on_cap,
+            "({}, {}) is off the cylinder",
+            p.rho,
+            p.z
+        );
+    }
+    let q = body.nearest(RADIUS + 1.0, 0.0).unwrap();
+    assert!((q.rho - RADIUS).abs() < 0.1 && q.z.abs() < 0.2 && q.normal.x > 0.99);
+    assert!(body.nearest(RADIUS + 5.0, 0.0).is_none());
+    assert!(body.is_flip_symmetric(0.1));
+}
+
+#[test]
+fn the_body_leaves_out_a_cue() {
+    // A 1.2 × 1.2 × 0.8 mm tack on one end, off the axis: seen by a few of the 72 cuts only.
+    let tack = cuboid(
+        Point3::new(4.0, -0.6, HALF_HEIGHT),
+        Point3::new(5.2, 0.6, HALF_HEIGHT + 0.8),
+    );
+    let (mesh, frame) = part(Some(tack));
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let off: Vec<_> = body
+        .points()
+        .iter()
+        .filter(|p| p.z > HALF_HEIGHT + 0.05)
+        .collect();
+    assert!(off.is_empty(), "{off:?}");
+    assert!(body.points().len() > 500);
+}
+
+#[test]
+fn an_upright_part_is_found_from_its_rim() {
+    check_fit(
+        true,
+        Vector3::new(0.9, -0.7, 0.6),
+        Vector3::new(2.5, -2.0, 0.0),
+    );
+}
+
+#[test]
+fn a_part_on_its_side_is_found() {
+    check_fit(
+        false,
+        Vector3::new(-0.8, 1.0, 0.7),
+        Vector3::new(-3.0, 2.0, 0.0),
+    );
+}
+
+#[test]
+fn a_view_without_the_part_fails_clearly() {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let truth = cam_from_sym_true(true, 0.0);
+    let (points, normals) = render(&truth);
+    let view = ObservedView::new(&points, &normals, PINHOLE).unwrap();
+    // The initial pose 60 mm away: only floor near it.
+    let init = truth * Isometry3::translation(0.0, 60.0, 0.0);
+    assert!(refine_axis(&view, &body, &init, &RefineConfig::default()).is_err());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+    #[test]
+    fn refinement_recovers_the_axis_from_the_paper_noise(
+        upright in any::<bool>(),
+        shift in (-1.5f32..1.5, -1.5f32..1.5, -1.5f32..1.5),
+        tilt in (-4.0f32..4.0, -4.0f32..4.0),
+    ) {
+        check_fit(upright, Vector3::new(shift.0, shift.1, shift.2), Vector3::new(tilt.0, tilt.1, 0.0));
+    }
+}
