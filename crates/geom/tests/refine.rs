@@ -6,9 +6,9 @@ use opde_geom::mesh::revolve_profile;
 use opde_geom::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::pose::twist_about_z;
 use opde_geom::refine::{
-    AxisError, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
+    AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
 };
-use opde_geom::{Pose, SymmetryFrame, TriMesh};
+use opde_geom::{Bin, CandidateGrid, Pose, SymmetryFrame, TriMesh};
 use proptest::prelude::*;
 
 const RADIUS: f32 = 10.0;
@@ -170,11 +170,21 @@ fn perturbed(truth: &Pose, shift: Vector3<f32>, tilt: Vector3<f32>) -> Pose {
 }
 
 fn check_fit(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>) {
+    check_fit_in(upright, shift, tilt_deg, true)
+}
+
+/// `with_normals`: the cloud's normals, or (a cloud without any) the view's from its pixels,
+/// on the grid found from the points alone.
+fn check_fit_in(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>, with_normals: bool) {
     let (mesh, frame) = part(None);
     let body = RevolutionBody::new(&mesh, &frame).unwrap();
     let truth = cam_from_sym_true(upright, 23.0);
     let (points, normals) = render(&truth);
-    let view = ObservedView::new(&points, &normals, PINHOLE).unwrap();
+    let view = if with_normals {
+        ObservedView::new(&points, Some(&normals), PINHOLE).unwrap()
+    } else {
+        ObservedView::new(&points, None, Pinhole::for_cloud(&points).unwrap()).unwrap()
+    };
     let init = perturbed(&truth, shift, tilt_deg);
     let fit = refine_axis(&view, &body, &init, &RefineConfig::default()).unwrap();
     let before = axis_error(&init, &truth);
@@ -217,6 +227,20 @@ fn the_body_of_a_cylinder_is_its_profile() {
 }
 
 #[test]
+fn a_body_rebuilt_from_its_profile_is_the_same() {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let json = serde_json::to_string(body.points()).unwrap();
+    let again =
+        RevolutionBody::from_profile(serde_json::from_str(&json).unwrap(), body.cell).unwrap();
+    assert_eq!(again.points(), body.points());
+    for (rho, z) in [(9.0, 0.0), (10.7, 6.9), (3.0, 7.5), (0.0, -8.0)] {
+        assert_eq!(again.nearest(rho, z), body.nearest(rho, z));
+    }
+    assert!(RevolutionBody::from_profile(Vec::new(), 0.05).is_err());
+}
+
+#[test]
 fn the_body_leaves_out_a_cue() {
     // A 1.2 × 1.2 × 0.8 mm tack on one end, off the axis: seen by a few of the 72 cuts only.
     let tack = cuboid(
@@ -253,12 +277,57 @@ fn a_part_on_its_side_is_found() {
 }
 
 #[test]
+fn a_cloud_without_normals_or_intrinsics_is_refined_all_the_same() {
+    check_fit_in(
+        true,
+        Vector3::new(0.7, 0.8, -0.5),
+        Vector3::new(-2.0, 1.5, 0.0),
+        false,
+    );
+    check_fit_in(
+        false,
+        Vector3::new(0.6, -0.9, 0.4),
+        Vector3::new(1.0, 2.5, 0.0),
+        false,
+    );
+}
+
+#[test]
+fn the_pixel_grid_of_a_depth_cloud_is_found_from_its_points() {
+    let (points, _) = render(&cam_from_sym_true(true, 0.0));
+    let found = Pinhole::for_cloud(&points).unwrap();
+    assert!((found.fx - PINHOLE.fx).abs() < 0.05 && (found.fy - PINHOLE.fy).abs() < 0.05);
+    // Pixel centres fall on whole pixels again.
+    for p in points.iter().step_by(97) {
+        let uv = found.project(p);
+        assert!((uv.x - uv.x.round()).abs() < 0.01 && (uv.y - uv.y.round()).abs() < 0.01);
+    }
+    // A loose cloud (points off any pixel grid) gets a pinhole at its own spacing.
+    let loose: Vec<Point3<f32>> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            p + Vector3::new(
+                ((i * 7919) % 101) as f32 * 0.002,
+                ((i * 104_729) % 89) as f32 * 0.002,
+                0.0,
+            )
+        })
+        .collect();
+    let virtual_grid = Pinhole::for_cloud(&loose).unwrap();
+    assert!(
+        virtual_grid.fx > 0.3 * PINHOLE.fx && virtual_grid.fx < 3.0 * PINHOLE.fx,
+        "{virtual_grid:?}"
+    );
+}
+
+#[test]
 fn a_view_without_the_part_fails_clearly() {
     let (mesh, frame) = part(None);
     let body = RevolutionBody::new(&mesh, &frame).unwrap();
     let truth = cam_from_sym_true(true, 0.0);
     let (points, normals) = render(&truth);
-    let view = ObservedView::new(&points, &normals, PINHOLE).unwrap();
+    let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
     // The initial pose 60 mm away: only floor near it.
     let init = truth * Isometry3::translation(0.0, 60.0, 0.0);
     assert!(refine_axis(&view, &body, &init, &RefineConfig::default()).is_err());
@@ -273,5 +342,63 @@ proptest! {
         tilt in (-4.0f32..4.0, -4.0f32..4.0),
     ) {
         check_fit(upright, Vector3::new(shift.0, shift.1, shift.2), Vector3::new(tilt.0, tilt.1, 0.0));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// Without refinement the halves give exactly the candidates and labels of the grid.
+    #[test]
+    fn unrefined_halves_are_the_grids_candidates_and_labels(
+        frame in crate::common::frame(),
+        gt in crate::common::camera_pose(),
+        init in crate::common::camera_pose(),
+        revolution in 0u32..360,
+        reflection in 0u8..2,
+    ) {
+        let grid = CandidateGrid::new(1.0).unwrap();
+        let bin = Bin { reflection, revolution };
+        let halves = AxisHalves::unrefined(&init, &frame);
+        let old = init * frame.obj_from_sym() * Isometry3::from_parts(Default::default(), grid.sym_rotation(bin));
+        let new = halves.candidate(&grid, bin);
+        prop_assert!((old.translation.vector - new.translation.vector).norm() < 1e-3);
+        prop_assert!(old.rotation.angle_to(&new.rotation) < 1e-4);
+        prop_assert_eq!(
+            halves.ground_truth_bin(&grid, &gt, &frame),
+            grid.ground_truth_bin(&init, &gt, &frame)
+        );
+    }
+
+    /// When refinement finds the true axis, the candidate at the ground-truth bin is the truth
+    /// (within half a revolution step), in either half, with a non-identity `obj_from_sym`.
+    #[test]
+    fn the_candidate_at_the_truth_bin_is_the_truth_about_a_refined_axis(
+        frame in crate::common::frame(),
+        gt in crate::common::camera_pose(),
+        flip in any::<bool>(),
+        revolution_deg in 0.0f32..360.0,
+        seed in 0u64..1000,
+    ) {
+        use rand::SeedableRng;
+        let grid = CandidateGrid::new(1.0).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let init = opde_geom::perturbed_pose(&gt, &frame, flip, revolution_deg, &opde_geom::PoseNoise::default(), &mut rng);
+        let truth_sym = gt * frame.obj_from_sym();
+        // The refined halves a perfect fit gives: each half's axis moved onto the true axis
+        // by the swing between them, its twist kept.
+        let unrefined = AxisHalves::unrefined(&init, &frame);
+        let perfect = unrefined.cam_from_sym.map(|s| {
+            let z_true = truth_sym.rotation * Vector3::z();
+            let z_half = s.rotation * Vector3::z();
+            let swing = UnitQuaternion::rotation_between(&z_half, &z_true)
+                .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&(s.rotation * Vector3::x_axis()), std::f32::consts::PI));
+            Isometry3::from_parts(truth_sym.translation, swing * s.rotation)
+        });
+        let halves = AxisHalves { cam_from_sym: perfect };
+        let bin = halves.ground_truth_bin(&grid, &gt, &frame);
+        let candidate = halves.candidate(&grid, bin);
+        prop_assert!((candidate.translation.vector - truth_sym.translation.vector).norm() < 1e-3);
+        let off = candidate.rotation.angle_to(&truth_sym.rotation).to_degrees();
+        prop_assert!(off <= 0.5 + 0.05, "candidate {off}° from the truth at bin {bin:?}");
     }
 }

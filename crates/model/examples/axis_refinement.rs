@@ -8,6 +8,9 @@
 //! cargo run --release -p opde-model --example axis_refinement -- data/o2-ref object-2 [CASES]
 //! ```
 //!
+//! With `loose` as a fourth argument the crop is treated as a loose cloud: no normals, no
+//! intrinsics (the grid found from the points, normals from the pixels).
+//!
 //! Ends by asserting the issue's targets over all fits: median lateral ≤ 0.1 mm, 90th percentile
 //! ≤ 0.25 mm.
 
@@ -61,6 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err("usage: axis_refinement DATASET BUILTIN-PART [CASES]".into());
     };
     let limit: usize = args.get(3).map_or(Ok(300), |s| s.parse())?;
+    let loose = args.get(4).is_some_and(|a| a == "loose");
     let ds = BopDataset::new(root);
     let (obj_id, _) = ds.object(None)?;
     let mesh = opde_synth::parts::builtin_part(part)?;
@@ -115,7 +119,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         // Timed: the view and the fit (the crop is the input stage's, shared with the network).
         let start = Instant::now();
-        let view = ObservedView::new(&points, &crop_normals, pinhole).expect("a crop with points");
+        let view = if loose {
+            ObservedView::new(&points, None, Pinhole::for_cloud(&points).expect("a grid"))
+        } else {
+            ObservedView::new(&points, Some(&crop_normals), pinhole)
+        }
+        .expect("a crop with points");
         // The true reflection half's initial symmetry frame.
         let flip = UnitQuaternion::from_axis_angle(
             &Vector3::y_axis(),

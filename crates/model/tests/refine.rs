@@ -90,7 +90,7 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
                 .filter(|(p, _)| p.z.is_finite() && (*p - centre).norm() <= crop_mm)
                 .map(|(p, n)| (*p, *n))
                 .unzip();
-            let view = ObservedView::new(&points, &normals, pinhole).unwrap();
+            let view = ObservedView::new(&points, Some(&normals), pinhole).unwrap();
             let init_sym = init * frame.obj_from_sym();
             // The truth as the sensor saw it: its depth-scale jitter moves points along rays.
             let mut truth = inst.cam_from_obj * frame.obj_from_sym();

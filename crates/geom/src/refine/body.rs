@@ -12,6 +12,7 @@
 use std::collections::HashMap;
 
 use nalgebra::{Point3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::mesh::TriMesh;
 use crate::{GeomError, SymmetryFrame};
@@ -30,7 +31,7 @@ const SAME_FACE_COS: f32 = 0.9;
 
 /// One point of the body's profile: `(ρ, z)` in the symmetry frame (mm) and its outward normal
 /// in that half-plane; `crease` holds the second face's normal where two faces meet.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ProfilePoint {
     pub rho: f32,
     pub z: f32,
@@ -62,6 +63,8 @@ impl ProfilePoint {
 #[derive(Debug, Clone)]
 pub struct RevolutionBody {
     points: Vec<ProfilePoint>,
+    /// The profile cell size (mm) the points were made on.
+    pub cell: f32,
     /// Indices of `points` thinned to [`CONTOUR_SPACING_MM`]: where contours are drawn from.
     contour: Vec<u32>,
     /// Lookup grid over `ρ ∈ [0, ρ₀ + reach]`, `z ∈ [z₀ − reach, z₁ + reach]`.
@@ -131,7 +134,7 @@ impl RevolutionBody {
                 .then(|| acc.face_b.try_normalize(1e-6))
                 .flatten();
             points.push(ProfilePoint {
-                rho: mean.x as f32,
+                rho: (mean.x as f32).max(0.0),
                 z: mean.y as f32,
                 normal,
                 crease,
@@ -144,9 +147,44 @@ impl RevolutionBody {
                 available: 0,
             });
         }
+        Self::from_profile(points, cell)
+    }
+
+    /// The body from its profile points (as [`RevolutionBody::points`] gives them, e.g. kept in
+    /// a model folder) and the cell size they were made on (mm).
+    pub fn from_profile(mut points: Vec<ProfilePoint>, cell: f32) -> Result<Self, GeomError> {
+        let finite = points.iter().all(|p| {
+            [p.rho, p.z, p.normal.x, p.normal.y]
+                .iter()
+                .all(|v| v.is_finite())
+                && p.rho > -1e-3
+                && p.crease.is_none_or(|c| c.iter().all(|v| v.is_finite()))
+        });
+        if points.is_empty() || !finite {
+            return Err(GeomError::TooFew {
+                what: "finite revolution-invariant profile points",
+                asked: 1,
+                available: if finite {
+                    0
+                } else {
+                    points.iter().filter(|p| p.rho.is_finite()).count()
+                },
+            });
+        }
+        if !(cell.is_finite() && cell > 0.0 && cell < 10.0) {
+            return Err(GeomError::NotPositive {
+                what: "the profile's cell size (mm, below 10)",
+                value: cell,
+            });
+        }
         // Deterministic order whatever the hash map's.
         points.sort_by(|a, b| a.z.total_cmp(&b.z).then(a.rho.total_cmp(&b.rho)));
-
+        let rho_max = points.iter().map(|p| p.rho).fold(0.0, f32::max);
+        let (z0, z1) = points
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.z), b.max(p.z))
+            });
         let spacing = CONTOUR_SPACING_MM.max(2.0 * cell);
         let mut taken = HashMap::new();
         let mut contour = Vec::new();
@@ -189,6 +227,7 @@ impl RevolutionBody {
         }
         Ok(Self {
             points,
+            cell,
             contour,
             lookup_cell,
             z_origin,

@@ -5,9 +5,11 @@
 mod accuracy;
 mod body;
 mod fit;
+mod halves;
 mod view;
 
 pub use accuracy::{AxisError, ViewClass};
 pub use body::{BODY_REACH_MM, CUT_ANGLES, ProfilePoint, RevolutionBody};
 pub use fit::{AxisFit, RefineConfig, RefineError, refine_axis};
+pub use halves::AxisHalves;
 pub use view::{EDGE_REACH_PX, EDGE_STEP_MM, EdgePoint, ObservedView, Pinhole};

@@ -25,6 +25,37 @@ impl Pinhole {
         Point2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy)
     }
 
+    /// The pixel grid a camera-frame crop was made on. A cloud back-projected from a depth image
+    /// keeps its pixels' ratios `x/z = (u − cx)/fx` on a lattice: its step and offset give the
+    /// grid back exactly (the offset only fixes where pixel centres fall). A loose cloud, off any
+    /// lattice, gets a virtual pinhole with its median angular spacing between neighbours.
+    pub fn for_cloud(points: &[Point3<f32>]) -> Result<Self, GeomError> {
+        let ratios = |f: fn(&Point3<f32>) -> f32| -> Vec<f32> {
+            points
+                .iter()
+                .filter(|p| p.z > 1e-3 && p.coords.iter().all(|c| c.is_finite()))
+                .map(|p| f(p) / p.z)
+                .collect()
+        };
+        let (a, b) = (ratios(|p| p.x), ratios(|p| p.y));
+        if a.len() < 16 {
+            return Err(GeomError::TooFew {
+                what: "finite points in front of the camera to find the pixel grid",
+                asked: 16,
+                available: a.len(),
+            });
+        }
+        match (lattice(&a), lattice(&b)) {
+            (Some((sa, oa)), Some((sb, ob))) => Ok(Self {
+                fx: 1.0 / sa,
+                fy: 1.0 / sb,
+                cx: -oa / sa,
+                cy: -ob / sb,
+            }),
+            _ => Self::for_spacing(median_spacing(&a, &b)),
+        }
+    }
+
     /// A virtual camera whose pixels are `spacing_rad` apart (the angle between neighbouring
     /// points of a loose cloud), centred on the optical axis.
     pub fn for_spacing(spacing_rad: f32) -> Result<Self, GeomError> {
@@ -42,6 +73,51 @@ impl Pinhole {
             cy: 0.0,
         })
     }
+}
+
+/// The step and offset of a lattice that all of `values` lie on (within 2 % of a step), if
+/// there is one: the median gap between neighbouring distinct values is the step candidate.
+fn lattice(values: &[f32]) -> Option<(f32, f32)> {
+    let mut v = values.to_vec();
+    v.sort_by(f32::total_cmp);
+    let lo = v[0];
+    let gaps: Vec<f32> = v
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&g| g > 1e-7)
+        .collect();
+    if gaps.len() < 4 {
+        return None;
+    }
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f32::total_cmp);
+    let step = sorted[sorted.len() / 2];
+    let on = v
+        .iter()
+        .filter(|&&x| {
+            let k = (x - lo) / step;
+            (k - k.round()).abs() < 0.02
+        })
+        .count();
+    (on * 100 >= v.len() * 99).then_some((step, lo))
+}
+
+/// The median distance (radians) from a point's ratios `(x/z, y/z)` to its nearest neighbour's,
+/// over up to 256 points spread through the cloud.
+fn median_spacing(a: &[f32], b: &[f32]) -> f32 {
+    let step = (a.len() / 256).max(1);
+    let mut nearest: Vec<f32> = (0..a.len())
+        .step_by(step)
+        .map(|i| {
+            (0..a.len())
+                .filter(|&j| j != i)
+                .map(|j| (a[j] - a[i]).hypot(b[j] - b[i]))
+                .filter(|&d| d > 1e-9)
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect();
+    nearest.sort_by(f32::total_cmp);
+    nearest[nearest.len() / 2]
 }
 
 /// A depth step across neighbouring pixels at least this large (mm) can be an occluding edge …
@@ -82,19 +158,23 @@ pub struct ObservedView {
 }
 
 impl ObservedView {
-    /// Lays `points` (camera frame, mm, with unit normals toward the camera) onto the grid of
-    /// `pinhole`. Points behind the camera are dropped.
+    /// Lays `points` (camera frame, mm) onto the grid of `pinhole`, with their unit normals
+    /// toward the camera, or, without them, normals from the neighbouring pixels. Points behind
+    /// the camera are dropped.
     pub fn new(
         points: &[Point3<f32>],
-        normals: &[Vector3<f32>],
+        normals: Option<&[Vector3<f32>]>,
         pinhole: Pinhole,
     ) -> Result<Self, GeomError> {
-        if points.len() != normals.len() {
+        if let Some(n) = normals
+            && n.len() != points.len()
+        {
             return Err(GeomError::NormalCountMismatch {
                 points: points.len(),
-                normals: normals.len(),
+                normals: n.len(),
             });
         }
+        let normal_of = |i: usize| normals.map_or_else(Vector3::zeros, |n| n[i]);
         let keep: Vec<usize> = (0..points.len())
             .filter(|&i| points[i].z > 1e-3 && points[i].coords.iter().all(|c| c.is_finite()))
             .collect();
@@ -130,10 +210,10 @@ impl ObservedView {
                 if *slot == NONE {
                     *slot = kept_points.len() as u32;
                     kept_points.push(points[i]);
-                    kept_normals.push(normals[i]);
+                    kept_normals.push(normal_of(i));
                 } else {
                     kept_points[*slot as usize] = points[i];
-                    kept_normals[*slot as usize] = normals[i];
+                    kept_normals[*slot as usize] = normal_of(i);
                 }
             }
         }
@@ -149,9 +229,46 @@ impl ObservedView {
             edges: Vec::new(),
             nearest_edge: Vec::new(),
         };
+        if normals.is_none() {
+            view.grid_normals();
+        }
         view.find_edges();
         view.map_edges();
         Ok(view)
+    }
+
+    /// Normals from the cross product of the differences to the neighbouring pixels (one-sided
+    /// where a neighbour is missing or across a depth step), toward the camera.
+    fn grid_normals(&mut self) {
+        let mut normals = vec![Vector3::zeros(); self.points.len()];
+        for v in 0..self.height as i32 {
+            for u in 0..self.width as i32 {
+                let k = self.pixel[v as usize * self.width + u as usize];
+                if k == NONE {
+                    continue;
+                }
+                let p = self.points[k as usize];
+                let near = |du: i32, dv: i32| {
+                    self.point_at(u + du, v + dv)
+                        .filter(|q| (q.z - p.z).abs() < EDGE_STEP_MM)
+                        .copied()
+                };
+                let diff =
+                    |minus: Option<Point3<f32>>, plus: Option<Point3<f32>>| match (minus, plus) {
+                        (Some(a), Some(b)) => Some(b - a),
+                        (None, Some(b)) => Some(b - p),
+                        (Some(a), None) => Some(p - a),
+                        (None, None) => None,
+                    };
+                let toward = -p.coords.normalize();
+                let n = match (diff(near(-1, 0), near(1, 0)), diff(near(0, -1), near(0, 1))) {
+                    (Some(a), Some(b)) => a.cross(&b).try_normalize(1e-12).unwrap_or(toward),
+                    _ => toward,
+                };
+                normals[k as usize] = if n.dot(&toward) < 0.0 { -n } else { n };
+            }
+        }
+        self.normals = normals;
     }
 
     fn point_at(&self, u: i32, v: i32) -> Option<&Point3<f32>> {

@@ -1,0 +1,95 @@
+//! The axes the candidates revolve about, one per reflection half, and the ground-truth bin
+//! measured from them (DESIGN.md, "Axis refinement": half r's candidates revolve about its
+//! refined pose `T_r`; labels come from the one ground-truth function with `T_init` replaced
+//! by the refined pose of the true half).
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+use super::body::RevolutionBody;
+use super::fit::{AxisFit, RefineConfig, RefineError, refine_axis};
+use super::view::ObservedView;
+use crate::{Bin, CandidateGrid, Pose, SymmetryFrame};
+
+fn flip() -> UnitQuaternion<f32> {
+    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f32::consts::PI)
+}
+
+/// `cam_from_sym` of each reflection half: candidate `(r, a)` is `cam_from_sym[r] · Rz(a)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisHalves {
+    pub cam_from_sym: [Pose; 2],
+}
+
+impl AxisHalves {
+    /// The initial pose's own halves: `T_init · obj_from_sym · Ry(r·180°)` (no refinement).
+    pub fn unrefined(cam_from_obj_init: &Pose, frame: &SymmetryFrame) -> Self {
+        let s = cam_from_obj_init * frame.obj_from_sym();
+        Self {
+            cam_from_sym: [s, s * Isometry3::from_parts(Default::default(), flip())],
+        }
+    }
+
+    /// Both halves refined against `body` (one fit when the body is flip-symmetric: the other
+    /// half is the same axis turned end for end). Returns the fits made.
+    pub fn refined(
+        view: &ObservedView,
+        body: &RevolutionBody,
+        flip_symmetric: bool,
+        cam_from_obj_init: &Pose,
+        frame: &SymmetryFrame,
+        cfg: &RefineConfig,
+    ) -> Result<(Self, Vec<AxisFit>), RefineError> {
+        let init = Self::unrefined(cam_from_obj_init, frame);
+        let first = refine_axis(view, body, &init.cam_from_sym[0], cfg)?;
+        let flip = Isometry3::from_parts(Default::default(), flip());
+        if flip_symmetric {
+            let halves = [first.cam_from_sym, first.cam_from_sym * flip];
+            return Ok((
+                Self {
+                    cam_from_sym: halves,
+                },
+                vec![first],
+            ));
+        }
+        let second = refine_axis(view, body, &init.cam_from_sym[1], cfg)?;
+        Ok((
+            Self {
+                cam_from_sym: [first.cam_from_sym, second.cam_from_sym],
+            },
+            vec![first, second],
+        ))
+    }
+
+    /// The candidate pose of `bin` as `cam_from_sym`.
+    pub fn candidate(&self, grid: &CandidateGrid, bin: Bin) -> Pose {
+        let twist = UnitQuaternion::from_axis_angle(
+            &Vector3::z_axis(),
+            grid.revolution_deg(bin).to_radians(),
+        );
+        self.cam_from_sym[bin.reflection as usize]
+            * Isometry3::from_parts(Default::default(), twist)
+    }
+
+    /// The ground-truth bin: the true half from the unrefined geometry (a refinement tilts by
+    /// degrees, never by the 180° between halves), then `ground_truth_bin` with the initial pose
+    /// replaced by that half's refined pose, expressed as the pose whose half it is.
+    pub fn ground_truth_bin(
+        &self,
+        grid: &CandidateGrid,
+        cam_from_obj_gt: &Pose,
+        frame: &SymmetryFrame,
+    ) -> Bin {
+        let base = |r: usize| {
+            let unflip = if r == 1 {
+                Isometry3::from_parts(Default::default(), flip().inverse())
+            } else {
+                Pose::identity()
+            };
+            self.cam_from_sym[r] * unflip * frame.sym_from_obj()
+        };
+        let half = grid
+            .ground_truth_bin(&base(0), cam_from_obj_gt, frame)
+            .reflection as usize;
+        grid.ground_truth_bin(&base(half), cam_from_obj_gt, frame)
+    }
+}
