@@ -454,7 +454,6 @@ impl<'a> Cell<'a> {
             ActionKind::Insert => {
                 let correct = insertion_correct(
                     belief,
-                    &obs.detections[action.detection].cam_from_obj_init,
                     &(self.cam_from_world * world_from_obj),
                     &self.grid,
                     &self.frame,
@@ -564,17 +563,18 @@ impl<'a> Cell<'a> {
 }
 
 /// The judge of an insertion: the part truly at `cam_from_obj_true` is inserted rightly when
-/// its ground-truth bin, seen from the initial pose the belief was made from, lies in what the
-/// belief decided (its reflection; for the pose task also its revolution window). An uncertain
-/// belief is never right to insert.
+/// its ground-truth bin, about the axes the belief's candidates revolved about (the initial
+/// pose's, or the model's refined ones), lies in what the belief decided (its reflection; for
+/// the pose task also its revolution window). An uncertain belief is never right to insert.
 pub fn insertion_correct(
     belief: &Belief,
-    cam_from_obj_init: &Pose,
     cam_from_obj_true: &Pose,
     grid: &CandidateGrid,
     frame: &SymmetryFrame,
 ) -> bool {
-    let truth = grid.ground_truth_bin(cam_from_obj_init, cam_from_obj_true, frame);
+    let truth = belief
+        .halves
+        .ground_truth_bin(grid, cam_from_obj_true, frame);
     belief
         .outcome
         .is_correct(truth, grid.revolutions())

@@ -2,6 +2,7 @@
 //! decision, or (the baseline) the estimator's pose taken as it is.
 
 use opde_eval::{Decision, Outcome, Rule, Window};
+use opde_geom::refine::AxisHalves;
 use opde_geom::{Bin, CandidateGrid, PointCloud, Pose, SymmetryFrame};
 use opde_model::Predictor;
 
@@ -16,6 +17,9 @@ pub struct Belief {
     pub confidence: f32,
     /// The believed pose: the decided candidate when certain, else the initial pose.
     pub cam_from_obj: Pose,
+    /// The axes the belief's candidates revolve about (refined by the model, or the initial
+    /// pose's own): decisions and their truth are bins about these.
+    pub halves: AxisHalves,
 }
 
 impl Belief {
@@ -78,12 +82,13 @@ impl Scorer<'_> {
                     outcome: Outcome::Certain(decision),
                     confidence: 1.0,
                     cam_from_obj: *cam_from_obj_init,
+                    halves: AxisHalves::unrefined(cam_from_obj_init, frame),
                 })
             }
             Scorer::Distribution { predictor, rule } => {
                 let grid = *predictor.grid();
-                let d = match predictor.predict(cloud, cam_from_obj_init, seed) {
-                    Ok(p) => p.distribution,
+                let (d, halves) = match predictor.predict(cloud, cam_from_obj_init, seed) {
+                    Ok(p) => (p.distribution, p.halves),
                     // Too few points in the crop: nothing to believe, like a hidden part.
                     Err(e) => {
                         return Ok(Belief {
@@ -93,6 +98,7 @@ impl Scorer<'_> {
                             },
                             confidence: 0.0,
                             cam_from_obj: *cam_from_obj_init,
+                            halves: AxisHalves::unrefined(cam_from_obj_init, frame),
                         });
                     }
                 };
@@ -121,9 +127,10 @@ impl Scorer<'_> {
                     },
                 };
                 Ok(Belief {
-                    cam_from_obj: grid.candidate(cam_from_obj_init, frame, bin),
+                    cam_from_obj: halves.candidate(&grid, bin) * frame.sym_from_obj(),
                     outcome,
                     confidence,
+                    halves,
                 })
             }
         }

@@ -138,19 +138,19 @@ fn the_judge_of_an_insertion_wants_the_decided_reflection_and_revolution() {
         grid,
     };
     let b = certain(&reflection, &init, &f);
-    assert!(insertion_correct(&b, &init, &init, &grid, &f));
-    assert!(insertion_correct(&b, &init, &revolved(100.0), &grid, &f));
-    assert!(!insertion_correct(&b, &init, &flipped, &grid, &f));
+    assert!(insertion_correct(&b, &init, &grid, &f));
+    assert!(insertion_correct(&b, &revolved(100.0), &grid, &f));
+    assert!(!insertion_correct(&b, &flipped, &grid, &f));
     // The pose task with a 15° window centred on the estimate: ±7 bins.
     let pose = Scorer::AsEstimated {
         window_deg: Some(15.0),
         grid,
     };
     let b = certain(&pose, &init, &f);
-    assert!(insertion_correct(&b, &init, &revolved(7.0), &grid, &f));
-    assert!(insertion_correct(&b, &init, &revolved(-7.0), &grid, &f));
-    assert!(!insertion_correct(&b, &init, &revolved(9.0), &grid, &f));
-    assert!(!insertion_correct(&b, &init, &flipped, &grid, &f));
+    assert!(insertion_correct(&b, &revolved(7.0), &grid, &f));
+    assert!(insertion_correct(&b, &revolved(-7.0), &grid, &f));
+    assert!(!insertion_correct(&b, &revolved(9.0), &grid, &f));
+    assert!(!insertion_correct(&b, &flipped, &grid, &f));
     // An uncertain belief is never right to insert.
     let unsure = Belief {
         outcome: opde_eval::Outcome::Uncertain {
@@ -159,8 +159,9 @@ fn the_judge_of_an_insertion_wants_the_decided_reflection_and_revolution() {
         },
         confidence: 0.5,
         cam_from_obj: init,
+        halves: opde_geom::refine::AxisHalves::unrefined(&init, &f),
     };
-    assert!(!insertion_correct(&unsure, &init, &init, &grid, &f));
+    assert!(!insertion_correct(&unsure, &init, &grid, &f));
 }
 
 /// The estimator's stated wrong rates are what its poses give under the cell's judge (20,000
@@ -198,7 +199,7 @@ fn the_estimators_wrong_rate_is_what_its_poses_give() {
         let wrong = (0..n)
             .filter(|_| {
                 let init = est.initial_pose(&truth, &f, &mut rng);
-                !insertion_correct(&certain(&scorer, &init, &f), &init, &truth, &grid, &f)
+                !insertion_correct(&certain(&scorer, &init, &f), &truth, &grid, &f)
             })
             .count();
         let seen = wrong as f64 / n as f64;

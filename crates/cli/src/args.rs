@@ -339,7 +339,7 @@ pub struct PredictArgs {
     /// Print everything as JSON (including the 2 × 360 probabilities) instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Print the time of each stage (load, crop + normals, encoder, nearest neighbours, aggregator, head).
+    /// Print the time of each stage (load, crop + normals, axis refinement, encoder, nearest neighbours, aggregator, head).
     #[arg(long)]
     pub timings: bool,
     /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).

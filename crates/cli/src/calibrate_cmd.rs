@@ -506,7 +506,6 @@ fn held_out_cases(
         seed: a.seed,
         per_instance: 1,
         frame: &frame,
-        grid: &grid,
         noise: &a.pose_noise,
     };
     draw.for_each(&images, total, |cloud, case| -> Result<bool> {
@@ -514,14 +513,20 @@ fn held_out_cases(
         match predictor.prepare(cloud, &case.cam_from_obj_init, case.seed) {
             Ok(x) => {
                 let (logits, _) = predictor.logits(&x)?;
+                let truth = case.truth(&x.halves, &grid, &frame);
                 cases.push(HeldOut {
                     scene: case.scene_id,
                     points: x.points_in_crop,
-                    case: CalibrationCase::new(logits, grid.index(case.truth))?,
+                    case: CalibrationCase::new(logits, grid.index(truth))?,
                 });
             }
-            // Too few points to judge: never decided, so nothing to certify or learn from.
-            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {}
+            // Too few points to judge (or no refined axis): never decided, so nothing to
+            // certify or learn from.
+            Err(
+                ModelError::TooFewPoints { .. }
+                | ModelError::EmptyCrop { .. }
+                | ModelError::RefinementFailed(_),
+            ) => {}
             Err(e) => return Err(e.into()),
         }
         Ok(true)

@@ -128,9 +128,9 @@ pub fn run(a: DemoArgs) -> Result<()> {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let gt = inst.cam_from_obj;
             let init = random_initial_pose(&gt, &frame, &PoseNoise::default(), &mut rng);
-            let truth = grid.ground_truth_bin(&init, &gt, &frame);
             // Too few points for a distribution counts as "not judged", like a hidden part.
             if let Ok(pred) = predictor.predict(&cloud, &init, seed) {
+                let truth = pred.halves.ground_truth_bin(&grid, &gt, &frame);
                 let d = &pred.distribution;
                 eval.add(d, truth)?;
                 let outcome = policy.decide(d)?;

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
 use opde_eval::{Evaluation, Outcome, Rule, plot_distribution};
-use opde_geom::{PointCloud, crop_sphere};
+use opde_geom::{Bin, PointCloud, crop_sphere};
 use opde_model::bop_views::{Case, CaseDraw, split_views};
 use opde_model::{ModelError, Prediction, Predictor, check_object, device_by_name};
 
@@ -152,26 +152,35 @@ fn evaluate(
         seed: a.seed,
         per_instance: a.poses_per_instance,
         frame: &frame,
-        grid: &grid,
         noise: &a.pose_noise,
     };
     let mut dumped = 0;
     let done = draw.for_each(images, total, |cloud, case| -> Result<bool> {
         match predictor.predict(cloud, &case.cam_from_obj_init, case.seed) {
             Ok(p) => {
-                let outcomes = eval.add(&p.distribution, case.truth)?;
+                let truth = case.truth(&p.halves, &grid, &frame);
+                let outcomes = eval.add(&p.distribution, truth)?;
                 if let Some(dir) = &a.dump_wrong {
                     for (rule, outcome) in eval.rules.iter().zip(&outcomes) {
-                        if outcome.is_correct(case.truth, grid.revolutions()) == Some(false) {
-                            dump_wrong(dir, predictor, cloud, case, &p, &rule.label(), outcome)?;
+                        if outcome.is_correct(truth, grid.revolutions()) == Some(false) {
+                            let wrong = Wrong {
+                                case,
+                                truth,
+                                rule: &rule.label(),
+                                outcome,
+                            };
+                            dump_wrong(dir, predictor, cloud, &p, &wrong)?;
                             dumped += 1;
                         }
                     }
                 }
             }
-            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
-                eval.add_without_distribution()
-            }
+            // Poses the model cannot judge: counted, never decided.
+            Err(
+                ModelError::TooFewPoints { .. }
+                | ModelError::EmptyCrop { .. }
+                | ModelError::RefinementFailed(_),
+            ) => eval.add_without_distribution(),
             Err(e) => return Err(e.into()),
         }
         bar.inc(1);
@@ -184,15 +193,27 @@ fn evaluate(
 
 /// Writes one wrong certain decision: `<scene>-<image>-<instance>-<seed>-<rule>.png` (Fig. 1),
 /// `….ply` (the crop the model saw, camera frame, mm) and `….json` (the case).
+/// A wrong certain decision: the case, its true bin, the rule and what it decided.
+struct Wrong<'a> {
+    case: &'a Case,
+    truth: Bin,
+    rule: &'a str,
+    outcome: &'a Outcome,
+}
+
 fn dump_wrong(
     dir: &Path,
     predictor: &Predictor,
     cloud: &PointCloud,
-    case: &Case,
     p: &Prediction,
-    rule: &str,
-    outcome: &Outcome,
+    wrong: &Wrong,
 ) -> Result<()> {
+    let Wrong {
+        case,
+        truth,
+        rule,
+        outcome,
+    } = *wrong;
     let stem = format!(
         "scene{:06}-image{:06}-instance{:03}-{:016x}-{rule}",
         case.scene_id, case.image_id, case.instance, case.seed
@@ -204,8 +225,8 @@ fn dump_wrong(
         case.scene_id,
         case.image_id,
         case.instance,
-        case.truth.reflection,
-        case.truth.revolution as f32 * predictor.grid().step_deg()
+        truth.reflection,
+        truth.revolution as f32 * predictor.grid().step_deg()
     );
     plot_distribution(
         &dir.join(format!("{stem}.png")),
@@ -231,7 +252,7 @@ fn dump_wrong(
         "seed": case.seed,
         "rule": rule,
         "outcome": outcome,
-        "true_bin": {"reflection": case.truth.reflection, "revolution": case.truth.revolution},
+        "true_bin": {"reflection": truth.reflection, "revolution": truth.revolution},
         "cam_from_obj_init": opde_geom::pose::pose_to_matrix(&case.cam_from_obj_init),
         "points_in_crop": p.points_in_crop,
     });

@@ -165,6 +165,7 @@ struct PoseResult {
 #[derive(Serialize, Clone, Copy)]
 struct Timings {
     crop_normals: f64,
+    axis_refinement: f64,
     encoder: f64,
     nearest_neighbours: f64,
     aggregator: f64,
@@ -179,6 +180,7 @@ impl From<StageTimes> for Timings {
     fn from(t: StageTimes) -> Self {
         Self {
             crop_normals: ms(t.crop_normals),
+            axis_refinement: ms(t.refine),
             encoder: ms(t.encoder),
             nearest_neighbours: ms(t.nearest),
             aggregator: ms(t.aggregator),
@@ -284,7 +286,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
                     action: outcome.action(),
                     outcome,
                     cam_from_obj_most_likely: pose_to_matrix(
-                        &d.most_likely_pose(&init, &predictor.meta().object.frame()),
+                        &pred.most_likely_pose(&predictor.meta().object.frame()),
                     ),
                     times_ms: s.timings.then(|| pred.times.into()),
                     plot,
@@ -355,8 +357,9 @@ fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
                 }
                 if let Some(t) = &res.times_ms {
                     outln!(
-                        "      ms: crop + normals {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}",
+                        "      ms: crop + normals {:.1}, axis refinement {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}",
                         t.crop_normals,
+                        t.axis_refinement,
                         t.encoder,
                         t.nearest_neighbours,
                         t.aggregator,

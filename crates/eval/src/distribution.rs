@@ -1,7 +1,7 @@
 //! `PoseDistribution`: probabilities over the candidate grid (2 reflections × B revolutions),
 //! with marginals, windows, the most likely pose and circular statistics.
 
-use opde_geom::{Bin, CandidateGrid, Pose, SymmetryFrame};
+use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
@@ -134,12 +134,6 @@ impl PoseDistribution {
             })
             .0;
         self.grid.bin(i).expect("index within grid")
-    }
-
-    /// The most likely pose, `cam_from_obj`.
-    pub fn most_likely_pose(&self, cam_from_obj_init: &Pose, frame: &SymmetryFrame) -> Pose {
-        self.grid
-            .candidate(cam_from_obj_init, frame, self.most_likely())
     }
 
     /// Mass of `len` consecutive bins from `start` in one half, wrapping.

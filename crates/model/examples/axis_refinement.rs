@@ -19,9 +19,10 @@ use std::time::{Duration, Instant};
 
 use opde_data::bop::{BopDataset, read_scene_noise};
 use opde_geom::mesh::{AxisChoice, analyse_mesh};
-use opde_geom::nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::refine::{
-    AxisError, ObservedView, Pinhole, RefineConfig, RevolutionBody, ViewClass, refine_axis,
+    AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, ViewClass,
+    refine_axis,
 };
 use opde_geom::{CandidateGrid, PoseNoise, crop_sphere_indices};
 use opde_model::bop_views::{CaseDraw, split_views};
@@ -93,7 +94,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         seed: 5,
         per_instance: 1,
         frame: &frame,
-        grid: &grid,
         noise: &noise,
     };
     let cfg = RefineConfig::default();
@@ -126,13 +126,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         .expect("a crop with points");
         // The true reflection half's initial symmetry frame.
-        let flip = UnitQuaternion::from_axis_angle(
-            &Vector3::y_axis(),
-            f32::from(case.truth.reflection) * std::f32::consts::PI,
-        );
-        let init = case.cam_from_obj_init
-            * frame.obj_from_sym()
-            * Isometry3::from_parts(Default::default(), flip);
+        let unrefined = AxisHalves::unrefined(&case.cam_from_obj_init, &frame);
+        let half = case.truth(&unrefined, &grid, &frame).reflection;
+        let init = unrefined.cam_from_sym[half as usize];
         let fit = refine_axis(&view, &body, &init, &cfg);
         time += start.elapsed();
         cases += 1;

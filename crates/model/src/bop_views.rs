@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use opde_data::bop::{BopDataset, BopScene, SceneCamera, depth_path};
 use opde_data::depth::{DepthImage, read_depth_png};
 use opde_data::{DataError, Result};
+use opde_geom::refine::AxisHalves;
 use opde_geom::{
     Bin, CandidateGrid, PointCloud, Pose, PoseNoise, SymmetryFrame, random_initial_pose,
 };
@@ -120,7 +121,7 @@ pub fn case_seed(seed: u64, scene_id: u32, image_id: u32, index: usize, draw: u3
 
 /// One evaluation case: the seed of (scene, image, instance, draw), the initial pose drawn from
 /// it (the truth with a random reflection and revolution plus the given noise; the paper's is
-/// `PoseNoise::default()`) and the true bin.
+/// `PoseNoise::default()`) and the true pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Case {
     pub scene_id: u32,
@@ -129,7 +130,15 @@ pub struct Case {
     pub instance: usize,
     pub seed: u64,
     pub cam_from_obj_init: Pose,
-    pub truth: Bin,
+    pub cam_from_obj_gt: Pose,
+}
+
+impl Case {
+    /// The true bin among candidates that revolve about `halves` (a prediction's: refined, or
+    /// the initial pose's own); DESIGN.md, "Axis refinement".
+    pub fn truth(&self, halves: &AxisHalves, grid: &CandidateGrid, frame: &SymmetryFrame) -> Bin {
+        halves.ground_truth_bin(grid, &self.cam_from_obj_gt, frame)
+    }
 }
 
 impl ImageViews {
@@ -139,7 +148,6 @@ impl ImageViews {
         draw: u32,
         run_seed: u64,
         frame: &SymmetryFrame,
-        grid: &CandidateGrid,
         noise: &PoseNoise,
     ) -> Case {
         let seed = case_seed(run_seed, self.scene_id, self.image_id, view.index, draw);
@@ -151,19 +159,18 @@ impl ImageViews {
             instance: view.index,
             seed,
             cam_from_obj_init: init,
-            truth: grid.ground_truth_bin(&init, &view.cam_from_obj, frame),
+            cam_from_obj_gt: view.cam_from_obj,
         }
     }
 }
 
 /// How the evaluation cases of a split are drawn: the run's seed, initial poses per instance,
-/// and the grid, frame and noise they are made with.
+/// and the frame and noise they are made with.
 #[derive(Debug, Clone, Copy)]
 pub struct CaseDraw<'a> {
     pub seed: u64,
     pub per_instance: u32,
     pub frame: &'a SymmetryFrame,
-    pub grid: &'a CandidateGrid,
     pub noise: &'a PoseNoise,
 }
 
@@ -189,7 +196,7 @@ impl CaseDraw<'_> {
                     if counted == limit {
                         return Ok(counted);
                     }
-                    let case = image.case(view, draw, self.seed, self.frame, self.grid, self.noise);
+                    let case = image.case(view, draw, self.seed, self.frame, self.noise);
                     counted += usize::from(f(&cloud, &case)?);
                 }
             }

@@ -34,6 +34,9 @@ pub struct ModelMeta {
     /// decides at τ = 0.99, uncertified.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub certification: Option<Certification>,
+    /// The part's revolution-invariant body, for a model whose config refines the axis.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolution_body: Option<crate::BodyProfile>,
 }
 
 /// How a model's temperatures were fitted (kept in `model.json` for provenance); see

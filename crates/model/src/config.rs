@@ -46,6 +46,10 @@ pub struct ModelConfig {
     pub use_offsets: bool,
     #[serde(default = "yes")]
     pub use_features: bool,
+    /// Candidates revolve about each reflection half's refined axis (docs/refinement.md);
+    /// absent in models made before it existed, which revolve about the initial pose.
+    #[serde(default)]
+    pub refine_axis: bool,
 }
 
 /// Largest crop (the paper's is 4,096 points).
@@ -78,6 +82,7 @@ impl ModelConfig {
             min_points: 32,
             use_offsets: true,
             use_features: true,
+            refine_axis: false,
         }
     }
 

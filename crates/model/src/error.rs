@@ -21,6 +21,8 @@ pub enum ModelError {
     DegenerateCrop { distinct: usize, needed: usize },
     #[error("{0}")]
     Geometry(#[from] GeomError),
+    #[error("refinement failed: {0}")]
+    RefinementFailed(#[from] opde_geom::refine::RefineError),
     #[error("the network produced unusable scores: {0} (damaged weights?)")]
     Numerics(String),
     #[error("invalid model config: {0}")]

@@ -9,23 +9,26 @@
 use std::time::{Duration, Instant};
 
 use opde_data::ObjectSpec;
-use opde_geom::nalgebra::{Isometry3, Point3, Vector3};
+use opde_geom::nalgebra::{Point3, Vector3};
+use opde_geom::refine::AxisHalves;
 use opde_geom::{
     Bin, CandidateGrid, DEFAULT_NORMAL_K, KdIndex, PointCloud, Pose, crop_sphere_indices,
     estimate_normals_at, resample_indices,
 };
 
-use crate::{ModelConfig, ModelError};
+use crate::{AxisRefiner, ModelConfig, ModelError};
 
 /// Normals estimated here use support points up to this share of the object radius beyond the
 /// crop, so that points at the crop's rim get whole neighbourhoods.
 const NORMAL_MARGIN: f32 = 0.25;
 
-/// Wall time of the input stage's two parts (the paper's Table IV rows).
+/// Wall time of the input stage's parts (the paper's Table IV rows, and the refinement).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct InputTimes {
     /// Crop, resample, normals (when the cloud has none), normalise, xyz graph.
     pub crop_normals: Duration,
+    /// Axis refinement of both halves (zero for a model without it).
+    pub refine: Duration,
     /// Candidate keypoints and their nearest crop points.
     pub nearest: Duration,
 }
@@ -47,6 +50,9 @@ pub struct PreparedInput {
     /// Candidates scored (the whole grid, or the subset asked for in training).
     pub candidates: usize,
     pub keypoints: usize,
+    /// The axes the candidates of each reflection half revolve about (refined, or the initial
+    /// pose's own).
+    pub halves: AxisHalves,
     /// The crop centre in the camera frame (mm) and the object radius (mm).
     pub centre_cam: Point3<f32>,
     pub radius_mm: f32,
@@ -69,12 +75,13 @@ fn distinct_points(cloud: &PointCloud, indices: &[usize], enough: usize) -> usiz
 }
 
 /// Keypoint `k` of every candidate `c` in the camera frame (mm), candidate-major `[C · K]`:
-/// `cam_from_obj_init · obj_from_sym · S(r, a) · sym_from_obj · keypoint`.
+/// `cam_from_sym[r] · Rz(a) · sym_from_obj · keypoint` with the halves' axes (unrefined:
+/// `cam_from_obj_init · obj_from_sym · S(r, a) · sym_from_obj · keypoint`).
 pub fn candidate_keypoints(
     spec: &ObjectSpec,
     grid: &CandidateGrid,
     bins: &[Bin],
-    cam_from_obj_init: &Pose,
+    halves: &AxisHalves,
 ) -> Vec<Point3<f32>> {
     let frame = spec.frame();
     let keypoints_sym: Vec<Point3<f32>> = spec
@@ -82,28 +89,29 @@ pub fn candidate_keypoints(
         .iter()
         .map(|k| frame.sym_from_obj() * k)
         .collect();
-    let cam_from_sym = cam_from_obj_init * frame.obj_from_sym();
     let mut out = Vec::with_capacity(bins.len() * keypoints_sym.len());
     for &bin in bins {
-        let cam_from_sym_candidate =
-            cam_from_sym * Isometry3::from_parts(Default::default(), grid.sym_rotation(bin));
+        let cam_from_sym_candidate = halves.candidate(grid, bin);
         out.extend(keypoints_sym.iter().map(|k| cam_from_sym_candidate * k));
     }
     out
 }
 
 /// Prepares the input for one initial pose, scoring the whole grid. The cloud is in the camera
-/// frame (mm); its normals are used when it has them, else estimated for the crop points.
+/// frame (mm); its normals are used when it has them, else estimated for the crop points. With
+/// a `refiner` (a model whose config refines the axis) the candidates revolve about each
+/// half's refined axis, and a failed refinement is an error: no decision for this pose.
 pub fn prepare(
     cloud: &PointCloud,
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
+    refiner: Option<&AxisRefiner>,
     seed: u64,
 ) -> Result<PreparedInput, ModelError> {
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let bins: Vec<Bin> = grid.bins().collect();
-    prepare_for(cloud, spec, cam_from_obj_init, cfg, &bins, seed)
+    prepare_for(cloud, spec, cam_from_obj_init, cfg, refiner, &bins, seed)
 }
 
 /// Like [`prepare`], but for the candidates `bins` only, in that order (training's sub-sampled
@@ -113,10 +121,22 @@ pub fn prepare_for(
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
+    refiner: Option<&AxisRefiner>,
     bins: &[Bin],
     seed: u64,
 ) -> Result<PreparedInput, ModelError> {
     cfg.validate()?;
+    if cfg.refine_axis != refiner.is_some() {
+        return Err(ModelError::Config(format!(
+            "the model config {} the axis but the input stage was given {} refiner",
+            if cfg.refine_axis {
+                "refines"
+            } else {
+                "does not refine"
+            },
+            if refiner.is_some() { "a" } else { "no" }
+        )));
+    }
     let t0 = Instant::now();
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let radius_mm = spec.radius_mm;
@@ -151,6 +171,13 @@ pub fn prepare_for(
             needed: cfg.k,
         });
     }
+    let (halves, refine_time) = match refiner {
+        Some(r) => r.halves(cloud, &inside, cam_from_obj_init, &spec.frame())?,
+        None => (
+            AxisHalves::unrefined(cam_from_obj_init, &spec.frame()),
+            Duration::ZERO,
+        ),
+    };
     let picked: Vec<usize> = resample_indices(inside.len(), cfg.points, seed)?
         .into_iter()
         .map(|i| inside[i])
@@ -177,7 +204,7 @@ pub fn prepare_for(
         })
         .collect();
     let t1 = Instant::now();
-    let keypoints_cam = candidate_keypoints(spec, &grid, bins, cam_from_obj_init);
+    let keypoints_cam = candidate_keypoints(spec, &grid, bins, &halves);
     let mut neighbours = Vec::with_capacity(keypoints_cam.len());
     let mut offsets = Vec::with_capacity(keypoints_cam.len());
     for k in &keypoints_cam {
@@ -195,11 +222,13 @@ pub fn prepare_for(
         offsets,
         candidates: bins.len(),
         keypoints: spec.keypoints_obj.len(),
+        halves,
         centre_cam,
         radius_mm,
         points_in_crop: inside.len(),
         times: InputTimes {
-            crop_normals: t1 - t0,
+            crop_normals: (t1 - t0) - refine_time.min(t1 - t0),
+            refine: refine_time,
             nearest: t2 - t1,
         },
     })

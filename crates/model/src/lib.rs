@@ -12,6 +12,7 @@ mod error;
 pub mod input;
 pub mod network;
 mod predict;
+mod refinement;
 pub mod train;
 
 pub use allocator::keep_freed_memory;
@@ -23,3 +24,4 @@ pub use error::ModelError;
 pub use input::{InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{DropoutMasks, InputTensors, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
+pub use refinement::{AxisRefiner, BodyProfile};

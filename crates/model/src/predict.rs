@@ -7,17 +7,19 @@ use std::time::Duration;
 use burn::prelude::*;
 use opde_eval::{PoseDistribution, Temperatures};
 use opde_geom::nalgebra::Point3;
-use opde_geom::{CandidateGrid, PointCloud, Pose};
+use opde_geom::refine::AxisHalves;
+use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
 
 use crate::checkpoint::{ModelMeta, load_model};
 use crate::input::prepare;
 use crate::network::{InputTensors, NetTimes, PoseNet};
-use crate::{ModelError, PreparedInput};
+use crate::{AxisRefiner, ModelError, PreparedInput};
 
 /// Wall time of each inference stage once the scene is loaded.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimes {
     pub crop_normals: Duration,
+    pub refine: Duration,
     pub encoder: Duration,
     pub nearest: Duration,
     pub aggregator: Duration,
@@ -26,13 +28,14 @@ pub struct StageTimes {
 
 impl StageTimes {
     pub fn total(&self) -> Duration {
-        self.crop_normals + self.encoder + self.nearest + self.aggregator + self.head
+        self.crop_normals + self.refine + self.encoder + self.nearest + self.aggregator + self.head
     }
 
     /// `(name, time)` rows in pipeline order.
-    pub fn rows(&self) -> [(&'static str, Duration); 5] {
+    pub fn rows(&self) -> [(&'static str, Duration); 6] {
         [
             ("crop + normals", self.crop_normals),
+            ("axis refinement", self.refine),
             ("encoder", self.encoder),
             ("nearest neighbours", self.nearest),
             ("aggregator", self.aggregator),
@@ -49,7 +52,17 @@ pub struct Prediction {
     pub points_in_crop: usize,
     /// The crop centre, camera frame (mm).
     pub centre_cam: Point3<f32>,
+    /// The axes the candidates revolved about (refined, or the initial pose's own).
+    pub halves: AxisHalves,
     pub times: StageTimes,
+}
+
+impl Prediction {
+    /// The most likely pose, `cam_from_obj`: the most likely candidate about its half's axis.
+    pub fn most_likely_pose(&self, frame: &SymmetryFrame) -> Pose {
+        let grid = self.distribution.grid();
+        self.halves.candidate(grid, self.distribution.most_likely()) * frame.sym_from_obj()
+    }
 }
 
 /// A model ready to score: weights, metadata and the device they live on.
@@ -57,6 +70,7 @@ pub struct Predictor {
     net: PoseNet,
     meta: ModelMeta,
     grid: CandidateGrid,
+    refiner: Option<AxisRefiner>,
     device: Device,
 }
 
@@ -69,10 +83,20 @@ impl Predictor {
 
     pub fn new(net: PoseNet, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
         let grid = CandidateGrid::new(meta.config.grid_step_deg)?;
+        let refiner = match (&meta.config.refine_axis, &meta.revolution_body) {
+            (false, _) => None,
+            (true, Some(body)) => Some(AxisRefiner::from_profile(body)?),
+            (true, None) => {
+                return Err(ModelError::Config(
+                    "the model refines the axis but its model.json holds no revolution_body: the folder is damaged or was edited by hand; re-save it with `opde train`".into(),
+                ));
+            }
+        };
         Ok(Self {
             net,
             meta,
             grid,
+            refiner,
             device: device.clone(),
         })
     }
@@ -108,6 +132,7 @@ impl Predictor {
             &self.meta.object,
             cam_from_obj_init,
             &self.meta.config,
+            self.refiner.as_ref(),
             seed,
         )
     }
@@ -136,8 +161,10 @@ impl Predictor {
             distribution,
             points_in_crop: x.points_in_crop,
             centre_cam: x.centre_cam,
+            halves: x.halves,
             times: StageTimes {
                 crop_normals: x.times.crop_normals,
+                refine: x.times.refine,
                 encoder: net_times.encoder,
                 nearest: x.times.nearest,
                 aggregator: net_times.aggregator,

@@ -40,6 +40,7 @@ fn meta(certification: Option<Certification>) -> ModelMeta {
             reflection_nll_after: 0.5,
         }),
         certification,
+        revolution_body: None,
     }
 }
 

@@ -36,7 +36,12 @@ fn candidate_keypoints_match_the_grid_exactly() {
     let grid = CandidateGrid::default();
     let init = init_pose();
     let bins: Vec<_> = grid.bins().collect();
-    let got = candidate_keypoints(&spec, &grid, &bins, &init);
+    let got = candidate_keypoints(
+        &spec,
+        &grid,
+        &bins,
+        &opde_geom::refine::AxisHalves::unrefined(&init, &spec.frame()),
+    );
     let k = spec.keypoints();
     assert_eq!(got.len(), 720 * 32);
     for (c, bin) in grid.bins().enumerate() {
@@ -56,7 +61,7 @@ fn prepared_input_has_the_configured_shapes_and_frame() {
     let (spec, mesh) = spec_and_mesh();
     let init = init_pose();
     let cfg = ModelConfig::cpu();
-    let x = prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, 1).expect("prepares");
+    let x = prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, None, 1).expect("prepares");
     assert_eq!(
         (x.points_norm.len(), x.normals.len()),
         (cfg.points, cfg.points)
@@ -79,7 +84,8 @@ fn prepared_input_has_the_configured_shapes_and_frame() {
     );
     // The crop centre is the symmetry-frame origin seen through the pose.
     assert!((x.centre_cam - init * spec.frame().origin_obj()).norm() < 1e-4);
-    let mut again = prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, 1).expect("prepares");
+    let mut again =
+        prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, None, 1).expect("prepares");
     again.times = x.times;
     assert_eq!(x, again, "deterministic");
 }
@@ -93,6 +99,7 @@ fn fewer_points_than_n_are_repeated() {
         &spec,
         &init,
         &ModelConfig::paper(),
+        None,
         1,
     )
     .expect("prepares");
@@ -106,12 +113,12 @@ fn bad_poses_and_clouds_are_typed_errors() {
     let init = init_pose();
     let cloud = scene(&mesh, &init, 5000);
     let far = Isometry3::from_parts(Translation3::new(500.0, 0.0, 480.0), init.rotation);
-    let e = prepare(&cloud, &spec, &far, &ModelConfig::cpu(), 1).expect_err("far away");
+    let e = prepare(&cloud, &spec, &far, &ModelConfig::cpu(), None, 1).expect_err("far away");
     assert!(matches!(e, ModelError::EmptyCrop { .. }), "{e}");
     assert!(e.to_string().contains("metres"), "{e}");
     let sparse = scene(&mesh, &init, 20);
     assert!(matches!(
-        prepare(&sparse, &spec, &init, &ModelConfig::cpu(), 1),
+        prepare(&sparse, &spec, &init, &ModelConfig::cpu(), None, 1),
         Err(ModelError::TooFewPoints {
             found: 20,
             needed: 32,
@@ -120,7 +127,7 @@ fn bad_poses_and_clouds_are_typed_errors() {
     ));
     // A cloud without normals gets them estimated for the crop points, facing the camera.
     let bare = PointCloud::new(cloud.points.clone());
-    let x = prepare(&bare, &spec, &init, &ModelConfig::cpu(), 1).expect("estimates normals");
+    let x = prepare(&bare, &spec, &init, &ModelConfig::cpu(), None, 1).expect("estimates normals");
     let facing = x
         .normals
         .iter()
@@ -140,13 +147,13 @@ fn bad_poses_and_clouds_are_typed_errors() {
     )
     .expect("matching");
     assert!(matches!(
-        prepare(&metres, &spec, &init, &ModelConfig::cpu(), 1),
+        prepare(&metres, &spec, &init, &ModelConfig::cpu(), None, 1),
         Err(ModelError::EmptyCrop { .. })
     ));
     let mut cfg = ModelConfig::cpu();
     cfg.crop_factor = 0.5;
     assert!(matches!(
-        prepare(&cloud, &spec, &init, &cfg, 1),
+        prepare(&cloud, &spec, &init, &cfg, None, 1),
         Err(ModelError::Config(_))
     ));
     assert!(ModelConfig::by_name("gpu").is_err());

@@ -16,7 +16,7 @@ fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
     );
     let cloud = seen_by(&mesh, &init, 8000, 1);
     (
-        prepare(&cloud, &spec, &init, cfg, 1).expect("prepares"),
+        prepare(&cloud, &spec, &init, cfg, None, 1).expect("prepares"),
         spec.keypoints_obj.len(),
     )
 }
@@ -65,6 +65,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
         obj_id: Some(1),
         calibration: None,
         certification: None,
+        revolution_body: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -127,6 +128,7 @@ fn regression_model_folder_is_not_validated_on_load() {
         obj_id: Some(1),
         calibration: None,
         certification: None,
+        revolution_body: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-hostile-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -173,7 +175,7 @@ fn regression_crop_of_copies_of_one_point_gets_a_distribution() {
     );
     let centre = spec.frame().centre_in(&init);
     let cloud = opde_geom::PointCloud::new(vec![centre; 2000]);
-    let e = prepare(&cloud, &spec, &init, &cfg, 1).expect_err("degenerate");
+    let e = prepare(&cloud, &spec, &init, &cfg, None, 1).expect_err("degenerate");
     assert!(
         matches!(
             e,

@@ -6,27 +6,24 @@ use opde_data::depth::{DepthImage, depth_to_cloud};
 use opde_geom::mesh::AxisChoice;
 use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::refine::{
-    AxisError, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
+    AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
 };
-use opde_geom::{PoseNoise, perturbed_pose};
+use opde_geom::{CandidateGrid, PointCloud, PoseNoise, perturbed_pose, random_initial_pose};
+use opde_model::{AxisRefiner, ModelConfig, ModelError, prepare};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::DEPTH_SCALE;
 use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
 use opde_synth::parts::builtin_part;
+use opde_synth::scene::Scene;
 use opde_synth::scene::{SceneRecipe, make_scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn quantile(mut v: Vec<f32>, q: f32) -> f32 {
-    v.sort_by(f32::total_cmp);
-    v[((v.len() - 1) as f32 * q).round() as usize]
-}
-
-#[test]
-fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
-    let object = SynthObject::from_mesh(
+/// object-2 on its exact axis, as the model would hold it.
+fn object_2() -> SynthObject {
+    SynthObject::from_mesh(
         builtin_part("object-2").unwrap(),
         "object-2",
         "builtin:object-2",
@@ -37,19 +34,14 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
         AxisSource::Given,
         1,
     )
-    .unwrap();
-    let frame = object.spec.frame();
-    let body = RevolutionBody::new(&object.mesh, &frame).unwrap();
+    .unwrap()
+}
+
+/// One generated Zivid bin of `object` with the default noise, and its camera-frame cloud.
+fn bin_of(object: &SynthObject, scene_id: u32) -> (Scene, PointCloud) {
     let camera = CameraConfig::zivid();
-    let k = camera.intrinsics;
-    let pinhole = Pinhole {
-        fx: k.fx,
-        fy: k.fy,
-        cx: k.cx,
-        cy: k.cy,
-    };
     let recipe = SceneRecipe {
-        object: &object,
+        object,
         distractor: None,
         instances: (12, 12),
         distractors: (0, 0),
@@ -58,21 +50,51 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
         noise: &NoiseConfig::default(),
         depth_scale: DEPTH_SCALE,
     };
+    let mut rng = ChaCha8Rng::seed_from_u64(40 + scene_id as u64);
+    let scene = make_scene(&recipe, scene_id, &mut rng).unwrap();
+    let organised = depth_to_cloud(
+        &DepthImage {
+            width: camera.width,
+            height: camera.height,
+            data: scene.depth.clone(),
+        },
+        &camera.intrinsics,
+        DEPTH_SCALE,
+    );
+    let (points, normals): (Vec<_>, Vec<_>) = organised
+        .points
+        .iter()
+        .zip(&organised.normals)
+        .filter(|(p, _)| p.z.is_finite())
+        .map(|(p, n)| (*p, *n))
+        .unzip();
+    (scene, PointCloud::with_normals(points, normals).unwrap())
+}
+
+fn quantile(mut v: Vec<f32>, q: f32) -> f32 {
+    v.sort_by(f32::total_cmp);
+    v[((v.len() - 1) as f32 * q).round() as usize]
+}
+
+#[test]
+fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
+    let object = object_2();
+    let frame = object.spec.frame();
+    let body = RevolutionBody::new(&object.mesh, &frame).unwrap();
+    let k = CameraConfig::zivid().intrinsics;
+    let pinhole = Pinhole {
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+    };
     let crop_mm = 1.5 * object.spec.radius_mm;
     let (mut lateral, mut axial, mut tilt) = (Vec::new(), Vec::new(), Vec::new());
     let mut failed = 0;
     for scene_id in 0..2 {
-        let mut rng = ChaCha8Rng::seed_from_u64(40 + scene_id as u64);
-        let scene = make_scene(&recipe, scene_id, &mut rng).unwrap();
-        let cloud = depth_to_cloud(
-            &DepthImage {
-                width: camera.width,
-                height: camera.height,
-                data: scene.depth.clone(),
-            },
-            &k,
-            DEPTH_SCALE,
-        );
+        let (scene, cloud) = bin_of(&object, scene_id);
+        let normals_of = cloud.normals.as_ref().unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7 + scene_id as u64);
         for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
             let init = perturbed_pose(
                 &inst.cam_from_obj,
@@ -86,8 +108,8 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
             let (points, normals): (Vec<_>, Vec<_>) = cloud
                 .points
                 .iter()
-                .zip(&cloud.normals)
-                .filter(|(p, _)| p.z.is_finite() && (*p - centre).norm() <= crop_mm)
+                .zip(normals_of)
+                .filter(|(p, _)| (*p - centre).norm() <= crop_mm)
                 .map(|(p, n)| (*p, *n))
                 .unzip();
             let view = ObservedView::new(&points, Some(&normals), pinhole).unwrap();
@@ -124,4 +146,67 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
     );
     assert!(a50 <= 0.1, "axial median {a50} mm");
     assert!(t50 <= 0.3, "tilt median {t50}°");
+}
+
+/// The input stage with a refiner: the candidate at the ground-truth bin sits on the part (its
+/// axis within a fraction of a millimetre of the truth), where without refinement it sits where
+/// the initial pose put it.
+#[test]
+fn refined_candidates_revolve_about_the_part_and_label_it() {
+    let object = object_2();
+    let frame = object.spec.frame();
+    let refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    let profile = serde_json::to_string(&refiner.profile()).unwrap();
+    let refiner = AxisRefiner::from_profile(&serde_json::from_str(&profile).unwrap()).unwrap();
+    let mut cfg = ModelConfig::cpu();
+    cfg.refine_axis = true;
+    let grid = CandidateGrid::new(cfg.grid_step_deg).unwrap();
+    let (scene, cloud) = bin_of(&object, 3);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut refined, mut initial) = (Vec::new(), Vec::new());
+    for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
+        let init = random_initial_pose(&inst.cam_from_obj, &frame, &PoseNoise::default(), &mut rng);
+        let mut truth = inst.cam_from_obj * frame.obj_from_sym();
+        truth.translation.vector *= scene.depth_factor;
+        let x = match prepare(&cloud, &object.spec, &init, &cfg, Some(&refiner), 1) {
+            Ok(x) => x,
+            Err(e @ ModelError::RefinementFailed(_)) => {
+                assert!(
+                    e.to_string().starts_with("no decision: refinement failed"),
+                    "{e}"
+                );
+                continue;
+            }
+            Err(e) => panic!("{e}"),
+        };
+        assert!(x.times.refine > std::time::Duration::ZERO);
+        let bin = x.halves.ground_truth_bin(&grid, &inst.cam_from_obj, &frame);
+        assert_eq!(
+            bin.reflection,
+            grid.ground_truth_bin(&init, &inst.cam_from_obj, &frame)
+                .reflection
+        );
+        let at_truth = AxisError::between(&x.halves.candidate(&grid, bin), &truth);
+        refined.push(at_truth.lateral_mm);
+        let plain = AxisHalves::unrefined(&init, &frame);
+        let plain_bin = plain.ground_truth_bin(&grid, &inst.cam_from_obj, &frame);
+        initial.push(AxisError::between(&plain.candidate(&grid, plain_bin), &truth).lateral_mm);
+    }
+    assert!(refined.len() >= 5, "{} poses", refined.len());
+    let (r, i) = (quantile(refined, 0.5), quantile(initial, 0.5));
+    assert!(
+        r < 0.1 && i > 0.5,
+        "candidate at the truth bin: refined {r} mm, initial {i} mm"
+    );
+    // The config and the refiner must agree.
+    let plain_cfg = ModelConfig::cpu();
+    let init = scene.instances[0].cam_from_obj;
+    assert!(matches!(
+        prepare(&cloud, &object.spec, &init, &plain_cfg, Some(&refiner), 1),
+        Err(ModelError::Config(_))
+    ));
+    assert!(matches!(
+        prepare(&cloud, &object.spec, &init, &cfg, None, 1),
+        Err(ModelError::Config(_))
+    ));
 }

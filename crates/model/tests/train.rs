@@ -361,6 +361,7 @@ fn warm_start_begins_from_the_model_and_trains_on() {
         obj_id: Some(1),
         calibration: None,
         certification: None,
+        revolution_body: None,
     };
     opde_model::save_model(&dir, &a.inference_net(), &meta).expect("saves");
     let logits = |t: &Trainer| {

@@ -66,6 +66,7 @@ impl RunInfo {
             obj_id: Some(self.obj_id),
             calibration: None,
             certification: None,
+            revolution_body: None,
         }
     }
 }
@@ -193,13 +194,15 @@ impl ValidationSet {
             seed,
             per_instance: 1,
             frame: &frame,
-            grid: &grid,
             noise: &info.train.pose_noise,
         };
         draw.for_each(&images, info.validation_cases, |cloud, case| {
             let init = &case.cam_from_obj_init;
-            match prepare(cloud, &info.object, init, &info.model, case.seed) {
-                Ok(x) => cases.push((x, case.truth)),
+            match prepare(cloud, &info.object, init, &info.model, None, case.seed) {
+                Ok(x) => {
+                    let truth = case.truth(&x.halves, &grid, &frame);
+                    cases.push((x, truth));
+                }
                 Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
                     return Ok(false);
                 }

@@ -197,7 +197,15 @@ pub fn draw_sample(
             })
             .collect();
         let cloud = PointCloud::with_normals(points, view.normals.clone())?;
-        match prepare_for(&cloud, spec, &init, model, &candidates.bins, rng.random()) {
+        match prepare_for(
+            &cloud,
+            spec,
+            &init,
+            model,
+            None,
+            &candidates.bins,
+            rng.random(),
+        ) {
             Ok(input) => {
                 let unjitter = |p: Point3<f32>| {
                     let d = p - centre;
