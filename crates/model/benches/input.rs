@@ -10,7 +10,7 @@ use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_geom::{Bin, CandidateGrid};
-use opde_model::{InputTensors, ModelConfig, prepare, prepare_for};
+use opde_model::{Axes, InputTensors, ModelConfig, prepare, prepare_for};
 use std::hint::black_box;
 
 #[path = "../tests/fixture.rs"]
@@ -47,10 +47,12 @@ fn inference(c: &mut Criterion) {
     for cfg in configs() {
         let name = &cfg.name;
         c.bench_function(&format!("prepare_input_{name}"), |b| {
-            b.iter(|| black_box(prepare(&cloud, &spec, &init, &cfg, None, 1).expect("prepares")))
+            b.iter(|| {
+                black_box(prepare(&cloud, &spec, &init, &cfg, Axes::Initial, 1).expect("prepares"))
+            })
         });
         // Freshly initialised weights: the cost does not depend on their values.
-        let x = prepare(&cloud, &spec, &init, &cfg, None, 1).expect("prepares");
+        let x = prepare(&cloud, &spec, &init, &cfg, Axes::Initial, 1).expect("prepares");
         let net = cfg.init(32, &device).expect("valid");
         let t = InputTensors::new(&x, &device);
         let mut g = c.benchmark_group("network");
@@ -63,12 +65,14 @@ fn inference(c: &mut Criterion) {
         let grid = CandidateGrid::default();
         let all: Vec<Bin> = grid.bins().collect();
         let bins: Vec<Bin> = all.iter().copied().cycle().take(1000).collect();
-        let x1000 = prepare_for(&cloud, &spec, &init, &cfg, None, &bins, 1).expect("prepares");
+        let x1000 =
+            prepare_for(&cloud, &spec, &init, &cfg, Axes::Initial, &bins, 1).expect("prepares");
         let t1000 = InputTensors::new(&x1000, &device);
         g.bench_function(format!("forward_1000_candidates_{name}"), |b| {
             b.iter(|| black_box(net.forward(&t1000).into_data()))
         });
-        let x1 = prepare_for(&cloud, &spec, &init, &cfg, None, &bins[..1], 1).expect("prepares");
+        let x1 = prepare_for(&cloud, &spec, &init, &cfg, Axes::Initial, &bins[..1], 1)
+            .expect("prepares");
         let t1 = InputTensors::new(&x1, &device);
         g.bench_function(format!("forward_1_candidate_{name}"), |b| {
             b.iter(|| black_box(net.forward(&t1).into_data()))

@@ -97,21 +97,32 @@ pub fn candidate_keypoints(
     out
 }
 
+/// The axes the candidates revolve about.
+#[derive(Debug, Clone, Copy)]
+pub enum Axes<'a> {
+    /// The initial pose's own (a model without refinement).
+    Initial,
+    /// Refined here, from the crop.
+    Refine(&'a AxisRefiner),
+    /// Refined before (the training pool's, from the full image around the same initial pose).
+    Given(AxisHalves),
+}
+
 /// Prepares the input for one initial pose, scoring the whole grid. The cloud is in the camera
-/// frame (mm); its normals are used when it has them, else estimated for the crop points. With
-/// a `refiner` (a model whose config refines the axis) the candidates revolve about each
+/// frame (mm); its normals are used when it has them, else estimated for the crop points. For a
+/// model whose config refines the axis (`axes` not `Initial`) the candidates revolve about each
 /// half's refined axis, and a failed refinement is an error: no decision for this pose.
 pub fn prepare(
     cloud: &PointCloud,
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
-    refiner: Option<&AxisRefiner>,
+    axes: Axes,
     seed: u64,
 ) -> Result<PreparedInput, ModelError> {
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let bins: Vec<Bin> = grid.bins().collect();
-    prepare_for(cloud, spec, cam_from_obj_init, cfg, refiner, &bins, seed)
+    prepare_for(cloud, spec, cam_from_obj_init, cfg, axes, &bins, seed)
 }
 
 /// Like [`prepare`], but for the candidates `bins` only, in that order (training's sub-sampled
@@ -121,20 +132,19 @@ pub fn prepare_for(
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
-    refiner: Option<&AxisRefiner>,
+    axes: Axes,
     bins: &[Bin],
     seed: u64,
 ) -> Result<PreparedInput, ModelError> {
     cfg.validate()?;
-    if cfg.refine_axis != refiner.is_some() {
+    if cfg.refine_axis == matches!(axes, Axes::Initial) {
+        let (does, given) = if cfg.refine_axis {
+            ("refines", "no refined axes")
+        } else {
+            ("does not refine", "refined axes")
+        };
         return Err(ModelError::Config(format!(
-            "the model config {} the axis but the input stage was given {} refiner",
-            if cfg.refine_axis {
-                "refines"
-            } else {
-                "does not refine"
-            },
-            if refiner.is_some() { "a" } else { "no" }
+            "the model config {does} the axis but the input stage was given {given}"
         )));
     }
     let t0 = Instant::now();
@@ -171,9 +181,10 @@ pub fn prepare_for(
             needed: cfg.k,
         });
     }
-    let (halves, refine_time) = match refiner {
-        Some(r) => r.halves(cloud, &inside, cam_from_obj_init, &spec.frame())?,
-        None => (
+    let (halves, refine_time) = match axes {
+        Axes::Refine(r) => r.halves(cloud, &inside, cam_from_obj_init, &spec.frame())?,
+        Axes::Given(h) => (h, Duration::ZERO),
+        Axes::Initial => (
             AxisHalves::unrefined(cam_from_obj_init, &spec.frame()),
             Duration::ZERO,
         ),

@@ -21,7 +21,7 @@ pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_mode
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;
-pub use input::{InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
+pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{DropoutMasks, InputTensors, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
 pub use refinement::{AxisRefiner, BodyProfile};

@@ -11,7 +11,7 @@ use opde_geom::refine::AxisHalves;
 use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
 
 use crate::checkpoint::{ModelMeta, load_model};
-use crate::input::prepare;
+use crate::input::{Axes, prepare};
 use crate::network::{InputTensors, NetTimes, PoseNet};
 use crate::{AxisRefiner, ModelError, PreparedInput};
 
@@ -132,7 +132,7 @@ impl Predictor {
             &self.meta.object,
             cam_from_obj_init,
             &self.meta.config,
-            self.refiner.as_ref(),
+            self.refiner.as_ref().map_or(Axes::Initial, Axes::Refine),
             seed,
         )
     }

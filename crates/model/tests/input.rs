@@ -4,7 +4,7 @@
 use opde_data::ObjectSpec;
 use opde_geom::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::{CandidateGrid, PointCloud, Pose};
-use opde_model::{ModelConfig, ModelError, candidate_keypoints, prepare};
+use opde_model::{Axes, ModelConfig, ModelError, candidate_keypoints, prepare};
 
 use crate::fixture::{seen_by, spec_of, stepped_shaft};
 
@@ -61,7 +61,15 @@ fn prepared_input_has_the_configured_shapes_and_frame() {
     let (spec, mesh) = spec_and_mesh();
     let init = init_pose();
     let cfg = ModelConfig::cpu();
-    let x = prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, None, 1).expect("prepares");
+    let x = prepare(
+        &scene(&mesh, &init, 20_000),
+        &spec,
+        &init,
+        &cfg,
+        Axes::Initial,
+        1,
+    )
+    .expect("prepares");
     assert_eq!(
         (x.points_norm.len(), x.normals.len()),
         (cfg.points, cfg.points)
@@ -84,8 +92,15 @@ fn prepared_input_has_the_configured_shapes_and_frame() {
     );
     // The crop centre is the symmetry-frame origin seen through the pose.
     assert!((x.centre_cam - init * spec.frame().origin_obj()).norm() < 1e-4);
-    let mut again =
-        prepare(&scene(&mesh, &init, 20_000), &spec, &init, &cfg, None, 1).expect("prepares");
+    let mut again = prepare(
+        &scene(&mesh, &init, 20_000),
+        &spec,
+        &init,
+        &cfg,
+        Axes::Initial,
+        1,
+    )
+    .expect("prepares");
     again.times = x.times;
     assert_eq!(x, again, "deterministic");
 }
@@ -99,7 +114,7 @@ fn fewer_points_than_n_are_repeated() {
         &spec,
         &init,
         &ModelConfig::paper(),
-        None,
+        Axes::Initial,
         1,
     )
     .expect("prepares");
@@ -113,12 +128,13 @@ fn bad_poses_and_clouds_are_typed_errors() {
     let init = init_pose();
     let cloud = scene(&mesh, &init, 5000);
     let far = Isometry3::from_parts(Translation3::new(500.0, 0.0, 480.0), init.rotation);
-    let e = prepare(&cloud, &spec, &far, &ModelConfig::cpu(), None, 1).expect_err("far away");
+    let e =
+        prepare(&cloud, &spec, &far, &ModelConfig::cpu(), Axes::Initial, 1).expect_err("far away");
     assert!(matches!(e, ModelError::EmptyCrop { .. }), "{e}");
     assert!(e.to_string().contains("metres"), "{e}");
     let sparse = scene(&mesh, &init, 20);
     assert!(matches!(
-        prepare(&sparse, &spec, &init, &ModelConfig::cpu(), None, 1),
+        prepare(&sparse, &spec, &init, &ModelConfig::cpu(), Axes::Initial, 1),
         Err(ModelError::TooFewPoints {
             found: 20,
             needed: 32,
@@ -127,7 +143,8 @@ fn bad_poses_and_clouds_are_typed_errors() {
     ));
     // A cloud without normals gets them estimated for the crop points, facing the camera.
     let bare = PointCloud::new(cloud.points.clone());
-    let x = prepare(&bare, &spec, &init, &ModelConfig::cpu(), None, 1).expect("estimates normals");
+    let x = prepare(&bare, &spec, &init, &ModelConfig::cpu(), Axes::Initial, 1)
+        .expect("estimates normals");
     let facing = x
         .normals
         .iter()
@@ -147,13 +164,13 @@ fn bad_poses_and_clouds_are_typed_errors() {
     )
     .expect("matching");
     assert!(matches!(
-        prepare(&metres, &spec, &init, &ModelConfig::cpu(), None, 1),
+        prepare(&metres, &spec, &init, &ModelConfig::cpu(), Axes::Initial, 1),
         Err(ModelError::EmptyCrop { .. })
     ));
     let mut cfg = ModelConfig::cpu();
     cfg.crop_factor = 0.5;
     assert!(matches!(
-        prepare(&cloud, &spec, &init, &cfg, None, 1),
+        prepare(&cloud, &spec, &init, &cfg, Axes::Initial, 1),
         Err(ModelError::Config(_))
     ));
     assert!(ModelConfig::by_name("gpu").is_err());

@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use opde_geom::mesh::revolve_profile;
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use opde_model::{InputTensors, ModelConfig, prepare};
+use opde_model::{Axes, InputTensors, ModelConfig, prepare};
 
 use crate::fixture::{seen_by, spec_of, stepped_shaft};
 
@@ -16,7 +16,7 @@ fn input(cfg: &ModelConfig) -> (opde_model::PreparedInput, usize) {
     );
     let cloud = seen_by(&mesh, &init, 8000, 1);
     (
-        prepare(&cloud, &spec, &init, cfg, None, 1).expect("prepares"),
+        prepare(&cloud, &spec, &init, cfg, Axes::Initial, 1).expect("prepares"),
         spec.keypoints_obj.len(),
     )
 }
@@ -175,7 +175,7 @@ fn regression_crop_of_copies_of_one_point_gets_a_distribution() {
     );
     let centre = spec.frame().centre_in(&init);
     let cloud = opde_geom::PointCloud::new(vec![centre; 2000]);
-    let e = prepare(&cloud, &spec, &init, &cfg, None, 1).expect_err("degenerate");
+    let e = prepare(&cloud, &spec, &init, &cfg, Axes::Initial, 1).expect_err("degenerate");
     assert!(
         matches!(
             e,

@@ -9,7 +9,7 @@ use opde_geom::refine::{
     AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
 };
 use opde_geom::{CandidateGrid, PointCloud, PoseNoise, perturbed_pose, random_initial_pose};
-use opde_model::{AxisRefiner, ModelConfig, ModelError, prepare};
+use opde_model::{Axes, AxisRefiner, ModelConfig, ModelError, prepare};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::DEPTH_SCALE;
@@ -168,7 +168,7 @@ fn refined_candidates_revolve_about_the_part_and_label_it() {
         let init = random_initial_pose(&inst.cam_from_obj, &frame, &PoseNoise::default(), &mut rng);
         let mut truth = inst.cam_from_obj * frame.obj_from_sym();
         truth.translation.vector *= scene.depth_factor;
-        let x = match prepare(&cloud, &object.spec, &init, &cfg, Some(&refiner), 1) {
+        let x = match prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1) {
             Ok(x) => x,
             Err(e @ ModelError::RefinementFailed(_)) => {
                 assert!(
@@ -202,11 +202,18 @@ fn refined_candidates_revolve_about_the_part_and_label_it() {
     let plain_cfg = ModelConfig::cpu();
     let init = scene.instances[0].cam_from_obj;
     assert!(matches!(
-        prepare(&cloud, &object.spec, &init, &plain_cfg, Some(&refiner), 1),
+        prepare(
+            &cloud,
+            &object.spec,
+            &init,
+            &plain_cfg,
+            Axes::Refine(&refiner),
+            1
+        ),
         Err(ModelError::Config(_))
     ));
     assert!(matches!(
-        prepare(&cloud, &object.spec, &init, &cfg, None, 1),
+        prepare(&cloud, &object.spec, &init, &cfg, Axes::Initial, 1),
         Err(ModelError::Config(_))
     ));
 }

@@ -15,7 +15,7 @@ use crate::bop_views::{CaseDraw, split_views};
 use burn::store::{BurnpackStore, ModuleSnapshot};
 
 use crate::checkpoint::{MODEL_FORMAT, ModelMeta, save_model};
-use crate::input::prepare;
+use crate::input::{Axes, prepare};
 use crate::network::{InputTensors, PoseNet};
 use crate::train::pool::PoolConfig;
 use crate::train::trainer::{TrainConfig, Trainer};
@@ -198,7 +198,14 @@ impl ValidationSet {
         };
         draw.for_each(&images, info.validation_cases, |cloud, case| {
             let init = &case.cam_from_obj_init;
-            match prepare(cloud, &info.object, init, &info.model, None, case.seed) {
+            match prepare(
+                cloud,
+                &info.object,
+                init,
+                &info.model,
+                Axes::Initial,
+                case.seed,
+            ) {
                 Ok(x) => {
                     let truth = case.truth(&x.halves, &grid, &frame);
                     cases.push((x, truth));

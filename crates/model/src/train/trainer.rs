@@ -15,7 +15,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::input::prepare_for;
+use crate::input::{Axes, prepare_for};
 use crate::network::{DropoutMasks, InputTensors, PoseNet};
 use crate::train::candidates::{DEFAULT_NEAR, training_bins};
 use crate::train::loss::info_nce_weighted;
@@ -202,7 +202,7 @@ pub fn draw_sample(
             spec,
             &init,
             model,
-            None,
+            Axes::Initial,
             &candidates.bins,
             rng.random(),
         ) {
