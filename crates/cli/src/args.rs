@@ -216,6 +216,16 @@ pub struct TrainArgs {
     /// Ablation: without the feature term h_f.
     #[arg(long)]
     pub no_features: bool,
+    /// Revolve the candidates about each reflection half's refined axis (docs/refinement.md):
+    /// the part's body goes into the model, the pool refines --axis-draws initial poses per view.
+    /// The spec's axis must be the part's true one to within a few hundredths of a millimetre
+    /// (the built-in parts' current specs are 0.15 mm off: most fits then fail).
+    #[arg(long)]
+    pub refine_axis: bool,
+    /// Initial poses refined per training view (with --refine-axis); each sample turns one by a
+    /// random flip and revolution.
+    #[arg(long, default_value_t = 8)]
+    pub axis_draws: u32,
     /// Width of the keypoint vectors h_x, h_f, ĥ, overriding the config's (cpu 32, paper 64).
     #[arg(long)]
     pub key_width: Option<usize>,
@@ -270,7 +280,7 @@ pub struct TrainArgs {
     /// Start from this model folder's weights (e.g. models/object-2) instead of random ones: a
     /// fine-tune with a fresh optimiser and this run's schedule. The model config comes from its
     /// model.json; its part must be the dataset's.
-    #[arg(long, conflicts_with_all = ["resume", "config", "key_width", "no_offsets", "no_features"])]
+    #[arg(long, conflicts_with_all = ["resume", "config", "key_width", "no_offsets", "no_features", "refine_axis"])]
     pub init_from: Option<PathBuf>,
     /// Noisy copies of each training image in the pool.
     #[arg(long, default_value_t = 2)]

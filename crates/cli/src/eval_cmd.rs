@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
-use opde_eval::{Evaluation, Outcome, Rule, plot_distribution};
+use opde_eval::{Evaluation, Outcome, Rule, Unscored, plot_distribution};
 use opde_geom::{Bin, PointCloud, crop_sphere};
 use opde_model::bop_views::{Case, CaseDraw, split_views};
 use opde_model::{ModelError, Prediction, Predictor, check_object, device_by_name};
@@ -176,11 +176,12 @@ fn evaluate(
                 }
             }
             // Poses the model cannot judge: counted, never decided.
-            Err(
-                ModelError::TooFewPoints { .. }
-                | ModelError::EmptyCrop { .. }
-                | ModelError::RefinementFailed(_),
-            ) => eval.add_without_distribution(),
+            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
+                eval.add_without_distribution(Unscored::Sparse)
+            }
+            Err(ModelError::RefinementFailed(_)) => {
+                eval.add_without_distribution(Unscored::RefinementFailed)
+            }
             Err(e) => return Err(e.into()),
         }
         bar.inc(1);

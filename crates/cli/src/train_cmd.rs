@@ -17,8 +17,8 @@ use opde_model::train::run::{
     RUN_FILE, RunInfo, RunState, ValidationSet, load_checkpoint, read_json, save_checkpoint,
     write_json,
 };
-use opde_model::train::{TrainConfig, Trainer, build_pool};
-use opde_model::{ModelConfig, ModelMeta, device_by_name, save_model};
+use opde_model::train::{PoolSubject, TrainConfig, Trainer, build_pool};
+use opde_model::{AxisRefiner, ModelConfig, ModelMeta, device_by_name, save_model};
 use opde_synth::object::SynthObject;
 
 use crate::args::TrainArgs;
@@ -110,6 +110,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
             let mut model = ModelConfig::by_name(&a.config)?;
             model.use_offsets = !a.no_offsets;
             model.use_features = !a.no_features;
+            model.refine_axis = a.refine_axis;
             if let Some(w) = a.key_width {
                 model.key_width = w;
             }
@@ -120,6 +121,24 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
     if a.no_offsets && a.no_features {
         bail!("--no-offsets and --no-features together leave the head nothing to score");
     }
+    if model.refine_axis && !(1..=MAX_AXIS_DRAWS).contains(&a.axis_draws) {
+        bail!(
+            "--axis-draws must be 1 to {MAX_AXIS_DRAWS} (initial poses refined per view), got {}",
+            a.axis_draws
+        );
+    }
+    // The part's revolution-invariant body from the dataset's mesh, kept in run.json and in
+    // the model.
+    let revolution_body = if model.refine_axis {
+        let path = ds.model_path(obj_id);
+        let mesh = opde_data::read_mesh(&path)?;
+        let refiner = AxisRefiner::from_mesh(&mesh, &spec.frame())
+            .with_context(|| format!("{}: the part's revolution-invariant body", path.display()))?;
+        Some(refiner.profile())
+    } else {
+        None
+    };
+    let pool_axis_draws = if model.refine_axis { a.axis_draws } else { 0 };
     Ok(RunInfo {
         model,
         train,
@@ -133,11 +152,15 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         validation_cases: a.val_cases,
         git_revision: GIT_REVISION.into(),
         init_from: a.init_from.clone(),
+        pool_axis_draws,
+        revolution_body,
     })
 }
 
 /// Noisy copies of each training image held in the pool (each costs the whole pool's memory again).
 const MAX_VARIANTS: u32 = 32;
+/// Initial poses refined per training view at most (each costs a fit when the pool is built).
+const MAX_AXIS_DRAWS: u32 = 64;
 /// Validation cases scored at each checkpoint (each scores the whole grid).
 const MAX_VAL_CASES: usize = 100_000;
 
@@ -230,20 +253,23 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let bar = ProgressBar::new(1).with_style(ProgressStyle::with_template(
         "{spinner} {msg} [{bar:30}] {pos}/{len}",
     )?);
-    bar.set_message("cropping training views");
+    bar.set_message(if info.model.refine_axis {
+        "cropping training views, refining their axes"
+    } else {
+        "cropping training views"
+    });
+    let refiner = info.refiner()?;
     let progress = |done: usize, total: usize| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     };
-    let pool = build_pool(
-        &ds,
-        "train",
-        info.obj_id,
-        &info.object,
-        &info.model,
-        &info.pool(),
-        &progress,
-    )?;
+    let subject = PoolSubject {
+        obj_id: info.obj_id,
+        spec: &info.object,
+        model: &info.model,
+        refiner: refiner.as_ref(),
+    };
+    let pool = build_pool(&ds, "train", subject, &info.pool(), &progress)?;
     bar.finish_and_clear();
     if pool.is_empty() {
         bail!(

@@ -24,7 +24,7 @@ pub use certify::{
 pub use curves::{Curve, plot_curves};
 pub use distribution::{CircularStats, PoseDistribution, Window};
 pub use error::EvalError;
-pub use metrics::{Evaluation, Row, Tally};
+pub use metrics::{Evaluation, Row, Tally, Unscored};
 pub use plot::{PlotError, plot_distribution, register_bundled_font, title};
 pub use policy::{Action, DEFAULT_TAU, DEFAULT_WINDOW_DEG, Decision, Outcome, Policy};
 pub use reliability::{

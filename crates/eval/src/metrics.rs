@@ -66,6 +66,18 @@ pub struct Evaluation {
     /// "no decision", left out of the reflection recall and the log-likelihood.
     #[serde(default)]
     pub without_distribution: usize,
+    /// Of those, the instances whose axis refinement failed.
+    #[serde(default)]
+    pub refinement_failed: usize,
+}
+
+/// Why an instance has no distribution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unscored {
+    /// Too few (distinct) points in the crop.
+    Sparse,
+    /// The axis refinement found no axis.
+    RefinementFailed,
 }
 
 /// One row of the paper-style table.
@@ -101,15 +113,19 @@ impl Evaluation {
             log_likelihood_sum: 0.0,
             bins: 0,
             without_distribution: 0,
+            refinement_failed: 0,
         }
     }
 
     /// Adds an instance the model could not score: no decision in every task.
-    pub fn add_without_distribution(&mut self) {
+    pub fn add_without_distribution(&mut self, why: Unscored) {
         for tally in &mut self.tallies {
             tally.instances += 1;
         }
         self.without_distribution += 1;
+        if why == Unscored::RefinementFailed {
+            self.refinement_failed += 1;
+        }
     }
 
     /// Adds one instance: its distribution and its true bin; returns each rule's outcome.
@@ -197,10 +213,16 @@ impl Evaluation {
             self.mean_log_likelihood(),
             -(self.bins.max(1) as f64).ln()
         ));
-        if self.without_distribution > 0 {
+        let sparse = self.without_distribution - self.refinement_failed;
+        if sparse > 0 {
             s.push_str(&format!(
-                "{} instances had too few points in their crop for a distribution (counted as no decision)\n",
-                self.without_distribution
+                "{sparse} instances had too few points in their crop for a distribution (counted as no decision)\n"
+            ));
+        }
+        if self.refinement_failed > 0 {
+            s.push_str(&format!(
+                "{} instances: axis refinement failed (counted as no decision)\n",
+                self.refinement_failed
             ));
         }
         s

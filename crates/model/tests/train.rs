@@ -44,6 +44,7 @@ fn pool(views: usize) -> Vec<PooledView> {
                 points: c.points,
                 normals: c.normals.expect("has normals"),
                 cam_from_obj_gt: gt,
+                axes: Vec::new(),
             }
         })
         .collect()
@@ -216,6 +217,8 @@ fn resume_gives_the_weights_of_an_uninterrupted_run() {
         validation_cases: 0,
         git_revision: "test".into(),
         init_from: None,
+        pool_axis_draws: 0,
+        revolution_body: None,
     };
     info.model.dropout = 0.1;
     info.model.keypoint_dropout = 0.1;
@@ -407,4 +410,63 @@ fn near_negatives_follow_the_run_and_zero_is_refused() {
         ..TrainConfig::default()
     };
     assert!(bad.validate().is_err());
+}
+
+/// A pooled draw turned by a flip and a revolution keeps refined halves that are refinements of
+/// the turned initial pose: each differs from the turned pose's own half by a twist-free move
+/// (the fit never moves the twist), with a non-identity `obj_from_sym`.
+#[test]
+fn turned_pool_draws_keep_their_refined_axes() {
+    use opde_geom::SymmetryFrame;
+    use opde_geom::nalgebra::{Point3, Vector3};
+    use opde_geom::pose::twist_about_z;
+    use opde_geom::refine::AxisHalves;
+    use opde_model::train::PooledAxes;
+    let frame = SymmetryFrame::from_axis(Point3::new(4.5, -2.0, 7.0), Vector3::new(0.3, -0.5, 0.8))
+        .expect("axis");
+    let init = Isometry3::from_parts(
+        Translation3::new(20.0, -35.0, 470.0),
+        UnitQuaternion::from_euler_angles(0.7, -1.2, 2.1),
+    );
+    // Twist-free refinements of each half: a shift and a swing.
+    let moves = [
+        Isometry3::from_parts(
+            Translation3::new(0.4, -0.7, 0.2),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.03, -0.02, 0.0)),
+        ),
+        Isometry3::from_parts(
+            Translation3::new(-0.5, 0.1, 0.6),
+            UnitQuaternion::from_scaled_axis(Vector3::new(-0.01, 0.04, 0.0)),
+        ),
+    ];
+    let own = AxisHalves::unrefined(&init, &frame);
+    let drawn = PooledAxes {
+        cam_from_obj_init: init,
+        halves: AxisHalves {
+            cam_from_sym: [
+                own.cam_from_sym[0] * moves[0],
+                own.cam_from_sym[1] * moves[1],
+            ],
+        },
+    };
+    for flip in [false, true] {
+        for deg in [0.0f32, 37.0, 181.5, 299.0] {
+            let (turned, halves) = drawn.turned(&frame.obj_from_sym(), flip, deg);
+            let plain = AxisHalves::unrefined(&turned, &frame);
+            for r in 0..2 {
+                let d = plain.cam_from_sym[r].inverse() * halves.cam_from_sym[r];
+                let twist = twist_about_z(&d.rotation).to_degrees();
+                assert!(
+                    twist.abs() < 1e-3,
+                    "flip {flip}, {deg}°, half {r}: twist {twist}°"
+                );
+                // The move is the stored half's own (turned with the frame): same size.
+                let stored = moves[usize::from(flip) ^ r];
+                assert!(
+                    (d.translation.vector.norm() - stored.translation.vector.norm()).abs() < 1e-3
+                );
+                assert!((d.rotation.angle() - stored.rotation.angle()).abs() < 1e-4);
+            }
+        }
+    }
 }

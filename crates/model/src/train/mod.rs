@@ -7,5 +7,5 @@ pub mod pool;
 pub mod run;
 pub mod trainer;
 
-pub use pool::{PoolConfig, PooledView, build_pool};
+pub use pool::{PoolConfig, PoolSubject, PooledAxes, PooledView, build_pool};
 pub use trainer::{TrainConfig, Trainer};

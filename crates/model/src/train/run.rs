@@ -19,7 +19,7 @@ use crate::input::{Axes, prepare};
 use crate::network::{InputTensors, PoseNet};
 use crate::train::pool::PoolConfig;
 use crate::train::trainer::{TrainConfig, Trainer};
-use crate::{ModelConfig, ModelError, PreparedInput};
+use crate::{AxisRefiner, BodyProfile, ModelConfig, ModelError, PreparedInput};
 
 pub const RUN_FILE: &str = "run.json";
 pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
@@ -46,6 +46,12 @@ pub struct RunInfo {
     /// The model folder whose weights the run started from (`opde train --init-from`).
     #[serde(default)]
     pub init_from: Option<PathBuf>,
+    /// Initial poses refined per training view, and the part's body (a model that refines the
+    /// axis; runs before refinement existed have neither).
+    #[serde(default)]
+    pub pool_axis_draws: u32,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolution_body: Option<BodyProfile>,
 }
 
 impl RunInfo {
@@ -55,6 +61,19 @@ impl RunInfo {
             variants: self.pool_variants,
             max_points: self.pool_max_points,
             seed: self.train.seed,
+            axis_draws: self.pool_axis_draws,
+            pose_noise: self.train.pose_noise,
+        }
+    }
+
+    /// The refiner of a run whose model refines the axis (its body from `run.json`).
+    pub fn refiner(&self) -> Result<Option<AxisRefiner>, ModelError> {
+        match (self.model.refine_axis, &self.revolution_body) {
+            (false, _) => Ok(None),
+            (true, Some(body)) => Ok(Some(AxisRefiner::from_profile(body)?)),
+            (true, None) => Err(ModelError::Training(
+                "the model refines the axis but run.json holds no revolution_body".into(),
+            )),
         }
     }
 
@@ -66,7 +85,7 @@ impl RunInfo {
             obj_id: Some(self.obj_id),
             calibration: None,
             certification: None,
-            revolution_body: None,
+            revolution_body: self.revolution_body.clone(),
         }
     }
 }
@@ -196,21 +215,20 @@ impl ValidationSet {
             frame: &frame,
             noise: &info.train.pose_noise,
         };
+        let refiner = info.refiner()?;
+        let axes = refiner.as_ref().map_or(Axes::Initial, Axes::Refine);
         draw.for_each(&images, info.validation_cases, |cloud, case| {
             let init = &case.cam_from_obj_init;
-            match prepare(
-                cloud,
-                &info.object,
-                init,
-                &info.model,
-                Axes::Initial,
-                case.seed,
-            ) {
+            match prepare(cloud, &info.object, init, &info.model, axes, case.seed) {
                 Ok(x) => {
                     let truth = case.truth(&x.halves, &grid, &frame);
                     cases.push((x, truth));
                 }
-                Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
+                Err(
+                    ModelError::TooFewPoints { .. }
+                    | ModelError::EmptyCrop { .. }
+                    | ModelError::RefinementFailed(_),
+                ) => {
                     return Ok(false);
                 }
                 Err(e) => return Err(e),

@@ -178,12 +178,33 @@ pub fn draw_sample(
     for _ in 0..16 {
         let view = &pool[rng.random_range(0..pool.len())];
         let gt = view.cam_from_obj_gt;
-        let init = random_initial_pose(&gt, &frame, &train.pose_noise, rng);
-        let truth = grid.ground_truth_bin(&init, &gt, &frame);
+        let (init, axes) = if model.refine_axis {
+            if view.axes.is_empty() {
+                continue;
+            }
+            // A refined draw of this view, turned by a random flip and revolution.
+            let drawn = view.axes[rng.random_range(0..view.axes.len())];
+            let flip = rng.random::<bool>();
+            let (init, halves) =
+                drawn.turned(&frame.obj_from_sym(), flip, rng.random::<f32>() * 360.0);
+            (init, Axes::Given(halves))
+        } else {
+            let init = random_initial_pose(&gt, &frame, &train.pose_noise, rng);
+            (init, Axes::Initial)
+        };
+        let truth = match axes {
+            Axes::Given(halves) => halves.ground_truth_bin(&grid, &gt, &frame),
+            _ => grid.ground_truth_bin(&init, &gt, &frame),
+        };
         let candidates = training_bins(&grid, truth, train.candidates, &train.near_negatives, rng);
         let centre = frame.centre_in(&gt);
-        let s: [f32; 3] =
-            std::array::from_fn(|_| 1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0));
+        // Per-axis scale jitter would tilt the part off its refined axis: a model that refines
+        // gets one scale for all three axes, about the centre on the axis (the axis stays).
+        let s: [f32; 3] = if model.refine_axis {
+            [1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0); 3]
+        } else {
+            std::array::from_fn(|_| 1.0 + train.scale_jitter * (2.0 * rng.random::<f32>() - 1.0))
+        };
         let points = view
             .points
             .iter()
@@ -202,7 +223,7 @@ pub fn draw_sample(
             spec,
             &init,
             model,
-            Axes::Initial,
+            axes,
             &candidates.bins,
             rng.random(),
         ) {
