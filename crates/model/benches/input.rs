@@ -3,6 +3,10 @@
 //! crop points), the whole forward pass over the 720 candidates, and the scoring part (the
 //! aggregator and the head) per 1,000 candidates.
 //!
+//! The axis refinement (docs/refinement.md) on a generated Zivid bin of each built-in part on
+//! its exact axis: both halves (view + fits) from the crop, and the `cpu` input stage with and
+//! without it (the crop scans the whole 2.3 M-point cloud in both).
+//!
 //! `OPDE_BENCH_CONFIGS=cpu` limits the configs; `OPDE_BENCH_KEY_WIDTH=32` overrides the key
 //! width (to measure a lighter `cpu`).
 
@@ -90,5 +94,57 @@ fn inference(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, inference);
+fn refinement(c: &mut Criterion) {
+    let mut g = c.benchmark_group("refinement");
+    g.sample_size(20);
+    for part in ["object-2", "object-1"] {
+        let object = fixture::builtin_on_exact_axis(part);
+        let frame = object.spec.frame();
+        let refiner = opde_model::AxisRefiner::from_mesh(&object.mesh, &frame).expect("a body");
+        let (scene, cloud) = fixture::zivid_bin(&object, 5);
+        let inst = scene
+            .instances
+            .iter()
+            .find(|i| i.visib_fract() >= 0.9)
+            .expect("a part in full view");
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let init = opde_geom::random_initial_pose(
+            &inst.cam_from_obj,
+            &frame,
+            &opde_geom::PoseNoise::default(),
+            &mut rng,
+        );
+        let mut cfg = ModelConfig::cpu();
+        let crop_mm = cfg.crop_factor * object.spec.radius_mm;
+        let inside = opde_geom::crop_sphere_indices(&cloud, &frame.centre_in(&init), crop_mm);
+        g.bench_function(format!("both_halves_{part}"), |b| {
+            b.iter(|| {
+                black_box(
+                    refiner
+                        .halves(&cloud, &inside, &init, &frame)
+                        .expect("fits"),
+                )
+            })
+        });
+        g.bench_function(format!("prepare_input_cpu_{part}"), |b| {
+            b.iter(|| {
+                black_box(
+                    prepare(&cloud, &object.spec, &init, &cfg, Axes::Initial, 1).expect("prepares"),
+                )
+            })
+        });
+        cfg.refine_axis = true;
+        g.bench_function(format!("prepare_input_cpu_refined_{part}"), |b| {
+            b.iter(|| {
+                black_box(
+                    prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
+                        .expect("prepares"),
+                )
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, inference, refinement);
 criterion_main!(benches);

@@ -1,9 +1,21 @@
 //! The test part shared by the model's tests and benchmarks: a stepped shaft (Ø10 × 3 mm head,
-//! Ø6 body, 30 mm long) and clouds of its posed surface.
+//! Ø6 body, 30 mm long) and clouds of its posed surface; built-in parts on their exact axis in
+//! generated Zivid bins.
 
+use opde_data::depth::{DepthImage, depth_to_cloud};
 use opde_data::{AxisSource, ObjectSpec};
 use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
+use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::{PointCloud, Pose, TriMesh};
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::dataset::DEPTH_SCALE;
+use opde_synth::noise::NoiseConfig;
+use opde_synth::object::SynthObject;
+use opde_synth::parts::builtin_part;
+use opde_synth::scene::{Scene, SceneRecipe, make_scene};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 pub fn stepped_shaft() -> TriMesh {
     let profile = [
@@ -41,4 +53,55 @@ pub fn seen_by(mesh: &TriMesh, cam_from_obj: &Pose, n: usize, seed: u64) -> Poin
             .collect(),
     )
     .expect("matching")
+}
+
+/// A built-in part on its exact axis (revolved about z), as a refining model would hold it.
+pub fn builtin_on_exact_axis(name: &str) -> SynthObject {
+    SynthObject::from_mesh(
+        builtin_part(name).unwrap(),
+        name,
+        &format!("builtin:{name}"),
+        AxisChoice::Line {
+            point: Point3::origin(),
+            direction: Vector3::z(),
+        },
+        AxisSource::Given,
+        1,
+    )
+    .unwrap()
+}
+
+/// One generated Zivid bin of 12 `object`s with the default noise (seeded by `scene_id`), and
+/// its camera-frame cloud with the depth image's normals.
+pub fn zivid_bin(object: &SynthObject, scene_id: u32) -> (Scene, PointCloud) {
+    let camera = CameraConfig::zivid();
+    let recipe = SceneRecipe {
+        object,
+        distractor: None,
+        instances: (12, 12),
+        distractors: (0, 0),
+        bin: &BinConfig::default(),
+        camera: &camera,
+        noise: &NoiseConfig::default(),
+        depth_scale: DEPTH_SCALE,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(40 + scene_id as u64);
+    let scene = make_scene(&recipe, scene_id, &mut rng).unwrap();
+    let organised = depth_to_cloud(
+        &DepthImage {
+            width: camera.width,
+            height: camera.height,
+            data: scene.depth.clone(),
+        },
+        &camera.intrinsics,
+        DEPTH_SCALE,
+    );
+    let (points, normals): (Vec<_>, Vec<_>) = organised
+        .points
+        .iter()
+        .zip(&organised.normals)
+        .filter(|(p, _)| p.z.is_finite())
+        .map(|(p, n)| (*p, *n))
+        .unzip();
+    (scene, PointCloud::with_normals(points, normals).unwrap())
 }

@@ -1,75 +1,14 @@
 //! Axis refinement on generated bins (the simulated Zivid, its noise, piles of object-2 with the
 //! exact axis): the errors the issue asks for, from the paper's initial-pose noise.
 
-use opde_data::AxisSource;
-use opde_data::depth::{DepthImage, depth_to_cloud};
-use opde_geom::mesh::AxisChoice;
-use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::refine::{
     AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
 };
-use opde_geom::{CandidateGrid, PointCloud, PoseNoise, perturbed_pose, random_initial_pose};
+use opde_geom::{CandidateGrid, PoseNoise, perturbed_pose, random_initial_pose};
 use opde_model::{Axes, AxisRefiner, ModelConfig, ModelError, prepare};
-use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
-use opde_synth::dataset::DEPTH_SCALE;
-use opde_synth::noise::NoiseConfig;
-use opde_synth::object::SynthObject;
-use opde_synth::parts::builtin_part;
-use opde_synth::scene::Scene;
-use opde_synth::scene::{SceneRecipe, make_scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// object-2 on its exact axis, as the model would hold it.
-fn object_2() -> SynthObject {
-    SynthObject::from_mesh(
-        builtin_part("object-2").unwrap(),
-        "object-2",
-        "builtin:object-2",
-        AxisChoice::Line {
-            point: Point3::origin(),
-            direction: Vector3::z(),
-        },
-        AxisSource::Given,
-        1,
-    )
-    .unwrap()
-}
-
-/// One generated Zivid bin of `object` with the default noise, and its camera-frame cloud.
-fn bin_of(object: &SynthObject, scene_id: u32) -> (Scene, PointCloud) {
-    let camera = CameraConfig::zivid();
-    let recipe = SceneRecipe {
-        object,
-        distractor: None,
-        instances: (12, 12),
-        distractors: (0, 0),
-        bin: &BinConfig::default(),
-        camera: &camera,
-        noise: &NoiseConfig::default(),
-        depth_scale: DEPTH_SCALE,
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(40 + scene_id as u64);
-    let scene = make_scene(&recipe, scene_id, &mut rng).unwrap();
-    let organised = depth_to_cloud(
-        &DepthImage {
-            width: camera.width,
-            height: camera.height,
-            data: scene.depth.clone(),
-        },
-        &camera.intrinsics,
-        DEPTH_SCALE,
-    );
-    let (points, normals): (Vec<_>, Vec<_>) = organised
-        .points
-        .iter()
-        .zip(&organised.normals)
-        .filter(|(p, _)| p.z.is_finite())
-        .map(|(p, n)| (*p, *n))
-        .unzip();
-    (scene, PointCloud::with_normals(points, normals).unwrap())
-}
 
 fn quantile(mut v: Vec<f32>, q: f32) -> f32 {
     v.sort_by(f32::total_cmp);
@@ -78,7 +17,7 @@ fn quantile(mut v: Vec<f32>, q: f32) -> f32 {
 
 #[test]
 fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
-    let object = object_2();
+    let object = crate::fixture::builtin_on_exact_axis("object-2");
     let frame = object.spec.frame();
     let body = RevolutionBody::new(&object.mesh, &frame).unwrap();
     let k = CameraConfig::zivid().intrinsics;
@@ -92,7 +31,7 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
     let (mut lateral, mut axial, mut tilt) = (Vec::new(), Vec::new(), Vec::new());
     let mut failed = 0;
     for scene_id in 0..2 {
-        let (scene, cloud) = bin_of(&object, scene_id);
+        let (scene, cloud) = crate::fixture::zivid_bin(&object, scene_id);
         let normals_of = cloud.normals.as_ref().unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(7 + scene_id as u64);
         for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
@@ -153,7 +92,7 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
 /// the initial pose put it.
 #[test]
 fn refined_candidates_revolve_about_the_part_and_label_it() {
-    let object = object_2();
+    let object = crate::fixture::builtin_on_exact_axis("object-2");
     let frame = object.spec.frame();
     let refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
     let profile = serde_json::to_string(&refiner.profile()).unwrap();
@@ -161,7 +100,7 @@ fn refined_candidates_revolve_about_the_part_and_label_it() {
     let mut cfg = ModelConfig::cpu();
     cfg.refine_axis = true;
     let grid = CandidateGrid::new(cfg.grid_step_deg).unwrap();
-    let (scene, cloud) = bin_of(&object, 3);
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 3);
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let (mut refined, mut initial) = (Vec::new(), Vec::new());
     for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {

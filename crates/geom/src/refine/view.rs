@@ -30,9 +30,13 @@ impl Pinhole {
     /// grid back exactly (the offset only fixes where pixel centres fall). A loose cloud, off any
     /// lattice, gets a virtual pinhole with its median angular spacing between neighbours.
     pub fn for_cloud(points: &[Point3<f32>]) -> Result<Self, GeomError> {
+        // Up to 4,096 points spread through the crop: every pixel column and row of a crop
+        // appears among them, and the sort stays cheap.
+        let stride = points.len().div_ceil(LATTICE_SAMPLE).max(1);
         let ratios = |f: fn(&Point3<f32>) -> f32| -> Vec<f32> {
             points
                 .iter()
+                .step_by(stride)
                 .filter(|p| p.z > 1e-3 && p.coords.iter().all(|c| c.is_finite()))
                 .map(|p| f(p) / p.z)
                 .collect()
@@ -74,6 +78,9 @@ impl Pinhole {
         })
     }
 }
+
+/// Points the pixel grid is found from, at most.
+const LATTICE_SAMPLE: usize = 4096;
 
 /// The step and offset of a lattice that all of `values` lie on (within 2 % of a step), if
 /// there is one: the median gap between neighbouring distinct values is the step candidate.
