@@ -1030,3 +1030,89 @@ fn cell_runs_both_strategies_and_prints_the_table() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// Issue 11: a model that refines the axis trains, keeps its part's body, and evaluates; the
+/// refinement reads no mask (eval with every mask deleted gives the same table).
+#[test]
+fn a_refining_model_trains_and_evaluates_without_reading_masks() {
+    let root = scratch("refining");
+    let data = root.join("data");
+    let run = root.join("run");
+    let d = data.to_str().expect("utf-8");
+    let o = opde(&[
+        "synth",
+        "--scenes",
+        "3",
+        "--instances",
+        "6",
+        "--seed",
+        "4",
+        "--test-fraction",
+        "0.34",
+        "--val-scenes",
+        "1",
+        "--out",
+        d,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = opde(&[
+        "train",
+        "--data",
+        d,
+        "--out",
+        run.to_str().expect("utf-8"),
+        "--steps",
+        "2",
+        "--validate-every",
+        "2",
+        "--candidates",
+        "32",
+        "--val-cases",
+        "3",
+        "--variants",
+        "1",
+        "--refine-axis",
+        "--axis-draws",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let model = run.join("last");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
+            .expect("JSON");
+    assert_eq!(meta["config"]["refine_axis"], true);
+    assert!(
+        meta["revolution_body"]["points"]
+            .as_array()
+            .is_some_and(|p| p.len() > 100)
+    );
+    let m = model.to_str().expect("utf-8");
+    let eval = || {
+        let o = opde(&["eval", "--model", m, "--data", d, "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+        // The whole tally (decisions, refinement failures, likelihoods), not the timing.
+        (v["evaluation"].clone(), v["mean_log_likelihood"].clone())
+    };
+    let before = eval();
+    assert!(before.0["tallies"].as_array().is_some_and(|t| !t.is_empty()), "{:?}", before.0);
+    for split in ["train", "test", "val"] {
+        for scene in std::fs::read_dir(data.join(split)).expect("split") {
+            let scene = scene.expect("entry").path();
+            for masks in ["mask", "mask_visib"] {
+                let _ = std::fs::remove_dir_all(scene.join(masks));
+            }
+        }
+    }
+    assert_eq!(eval(), before, "eval changed without the masks");
+    // A damaged model folder: refining without its body is refused, not run unrefined.
+    let mut broken = meta.clone();
+    broken
+        .as_object_mut()
+        .expect("object")
+        .remove("revolution_body");
+    std::fs::write(model.join("model.json"), broken.to_string()).expect("writable");
+    let o = opde(&["eval", "--model", m, "--data", d]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("revolution_body"), "{}", stderr(&o));
+}
