@@ -1095,7 +1095,13 @@ fn a_refining_model_trains_and_evaluates_without_reading_masks() {
         (v["evaluation"].clone(), v["mean_log_likelihood"].clone())
     };
     let before = eval();
-    assert!(before.0["tallies"].as_array().is_some_and(|t| !t.is_empty()), "{:?}", before.0);
+    assert!(
+        before.0["tallies"]
+            .as_array()
+            .is_some_and(|t| !t.is_empty()),
+        "{:?}",
+        before.0
+    );
     for split in ["train", "test", "val"] {
         for scene in std::fs::read_dir(data.join(split)).expect("split") {
             let scene = scene.expect("entry").path();
