@@ -180,6 +180,18 @@ fn image_views(
             if inside.len() < cfg.min_points {
                 continue;
             }
+            let axes = match refiner {
+                None => Vec::new(),
+                Some(r) => {
+                    let axes =
+                        refined_draws(r, &cloud, &inside, image, view, variant, spec, cfg, pool)?;
+                    if axes.is_empty() {
+                        // Not one initial pose could be refined: the view teaches nothing.
+                        continue;
+                    }
+                    axes
+                }
+            };
             let keep = if inside.len() > pool.max_points {
                 let seed = case_seed(
                     pool.seed,
@@ -194,17 +206,6 @@ fn image_views(
             } else {
                 inside
             };
-            let axes = match refiner {
-                None => Vec::new(),
-                Some(r) => {
-                    let axes = refined_draws(r, &cloud, image, view, variant, spec, cfg, pool)?;
-                    if axes.is_empty() {
-                        // Not one initial pose could be refined: the view teaches nothing.
-                        continue;
-                    }
-                    axes
-                }
-            };
             out.push(PooledView {
                 points: keep.iter().map(|&i| cloud.points[i]).collect(),
                 normals: keep.iter().map(|&i| normals[i]).collect(),
@@ -218,11 +219,15 @@ fn image_views(
 
 /// `pool.axis_draws` initial poses of one view, each refined from `cloud` (the whole noisy image)
 /// cropped around that initial pose; draws whose refinement fails are left out, as inference
-/// would decide nothing for them.
+/// would decide nothing for them. `near` (the view's points within the crop plus
+/// [`CENTRE_MARGIN_MM`] of the true centre) holds every crop of an initial centre within the
+/// margin, so those crops are cut from it instead of the whole image; a centre farther off is
+/// cut from the whole image, so no crop is bounded by the truth.
 #[allow(clippy::too_many_arguments)]
 fn refined_draws(
     refiner: &AxisRefiner,
     cloud: &opde_geom::PointCloud,
+    near: &[usize],
     image: &ImageViews,
     view: &crate::bop_views::GtView,
     variant: u32,
@@ -251,7 +256,15 @@ fn refined_draws(
             &pool.pose_noise,
             &mut rng,
         );
-        let inside = crop_sphere_indices(cloud, &frame.centre_in(&init), crop_mm);
+        let centre = frame.centre_in(&init);
+        let inside = if (centre - frame.centre_in(&view.cam_from_obj)).norm() <= CENTRE_MARGIN_MM {
+            near.iter()
+                .copied()
+                .filter(|&i| (cloud.points[i] - centre).norm() <= crop_mm)
+                .collect()
+        } else {
+            crop_sphere_indices(cloud, &centre, crop_mm)
+        };
         if inside.len() < cfg.min_points {
             continue;
         }
