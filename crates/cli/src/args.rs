@@ -200,7 +200,7 @@ pub struct TrainArgs {
     pub out: PathBuf,
     /// The part, checked against the dataset's models/opde_objects.json: an object spec (.json),
     /// builtin:NAME, or a mesh. A spec of the same part (same mesh and axis) is used as given,
-    /// e.g. one from `opde object builtin:object-2 --axis z --cue-keypoints 16`. Default: the
+    /// e.g. one from `opde object builtin:object-2 --cue-keypoints 16`. Default: the
     /// dataset's spec.
     #[arg(long)]
     pub object: Option<String>,
@@ -219,7 +219,8 @@ pub struct TrainArgs {
     /// Revolve the candidates about each reflection half's refined axis (docs/refinement.md):
     /// the part's body goes into the model, the pool refines --axis-draws initial poses per view.
     /// The spec's axis must be the part's true one to within a few hundredths of a millimetre
-    /// (the built-in parts' current specs are 0.15 mm off: most fits then fail).
+    /// (built-in parts have it; a spec 0.15 mm off makes most fits fail). With --init-from: the
+    /// model's network, now refining.
     #[arg(long)]
     pub refine_axis: bool,
     /// Initial poses refined per training view (with --refine-axis); each sample turns one by a
@@ -279,8 +280,10 @@ pub struct TrainArgs {
     pub no_sampling_correction: bool,
     /// Start from this model folder's weights (e.g. models/object-2) instead of random ones: a
     /// fine-tune with a fresh optimiser and this run's schedule. The model config comes from its
-    /// model.json; its part must be the dataset's.
-    #[arg(long, conflicts_with_all = ["resume", "config", "key_width", "no_offsets", "no_features", "refine_axis"])]
+    /// model.json (with --refine-axis: the same network, now refining the axis); its part must
+    /// be the dataset's mesh, in the same frame or not (a v3 model of a built-in part, made
+    /// before its exact axis, fine-tunes into the new one).
+    #[arg(long, conflicts_with_all = ["resume", "config", "key_width", "no_offsets", "no_features"])]
     pub init_from: Option<PathBuf>,
     /// Noisy copies of each training image in the pool.
     #[arg(long, default_value_t = 2)]
@@ -349,7 +352,7 @@ pub struct PredictArgs {
     /// Print everything as JSON (including the 2 × 360 probabilities) instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// Print the time of each stage (load, crop + normals, axis refinement, encoder, nearest neighbours, aggregator, head).
+    /// Print the time of each stage (load, crop + normals, axis refinement, encoder, nearest neighbours, aggregator, head, geometric evidence).
     #[arg(long)]
     pub timings: bool,
     /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
@@ -436,6 +439,13 @@ pub struct CalibrateArgs {
     /// Keep the model's temperatures and certify only (for a model whose fitting data is gone).
     #[arg(long)]
     pub keep_temperatures: bool,
+    /// The geometric evidence term (docs/evidence.md): `with` adds every candidate's
+    /// log-likelihood of the crop under the posed mesh to the network's logits, its weight
+    /// fitted here with the temperatures (the dataset's mesh goes into the model folder as
+    /// part.ply); `only` scores by the evidence alone (the geometric reference); `none` the
+    /// network alone. Default: what the model does now.
+    #[arg(long, value_enum)]
+    pub evidence: Option<EvidenceMode>,
     /// Precision the certified rules must reach, with confidence 1 − α; 0.995 for the stricter
     /// cells (zero errors then need ≥ 598 decisions, 299 at 0.99).
     #[arg(long, default_value_t = 0.99)]
@@ -492,10 +502,10 @@ pub struct ObjectArgs {
     /// The part's mesh (.stl, .ply, .obj, in mm) or a built-in part: builtin:object-1 (screw-like),
     /// builtin:object-2 (cylinder with one square recess), builtin:shaft.
     pub mesh: String,
-    /// Symmetry axis: auto (principal axis of the surface inertia, refined so that rotating the
-    /// surface about it moves it least; or a BOP models_info.json
-    /// continuous symmetry beside an obj_NNNNNN.ply), x, y, z, or a direction X,Y,Z in the
-    /// mesh's frame.
+    /// Symmetry axis: auto (a built-in part's exact axis, its z through the origin; a BOP
+    /// models_info.json continuous symmetry beside an obj_NNNNNN.ply; else the principal axis
+    /// of the surface inertia, refined so that rotating the surface about it moves it least),
+    /// x, y, z, or a direction X,Y,Z in the mesh's frame (through the surface centroid).
     #[arg(long, default_value = "auto")]
     pub axis: String,
     /// Number of farthest-point-sampled keypoints.
@@ -610,4 +620,15 @@ pub fn parse_pose_noise(text: &str) -> Result<PoseNoise, String> {
             "{text:?}: expected three non-negative numbers MM,DEG,DEG such as 1,3,0.5 (the paper's)"
         )),
     }
+}
+
+/// How `opde calibrate` sets a model's geometric evidence term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EvidenceMode {
+    /// The network alone.
+    None,
+    /// The network's logits plus the weighted evidence.
+    With,
+    /// The evidence alone: the geometric reference.
+    Only,
 }

@@ -16,22 +16,41 @@ use opde_eval::{
 use opde_geom::{Bin, CandidateGrid};
 use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{
-    Calibration, Certification, CertifiedRule, DataRef, ModelError, Predictor, check_object,
-    device_by_name, not_certified_reason,
+    Calibration, Certification, CertifiedRule, DataRef, EvidenceTerm, GeometricEvidence,
+    ModelError, PART_FILE, Predictor, check_object, device_by_name, not_certified_reason,
 };
 
-use crate::args::CalibrateArgs;
+use crate::args::{CalibrateArgs, EvidenceMode};
 use crate::out::outln;
 
 const HALVES: usize = 2;
 
-/// One held-out case, the scene it came from and how many points its crop held.
+/// One held-out case, the scene it came from and how many points its crop held; the network's
+/// logits and the evidence apart (the weight is fitted), `case` holding their combination.
 #[derive(Clone)]
 struct HeldOut {
     scene: u32,
     points: usize,
+    network: Vec<f32>,
+    evidence: Option<Vec<f32>>,
     case: CalibrationCase,
 }
+
+impl HeldOut {
+    /// The case's raw logits under `term` (the network's alone without one).
+    fn logits(&self, term: Option<&EvidenceTerm>) -> Vec<f32> {
+        match (term, &self.evidence) {
+            (Some(t), Some(e)) => t.combine(&self.network, e),
+            _ => self.network.clone(),
+        }
+    }
+}
+
+/// Evidence weights tried (raw-logit units per nat of evidence; the temperatures scale on
+/// top): from nothing to the evidence dominating.
+const EVIDENCE_WEIGHTS: [f32; 14] = [
+    0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0,
+];
 
 pub fn run(a: CalibrateArgs) -> Result<()> {
     check_args(&a)?;
@@ -45,10 +64,11 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         p.validate(grid.revolutions())?;
     }
     let device = device_by_name(&a.device)?;
-    let predictor = Predictor::load(&a.model, &device)?;
+    let mut predictor = Predictor::load(&a.model, &device)?;
     let ds = BopDataset::new(&a.data);
     let (obj_id, spec) = ds.object(predictor.meta().obj_id)?;
     check_object(predictor.meta(), &spec)?;
+    let part_mesh = set_evidence(&a, &mut predictor, &ds, obj_id, &spec)?;
     let mut meta = predictor.meta().clone();
     let cal_exists = a.data.join(&a.cal_split).is_dir();
     let cal_digest = if cal_exists {
@@ -78,7 +98,10 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
                 a.cal_split
             );
         }
-        let cases = held_out_cases(&predictor, &ds, obj_id, &a.split, &a)?;
+        let mut cases = held_out_cases(&predictor, &ds, obj_id, &a.split, &a)?;
+        if let Some(term) = fit_evidence_weight(&mut predictor, &mut cases)? {
+            meta.evidence = Some(term);
+        }
         let (t, calibration) = fit(&a, &spec.name, &predictor, &policies, &cases, fit_digest)?;
         meta.calibration = Some(calibration);
         (t, Some(cases))
@@ -137,6 +160,15 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         outln!("--dry-run: {} left as it was", a.model.display());
         return Ok(());
     }
+    match &part_mesh {
+        Some(mesh) => GeometricEvidence::save_part(&a.model, mesh, &spec)?,
+        None => {
+            let part = a.model.join(PART_FILE);
+            if part.exists() {
+                std::fs::remove_file(&part)?;
+            }
+        }
+    }
     meta.write(&a.model)?;
     outln!(
         "wrote the temperatures{} into {}/model.json",
@@ -148,6 +180,108 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         a.model.display()
     );
     Ok(())
+}
+
+/// Sets the predictor's evidence term as `--evidence` asks (or as the model has it) and returns
+/// the part's mesh it scores with (from the dataset, checked against the spec's hash).
+fn set_evidence(
+    a: &CalibrateArgs,
+    predictor: &mut Predictor,
+    ds: &BopDataset,
+    obj_id: u32,
+    spec: &opde_data::ObjectSpec,
+) -> Result<Option<opde_geom::TriMesh>> {
+    let current = predictor.meta().evidence;
+    let now = match current {
+        None => EvidenceMode::None,
+        Some(t) if t.network => EvidenceMode::With,
+        Some(_) => EvidenceMode::Only,
+    };
+    let mode = a.evidence.unwrap_or(now);
+    if a.keep_temperatures && mode != now {
+        bail!(
+            "--keep-temperatures keeps the model's scoring too: its temperatures were fitted with evidence {now:?}, not {mode:?}; refit them (drop --keep-temperatures)"
+        );
+    }
+    let network = match mode {
+        EvidenceMode::None => {
+            predictor.set_evidence(None);
+            return Ok(None);
+        }
+        EvidenceMode::With => true,
+        EvidenceMode::Only => false,
+    };
+    let mesh = opde_data::read_mesh(&ds.model_path(obj_id))?;
+    let term = match current {
+        Some(t) if t.network == network => t,
+        _ => EvidenceTerm::new(network, 1.0),
+    };
+    let body = predictor.meta().revolution_body.as_ref();
+    let evidence = GeometricEvidence::new(&mesh, spec, body, predictor.grid(), &term)?;
+    predictor.set_evidence(Some((term, evidence)));
+    Ok(Some(mesh))
+}
+
+/// Fits the evidence weight on the fitting split's cases (the one with the lowest mean
+/// −ln p(true bin) once its temperatures are fitted; with the network, 0 is among them, so the
+/// evidence is used only where it helps), prints the search and leaves the predictor and the
+/// cases with it. `None` for a model without evidence.
+fn fit_evidence_weight(
+    predictor: &mut Predictor,
+    cases: &mut [HeldOut],
+) -> Result<Option<EvidenceTerm>> {
+    let Some(mut term) = predictor.meta().evidence else {
+        return Ok(None);
+    };
+    let mut rows = Vec::new();
+    let mut best: Option<(f64, f32)> = None;
+    for &w in &EVIDENCE_WEIGHTS {
+        if w == 0.0 && !term.network {
+            continue;
+        }
+        term.weight = w;
+        let plain: Vec<CalibrationCase> = cases
+            .iter()
+            .map(|h| CalibrationCase::new(h.logits(Some(&term)), h.case.truth))
+            .collect::<Result<_, _>>()?;
+        let t = fit_temperatures(&plain, HALVES)?;
+        let (nll, refl) = mean_nlls(&plain, HALVES, &t);
+        rows.push(format!(
+            "| {w} | {:.3} | {:.3} | {nll:.3} | {refl:.3} |",
+            t.revolution, t.reflection
+        ));
+        if best.is_none_or(|(b, _)| nll < b) {
+            best = Some((nll, w));
+        }
+    }
+    let (_, w) = best.expect("at least one weight");
+    term.weight = w;
+    outln!(
+        "evidence weight ({}), fitted on {} cases:
+
+| weight | T revolution | T reflection | −ln p(true bin) | −ln p(true reflection) |
+|---|---|---|---|---|
+{}
+
+chosen: {}
+",
+        if term.network {
+            "network + evidence"
+        } else {
+            "evidence alone"
+        },
+        cases.len(),
+        rows.join("\n"),
+        term.describe()
+    );
+    for h in cases.iter_mut() {
+        h.case = CalibrationCase::new(h.logits(Some(&term)), h.case.truth)?;
+    }
+    let (_, evidence) = predictor
+        .take_evidence()
+        .expect("the predictor has the evidence");
+    predictor.set_evidence(Some((term, evidence)));
+    Ok(Some(term))
 }
 
 fn check_args(a: &CalibrateArgs) -> Result<()> {
@@ -512,11 +646,17 @@ fn held_out_cases(
         bar.inc(1);
         match predictor.prepare(cloud, &case.cam_from_obj_init, case.seed) {
             Ok(x) => {
-                let (logits, _) = predictor.logits(&x)?;
+                let (network, evidence, _) = predictor.scores(&x)?;
                 let truth = case.truth(&x.halves, &grid, &frame);
+                let logits = match (predictor.meta().evidence, &evidence) {
+                    (Some(t), Some(e)) => t.combine(&network, e),
+                    _ => network.clone(),
+                };
                 cases.push(HeldOut {
                     scene: case.scene_id,
                     points: x.points_in_crop,
+                    network,
+                    evidence,
                     case: CalibrationCase::new(logits, grid.index(truth))?,
                 });
             }

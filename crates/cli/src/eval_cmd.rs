@@ -72,10 +72,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
             .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
     }
     let (eval, ms, dumped) = evaluate(&predictor, &images, rules.clone(), &a, total)?;
-    let header = rule_lines(&rules);
+    let scoring = scoring_line(predictor.meta());
+    let header = format!("{scoring}\n{}", rule_lines(&rules));
     if a.json {
         let out = serde_json::json!({
             "run": summary,
+            "scoring": scoring,
             "rules": rules.iter().map(Rule::describe).collect::<Vec<_>>(),
             "rows": eval.rows(),
             "reflection_recall": eval.reflection_recall(),
@@ -117,6 +119,20 @@ pub fn run(a: EvalArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// What the model scores with: the network, the geometric evidence, or both; and whether the
+/// candidates revolve about refined axes.
+pub fn scoring_line(meta: &opde_model::ModelMeta) -> String {
+    let scores = meta
+        .evidence
+        .map_or_else(|| "network".to_string(), |t| t.describe());
+    let axes = if meta.config.refine_axis {
+        "each half's refined axis"
+    } else {
+        "the initial pose's axis"
+    };
+    format!("scores: {scores}, candidates about {axes}")
 }
 
 /// The header lines naming each rule's threshold and what it rests on.

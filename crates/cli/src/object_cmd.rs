@@ -8,6 +8,7 @@ use opde_data::bop::continuous_axis_beside;
 use opde_data::{AxisSource, DataErrorKind, ObjectSpec, read_mesh};
 use opde_geom::mesh::AxisChoice;
 use opde_geom::{GeomError, TriMesh};
+use opde_synth::parts::builtin_axis;
 
 use crate::args::ObjectArgs;
 use crate::builtin::{builtin_mesh, default_name};
@@ -73,8 +74,9 @@ impl Settings {
                 a.scale
             );
         }
-        let (mesh, bop) = match builtin_mesh(&a.mesh)? {
-            Some(m) => (m, None),
+        // The axis a part comes with: a built-in's exact one, else a BOP folder's.
+        let (mesh, known) = match builtin_mesh(&a.mesh)? {
+            Some(m) => (m, Some((builtin_axis(), AxisSource::Builtin))),
             None => {
                 let path = Path::new(&a.mesh);
                 let mesh = if a.scale == 1.0 {
@@ -90,12 +92,16 @@ impl Settings {
                         .with_context(|| format!("{} scaled by {}", path.display(), a.scale))?;
                     m
                 };
-                (mesh, continuous_axis_beside(path)?)
+                let bop = continuous_axis_beside(path)?;
+                (
+                    mesh,
+                    bop.map(|d| (AxisChoice::Direction(d), AxisSource::Bop)),
+                )
             }
         };
-        let (axis, axis_source) = match (parse_axis(&a.axis)?, bop) {
+        let (axis, axis_source) = match (parse_axis(&a.axis)?, known) {
             (Some(d), _) => (AxisChoice::Direction(d), AxisSource::Given),
-            (None, Some(d)) => (AxisChoice::Direction(d), AxisSource::Bop),
+            (None, Some(k)) => k,
             (None, None) => (AxisChoice::Auto, AxisSource::Auto),
         };
         Ok(Self {
@@ -164,6 +170,7 @@ fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path>) {
         }
         AxisSource::Given => "given with --axis",
         AxisSource::Bop => "BOP models_info.json continuous symmetry",
+        AxisSource::Builtin => "built-in part: its model z axis through the origin, exact",
     };
     let nearest = (0..3)
         .max_by(|&a, &b| axis[a].abs().total_cmp(&axis[b].abs()))

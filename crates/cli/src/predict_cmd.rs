@@ -170,6 +170,7 @@ struct Timings {
     nearest_neighbours: f64,
     aggregator: f64,
     head: f64,
+    geometric_evidence: f64,
 }
 
 fn ms(d: Duration) -> f64 {
@@ -185,6 +186,7 @@ impl From<StageTimes> for Timings {
             nearest_neighbours: ms(t.nearest),
             aggregator: ms(t.aggregator),
             head: ms(t.head),
+            geometric_evidence: ms(t.evidence),
         }
     }
 }
@@ -194,6 +196,7 @@ struct Report {
     model: PathBuf,
     object: String,
     calibration: String,
+    scoring: String,
     rule: Rule,
     load_ms: Option<f64>,
     poses: Vec<PoseReport>,
@@ -302,6 +305,7 @@ pub fn run(a: PredictArgs) -> Result<()> {
         model: s.model.clone(),
         object: predictor.meta().object.name.clone(),
         calibration: predictor.meta().calibration_note(),
+        scoring: crate::eval_cmd::scoring_line(predictor.meta()),
         rule,
         load_ms: s.timings.then(|| ms(load)),
         poses: reports,
@@ -316,10 +320,11 @@ pub fn run(a: PredictArgs) -> Result<()> {
 
 fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
     outln!(
-        "model {} ({}; {})\nrule {}",
+        "model {} ({}; {})\n{}\nrule {}",
         r.model.display(),
         r.object,
         r.calibration,
+        r.scoring,
         r.rule.describe()
     );
     outln!(
@@ -357,13 +362,14 @@ fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
                 }
                 if let Some(t) = &res.times_ms {
                     outln!(
-                        "      ms: crop + normals {:.1}, axis refinement {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}",
+                        "      ms: crop + normals {:.1}, axis refinement {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}, geometric evidence {:.1}",
                         t.crop_normals,
                         t.axis_refinement,
                         t.encoder,
                         t.nearest_neighbours,
                         t.aggregator,
-                        t.head
+                        t.head,
+                        t.geometric_evidence
                     );
                 }
             }

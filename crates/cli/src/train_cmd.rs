@@ -100,11 +100,13 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
         }
     }
     let model = match &a.init_from {
-        // A fine-tune keeps the model's own config.
+        // A fine-tune keeps the model's own network; --refine-axis switches refinement on.
         Some(dir) => {
-            read_json::<ModelMeta>(&dir.join(META_FILE))
+            let mut model = read_json::<ModelMeta>(&dir.join(META_FILE))
                 .with_context(|| format!("--init-from {}: not a model folder", dir.display()))?
-                .config
+                .config;
+            model.refine_axis |= a.refine_axis;
+            model
         }
         None => {
             let mut model = ModelConfig::by_name(&a.config)?;

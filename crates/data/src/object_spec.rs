@@ -30,6 +30,9 @@ pub enum AxisSource {
     Given,
     /// A BOP `symmetries_continuous` axis.
     Bop,
+    /// Known by construction: a built-in part, revolved about its model z axis through the
+    /// origin (exact, whatever its cue does to the surface centroid).
+    Builtin,
 }
 
 /// The mesh a spec was made from.

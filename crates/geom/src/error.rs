@@ -61,4 +61,6 @@ pub enum GeomError {
         asked: usize,
         available: usize,
     },
+    #[error("evidence settings must have positive, finite distances: {0}")]
+    BadEvidenceConfig(String),
 }

@@ -5,6 +5,7 @@
 
 mod cloud;
 mod error;
+pub mod evidence;
 mod filter;
 mod fps;
 mod grid;

@@ -12,7 +12,7 @@ use opde_geom::{Bin, CandidateGrid, Pose, SymmetryFrame, TriMesh};
 use proptest::prelude::*;
 
 const RADIUS: f32 = 10.0;
-const HALF_HEIGHT: f32 = 7.0;
+pub(crate) const HALF_HEIGHT: f32 = 7.0;
 const FLOOR_MM: f32 = 480.0;
 const PINHOLE: Pinhole = Pinhole {
     fx: 1786.0,
@@ -30,7 +30,7 @@ fn obj_from_sym() -> Pose {
 }
 
 /// The cylinder (plus `extra`, symmetry frame) in the object frame, and its frame.
-fn part(extra: Option<TriMesh>) -> (TriMesh, SymmetryFrame) {
+pub(crate) fn part(extra: Option<TriMesh>) -> (TriMesh, SymmetryFrame) {
     let mut sym = revolve_profile(
         &[
             (0.0, -HALF_HEIGHT),
@@ -54,7 +54,7 @@ fn part(extra: Option<TriMesh>) -> (TriMesh, SymmetryFrame) {
 }
 
 /// A closed box `lo..hi` (symmetry frame), outward faces.
-fn cuboid(lo: Point3<f32>, hi: Point3<f32>) -> TriMesh {
+pub(crate) fn cuboid(lo: Point3<f32>, hi: Point3<f32>) -> TriMesh {
     let v: Vec<Point3<f32>> = (0..8)
         .map(|k| {
             Point3::new(
@@ -138,7 +138,7 @@ fn render(cam_from_sym: &Pose) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>) {
 
 /// The cylinder upright (axis toward the camera) or on its side, resting on the floor, off the
 /// optical axis as parts in a bin are.
-fn cam_from_sym_true(upright: bool, twist_deg: f32) -> Pose {
+pub(crate) fn cam_from_sym_true(upright: bool, twist_deg: f32) -> Pose {
     let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_deg.to_radians());
     if upright {
         Isometry3::from_parts(

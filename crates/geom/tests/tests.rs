@@ -1,6 +1,7 @@
 //! Integration tests of opde-geom: one binary, one module per concern.
 
 mod common;
+mod evidence;
 mod filters;
 mod fps;
 mod grid;

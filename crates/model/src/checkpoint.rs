@@ -37,6 +37,10 @@ pub struct ModelMeta {
     /// The part's revolution-invariant body, for a model whose config refines the axis.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub revolution_body: Option<crate::BodyProfile>,
+    /// The geometric evidence term (`opde calibrate --evidence`), with the part's mesh in the
+    /// folder as `part.ply`; none: the network alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evidence: Option<crate::EvidenceTerm>,
 }
 
 /// How a model's temperatures were fitted (kept in `model.json` for provenance); see

@@ -58,6 +58,9 @@ pub struct PreparedInput {
     pub radius_mm: f32,
     /// Scene points inside the crop before resampling.
     pub points_in_crop: usize,
+    /// # Shapes: `[points_in_crop]`: those points, camera frame (mm), for the geometric
+    /// evidence.
+    pub crop_cam: Vec<Point3<f32>>,
     pub times: InputTimes,
 }
 
@@ -237,6 +240,7 @@ pub fn prepare_for(
         centre_cam,
         radius_mm,
         points_in_crop: inside.len(),
+        crop_cam: inside.iter().map(|&i| cloud.points[i]).collect(),
         times: InputTimes {
             crop_normals: (t1 - t0) - refine_time.min(t1 - t0),
             refine: refine_time,

@@ -9,6 +9,7 @@ pub mod checkpoint;
 mod config;
 mod device;
 mod error;
+mod evidence;
 pub mod input;
 pub mod network;
 mod predict;
@@ -21,6 +22,7 @@ pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_mode
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;
+pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{DropoutMasks, InputTensors, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};

@@ -13,7 +13,7 @@ use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
 use crate::checkpoint::{ModelMeta, load_model};
 use crate::input::{Axes, prepare};
 use crate::network::{InputTensors, NetTimes, PoseNet};
-use crate::{AxisRefiner, ModelError, PreparedInput};
+use crate::{AxisRefiner, EvidenceTerm, GeometricEvidence, ModelError, PreparedInput};
 
 /// Wall time of each inference stage once the scene is loaded.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -24,15 +24,23 @@ pub struct StageTimes {
     pub nearest: Duration,
     pub aggregator: Duration,
     pub head: Duration,
+    /// The geometric evidence of every candidate (zero for a model without it).
+    pub evidence: Duration,
 }
 
 impl StageTimes {
     pub fn total(&self) -> Duration {
-        self.crop_normals + self.refine + self.encoder + self.nearest + self.aggregator + self.head
+        self.crop_normals
+            + self.refine
+            + self.encoder
+            + self.nearest
+            + self.aggregator
+            + self.head
+            + self.evidence
     }
 
     /// `(name, time)` rows in pipeline order.
-    pub fn rows(&self) -> [(&'static str, Duration); 6] {
+    pub fn rows(&self) -> [(&'static str, Duration); 7] {
         [
             ("crop + normals", self.crop_normals),
             ("axis refinement", self.refine),
@@ -40,6 +48,7 @@ impl StageTimes {
             ("nearest neighbours", self.nearest),
             ("aggregator", self.aggregator),
             ("head", self.head),
+            ("geometric evidence", self.evidence),
         ]
     }
 }
@@ -71,6 +80,7 @@ pub struct Predictor {
     meta: ModelMeta,
     grid: CandidateGrid,
     refiner: Option<AxisRefiner>,
+    evidence: Option<(EvidenceTerm, GeometricEvidence)>,
     device: Device,
 }
 
@@ -78,7 +88,33 @@ impl Predictor {
     /// Loads a model folder (`model.safetensors` + `model.json`).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
         let (net, meta) = load_model(dir, device)?;
-        Self::new(net, meta, device)
+        let evidence = match &meta.evidence {
+            Some(term) => {
+                let grid = CandidateGrid::new(meta.config.grid_step_deg)?;
+                let body = meta.revolution_body.as_ref();
+                Some((
+                    *term,
+                    GeometricEvidence::load(dir, &meta.object, body, &grid, term)?,
+                ))
+            }
+            None => None,
+        };
+        let mut p = Self::new(net, meta, device)?;
+        p.evidence = evidence;
+        Ok(p)
+    }
+
+    /// Removes the evidence term (the network alone from now on) and returns it.
+    pub fn take_evidence(&mut self) -> Option<(EvidenceTerm, GeometricEvidence)> {
+        self.meta.evidence = None;
+        self.evidence.take()
+    }
+
+    /// Scores with `term` and `evidence` from now on (the network alone with `None`); the
+    /// metadata records the term.
+    pub fn set_evidence(&mut self, evidence: Option<(EvidenceTerm, GeometricEvidence)>) {
+        self.meta.evidence = evidence.as_ref().map(|(t, _)| *t);
+        self.evidence = evidence;
     }
 
     pub fn new(net: PoseNet, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
@@ -97,6 +133,7 @@ impl Predictor {
             meta,
             grid,
             refiner,
+            evidence: None,
             device: device.clone(),
         })
     }
@@ -137,8 +174,71 @@ impl Predictor {
         )
     }
 
-    /// The network's raw logits over the whole grid (before calibration) and its times.
-    pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
+    /// The raw logits over the whole grid (before calibration): the network's, with the
+    /// model's evidence term when it has one; and the times.
+    pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, StageTimes), ModelError> {
+        let (network, evidence, times) = self.scores(x)?;
+        let logits = match (&self.evidence, evidence) {
+            (Some((term, _)), Some(e)) => term.combine(&network, &e),
+            _ => network,
+        };
+        Ok((logits, times))
+    }
+
+    /// The network's raw logits (zeros when the model scores by the evidence alone) and, for a
+    /// model with an evidence term, the evidence's log-likelihoods, apart (calibration weighs
+    /// them).
+    #[allow(clippy::type_complexity)]
+    pub fn scores(
+        &self,
+        x: &PreparedInput,
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>, StageTimes), ModelError> {
+        let mut times = StageTimes {
+            crop_normals: x.times.crop_normals,
+            refine: x.times.refine,
+            nearest: x.times.nearest,
+            ..StageTimes::default()
+        };
+        let network = match &self.evidence {
+            Some((term, _)) if !term.network => vec![0.0; x.candidates],
+            _ => {
+                let (logits, net) = self.network_logits(x)?;
+                times.encoder = net.encoder;
+                times.aggregator = net.aggregator;
+                times.head = net.head;
+                logits
+            }
+        };
+        let evidence = self.evidence_scores(x)?.map(|(e, t)| {
+            times.evidence = t;
+            e
+        });
+        Ok((network, evidence, times))
+    }
+
+    /// The evidence's log-likelihoods of every candidate and the time they took; `None` for a
+    /// model without the term.
+    pub fn evidence_scores(
+        &self,
+        x: &PreparedInput,
+    ) -> Result<Option<(Vec<f32>, Duration)>, ModelError> {
+        let Some((_, evidence)) = &self.evidence else {
+            return Ok(None);
+        };
+        if x.candidates != self.grid.len() {
+            return Err(ModelError::Config(format!(
+                "the geometric evidence scores the whole grid ({} candidates), the input holds {}",
+                self.grid.len(),
+                x.candidates
+            )));
+        }
+        let t0 = std::time::Instant::now();
+        let e = evidence.log_likelihoods(x);
+        Ok(Some((e, t0.elapsed())))
+    }
+
+    /// The network's raw logits over the whole grid and its times.
+    pub fn network_logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
         let tensors = InputTensors::new(x, &self.device);
         let (logits, net_times) = self.net.forward_timed(&tensors);
         let logits = logits
@@ -150,7 +250,7 @@ impl Predictor {
 
     /// Scores a prepared input (the whole grid), with the model's calibrated temperatures.
     pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
-        let (mut logits, net_times) = self.logits(x)?;
+        let (mut logits, times) = self.logits(x)?;
         let t = self.meta.temperatures();
         if t != Temperatures::default() {
             logits = t.apply(&logits, 2);
@@ -162,14 +262,7 @@ impl Predictor {
             points_in_crop: x.points_in_crop,
             centre_cam: x.centre_cam,
             halves: x.halves,
-            times: StageTimes {
-                crop_normals: x.times.crop_normals,
-                refine: x.times.refine,
-                encoder: net_times.encoder,
-                nearest: x.times.nearest,
-                aggregator: net_times.aggregator,
-                head: net_times.head,
-            },
+            times,
         })
     }
 }

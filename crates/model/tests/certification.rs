@@ -41,6 +41,7 @@ fn meta(certification: Option<Certification>) -> ModelMeta {
         }),
         certification,
         revolution_body: None,
+        evidence: None,
     }
 }
 

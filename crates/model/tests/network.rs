@@ -66,6 +66,7 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
         calibration: None,
         certification: None,
         revolution_body: None,
+        evidence: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
@@ -129,6 +130,7 @@ fn regression_model_folder_is_not_validated_on_load() {
         calibration: None,
         certification: None,
         revolution_body: None,
+        evidence: None,
     };
     let dir = std::env::temp_dir().join(format!("opde-model-hostile-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");

@@ -219,6 +219,7 @@ fn resume_gives_the_weights_of_an_uninterrupted_run() {
         init_from: None,
         pool_axis_draws: 0,
         revolution_body: None,
+        evidence: None,
     };
     info.model.dropout = 0.1;
     info.model.keypoint_dropout = 0.1;
@@ -365,6 +366,7 @@ fn warm_start_begins_from_the_model_and_trains_on() {
         calibration: None,
         certification: None,
         revolution_body: None,
+        evidence: None,
     };
     opde_model::save_model(&dir, &a.inference_net(), &meta).expect("saves");
     let logits = |t: &Trainer| {

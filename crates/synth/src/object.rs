@@ -3,11 +3,10 @@
 use opde_data::{AxisSource, ObjectSpec, read_mesh};
 use opde_geom::TriMesh;
 use opde_geom::mesh::AxisChoice;
-use opde_geom::nalgebra::Vector3;
 use std::path::Path;
 
 use crate::SynthError;
-use crate::parts::{BUILTIN_PREFIX, builtin_part};
+use crate::parts::{BUILTIN_PREFIX, builtin_axis, builtin_part};
 use crate::physics::PhysicsPart;
 
 pub struct SynthObject {
@@ -21,7 +20,8 @@ pub struct SynthObject {
 
 impl SynthObject {
     /// `source` is `builtin:NAME`, a mesh file in mm, or an object spec (`.json`, from `opde
-    /// object`: its frame and keypoints are kept). Built-in parts have their axis along z.
+    /// object`: its frame and keypoints are kept). Built-in parts have their exact axis, the
+    /// model z axis through the origin ([`builtin_axis`]), as `opde object builtin:NAME` gives.
     pub fn load(source: &str, obj_id: u32) -> Result<Self, SynthError> {
         if source.to_ascii_lowercase().ends_with(".json") {
             return Self::from_spec(Path::new(source), obj_id);
@@ -30,8 +30,8 @@ impl SynthObject {
             Some(name) => (
                 builtin_part(name)?,
                 name.to_string(),
-                AxisChoice::Direction(Vector3::z()),
-                AxisSource::Given,
+                builtin_axis(),
+                AxisSource::Builtin,
             ),
             None => {
                 let path = Path::new(source);

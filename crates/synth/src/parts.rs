@@ -8,11 +8,11 @@
 //!   the reflection is ambiguous.
 //! - `shaft`: a stepped shaft like the real Misumi part (no cue: revolution-symmetric).
 //!
-//! Every part's axis is its model z axis.
+//! Every part's axis is its model z axis through the origin ([`builtin_axis`]).
 
 use nalgebra::{Point3, Vector3};
 use opde_geom::TriMesh;
-use opde_geom::mesh::revolve_profile;
+use opde_geom::mesh::{AxisChoice, revolve_profile};
 
 use crate::SynthError;
 
@@ -33,6 +33,16 @@ pub const BUILTIN_PARTS: &[(&str, &str)] = &[
 ];
 
 pub const BUILTIN_PREFIX: &str = "builtin:";
+
+/// The exact symmetry axis of every built-in part: each is revolved about its model z axis
+/// through the origin, so the spec takes that line rather than one through the surface centroid
+/// (which object-2's recess moves 0.15 mm off the axis).
+pub fn builtin_axis() -> AxisChoice {
+    AxisChoice::Line {
+        point: Point3::origin(),
+        direction: Vector3::z(),
+    }
+}
 
 /// The mesh of a built-in part by its name (without the `builtin:` prefix).
 pub fn builtin_part(name: &str) -> Result<TriMesh, SynthError> {

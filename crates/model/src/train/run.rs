@@ -86,6 +86,7 @@ impl RunInfo {
             calibration: None,
             certification: None,
             revolution_body: self.revolution_body.clone(),
+            evidence: None,
         }
     }
 }

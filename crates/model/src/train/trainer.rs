@@ -318,15 +318,21 @@ impl Trainer {
     }
 
     /// Starts from the weights of a model folder instead of the seed's (a warm start, with a fresh
-    /// optimiser and this run's schedule). The folder must hold this run's model config and
-    /// part.
+    /// optimiser and this run's schedule). The folder must hold this run's network (its model
+    /// config, whether it refines the axis aside) and the same part (mesh); its symmetry frame
+    /// may differ, e.g. a model made before its part's spec took the exact axis: the fine-tune
+    /// learns the new frame, which moves the body by a fraction of the initial-pose noise.
     pub fn warm_start(
         &mut self,
         dir: &std::path::Path,
         spec: &ObjectSpec,
     ) -> Result<(), ModelError> {
         let (net, meta) = crate::load_model(dir, &self.device)?;
-        if meta.config != self.model {
+        let network = |c: &ModelConfig| ModelConfig {
+            refine_axis: false,
+            ..c.clone()
+        };
+        if network(&meta.config) != network(&self.model) {
             return Err(ModelError::Config(format!(
                 "{} was made with another model config than this run's ({:?} vs {:?}; compare its model.json with the run's flags)",
                 dir.display(),
@@ -334,7 +340,13 @@ impl Trainer {
                 self.model.name
             )));
         }
-        crate::check_object(&meta, spec)?;
+        if meta.object.mesh.sha256 != spec.mesh.sha256 {
+            return Err(ModelError::WrongObject {
+                model: meta.object.name.clone(),
+                given: spec.name.clone(),
+                what: "meshes",
+            });
+        }
         self.net = net;
         Ok(())
     }

@@ -1,0 +1,143 @@
+//! The geometric evidence term (docs/evidence.md): every candidate's log-likelihood of the crop
+//! under the part's mesh posed as the candidate (`opde_geom::evidence`), added to the network's
+//! logits with a weight `opde calibrate --evidence` fits on held-out data (a product of
+//! experts), or used alone as the geometric reference. The mesh lives in the model folder as
+//! `part.ply`, checked against the spec's hash when the model loads.
+
+use std::path::Path;
+
+use opde_data::ObjectSpec;
+use opde_geom::evidence::{EvidenceConfig, PartEvidence};
+use opde_geom::refine::RevolutionBody;
+use opde_geom::{CandidateGrid, TriMesh};
+use serde::{Deserialize, Serialize};
+
+use crate::{BodyProfile, ModelError, PreparedInput};
+
+/// The part's mesh in a model folder with an evidence term.
+pub const PART_FILE: &str = "part.ply";
+
+/// How a model scores with the evidence: `model.json`'s `evidence`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvidenceTerm {
+    /// Whether the network's logits are part of the score (false: the geometric reference,
+    /// the evidence alone).
+    pub network: bool,
+    /// The evidence's weight in the raw logits (before the temperatures).
+    pub weight: f32,
+    /// A point's cost stops growing at this distance (mm).
+    pub clip_mm: f32,
+    /// The scale of a point's squared distance (mm).
+    pub sigma_mm: f32,
+}
+
+impl EvidenceTerm {
+    /// The term with `weight` and the default distances.
+    pub fn new(network: bool, weight: f32) -> Self {
+        let d = EvidenceConfig::default();
+        Self {
+            network,
+            weight,
+            clip_mm: d.clip_mm,
+            sigma_mm: d.sigma_mm,
+        }
+    }
+
+    fn config(&self) -> EvidenceConfig {
+        EvidenceConfig {
+            clip_mm: self.clip_mm,
+            sigma_mm: self.sigma_mm,
+        }
+    }
+
+    /// The raw logits: `network + weight · evidence` (the network's left out when the term
+    /// says so).
+    pub fn combine(&self, network: &[f32], evidence: &[f32]) -> Vec<f32> {
+        evidence
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let n = if self.network { network[i] } else { 0.0 };
+                n + self.weight * e
+            })
+            .collect()
+    }
+
+    /// One line for the output.
+    pub fn describe(&self) -> String {
+        if self.network {
+            format!("network + geometric evidence (weight {:.4})", self.weight)
+        } else {
+            format!("geometric evidence alone (weight {:.4})", self.weight)
+        }
+    }
+}
+
+/// A part's evidence, ready to score prepared inputs.
+#[derive(Debug, Clone)]
+pub struct GeometricEvidence {
+    part: PartEvidence,
+}
+
+impl GeometricEvidence {
+    /// From the part's mesh (object frame) and spec; the body from the model's profile when it
+    /// has one, else cut from the mesh.
+    pub fn new(
+        mesh: &TriMesh,
+        spec: &ObjectSpec,
+        body: Option<&BodyProfile>,
+        grid: &CandidateGrid,
+        term: &EvidenceTerm,
+    ) -> Result<Self, ModelError> {
+        check_mesh(mesh, spec, "the mesh")?;
+        let frame = spec.frame();
+        let body = match body {
+            Some(p) => RevolutionBody::from_profile(p.points.clone(), p.cell_mm)?,
+            None => RevolutionBody::new(mesh, &frame)?,
+        };
+        Ok(Self {
+            part: PartEvidence::new(mesh, &frame, body, grid, term.config())?,
+        })
+    }
+
+    /// The evidence of a model folder: its `part.ply`, checked against `spec`.
+    pub fn load(
+        dir: &Path,
+        spec: &ObjectSpec,
+        body: Option<&BodyProfile>,
+        grid: &CandidateGrid,
+        term: &EvidenceTerm,
+    ) -> Result<Self, ModelError> {
+        let path = dir.join(PART_FILE);
+        let mesh = opde_data::read_mesh_unchecked(&path).map_err(|e| {
+            ModelError::Config(format!(
+                "the model scores with geometric evidence but its part mesh cannot be read ({e}): restore {} or recalibrate with --evidence none",
+                path.display()
+            ))
+        })?;
+        check_mesh(&mesh, spec, &path.display().to_string())?;
+        Self::new(&mesh, spec, body, grid, term)
+    }
+
+    /// Writes the part's mesh into a model folder (`part.ply`).
+    pub fn save_part(dir: &Path, mesh: &TriMesh, spec: &ObjectSpec) -> Result<(), ModelError> {
+        check_mesh(mesh, spec, "the mesh")?;
+        Ok(opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?)
+    }
+
+    /// Every candidate's log-likelihood of the input's crop (grid index order).
+    pub fn log_likelihoods(&self, x: &PreparedInput) -> Vec<f32> {
+        self.part.log_likelihoods(&x.crop_cam, &x.halves)
+    }
+}
+
+fn check_mesh(mesh: &TriMesh, spec: &ObjectSpec, what: &str) -> Result<(), ModelError> {
+    if opde_data::object_spec::mesh_sha256(mesh) != spec.mesh.sha256 {
+        return Err(ModelError::WrongObject {
+            model: spec.name.clone(),
+            given: what.into(),
+            what: "meshes",
+        });
+    }
+    Ok(())
+}
