@@ -414,6 +414,15 @@ pub struct EvalArgs {
     /// Also write the table as Markdown here.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Also tabulate by view: the part's axis to the view ray (end-on under 20°, oblique,
+    /// side-on over 70°) and, for a model with the geometric evidence, whether the crop shows
+    /// the cue (at least 10 points only the cue explains, about the truth).
+    #[arg(long)]
+    pub by_view: bool,
+    /// Also tabulate each rule's coverage and wrong decisions against τ (0.5 … 0.999): what a
+    /// stricter or looser threshold would decide, certified or not.
+    #[arg(long)]
+    pub tau_sweep: bool,
     /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
     #[arg(long, default_value = "cpu")]
     pub device: String,

@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_data::bop::BopDataset;
 use opde_eval::{Evaluation, Outcome, Rule, Unscored, plot_distribution};
+use opde_geom::refine::ViewClass;
 use opde_geom::{Bin, PointCloud, crop_sphere};
 use opde_model::bop_views::{Case, CaseDraw, split_views};
 use opde_model::{ModelError, Prediction, Predictor, check_object, device_by_name};
@@ -71,7 +72,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
     }
-    let (eval, ms, dumped) = evaluate(&predictor, &images, rules.clone(), &a, total)?;
+    let Evaluated {
+        eval,
+        views,
+        sweep,
+        ms,
+        dumped,
+    } = evaluate(&predictor, &images, rules.clone(), &a, total)?;
     let scoring = scoring_line(predictor.meta());
     let header = format!("{scoring}\n{}", rule_lines(&rules));
     if a.json {
@@ -84,6 +91,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "mean_log_likelihood": eval.mean_log_likelihood(),
             "evaluation": eval,
             "ms_per_instance": ms,
+            "by_view": views.as_ref().map(ByView::rows),
+            "tau_sweep": sweep,
         });
         outln!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -94,6 +103,12 @@ pub fn run(a: EvalArgs) -> Result<()> {
             a.split,
         );
         crate::out::write_out(format_args!("{}", eval.markdown()));
+        if let Some(v) = &views {
+            crate::out::write_out(format_args!("\n{}", v.markdown()));
+        }
+        if let Some(t) = &sweep {
+            crate::out::write_out(format_args!("\n{t}"));
+        }
         if let Some(dir) = &a.dump_wrong {
             outln!(
                 "wrong certain decisions: {dumped}, written to {} (plot, crop, case per decision)",
@@ -111,7 +126,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
             a.poses_per_instance,
             a.window_deg,
             eval.markdown()
-        );
+        ) + &views
+            .as_ref()
+            .map_or(String::new(), |v| format!("\n{}", v.markdown()))
+            + &sweep.as_ref().map_or(String::new(), |t| format!("\n{t}"));
         std::fs::write(path, text)
             .map_err(|e| anyhow::anyhow!("{}: cannot write the report: {e}", path.display()))?;
         if !a.json {
@@ -144,15 +162,14 @@ pub fn rule_lines(rules: &[Rule]) -> String {
         .join("\n")
 }
 
-/// Runs every case; returns the evaluation, the mean milliseconds per case and how many wrong
-/// certain decisions were dumped.
+/// Runs every case.
 fn evaluate(
     predictor: &Predictor,
     images: &[opde_model::bop_views::ImageViews],
     rules: Vec<Rule>,
     a: &EvalArgs,
     total: usize,
-) -> Result<(Evaluation, f64, usize)> {
+) -> Result<Evaluated> {
     let object = &predictor.meta().object;
     let frame = object.frame();
     let grid = *predictor.grid();
@@ -171,11 +188,28 @@ fn evaluate(
         noise: &a.pose_noise,
     };
     let mut dumped = 0;
+    let mut views = ByView::new(&object.name, &eval.rules, predictor.evidence().is_some());
+    let mut sweep = TauSweep::new(&eval.rules);
     let done = draw.for_each(images, total, |cloud, case| -> Result<bool> {
-        match predictor.predict(cloud, &case.cam_from_obj_init, case.seed) {
-            Ok(p) => {
+        let scored = predictor
+            .prepare(cloud, &case.cam_from_obj_init, case.seed)
+            .and_then(|x| Ok((predictor.score(&x)?, x)));
+        let class = ViewClass::of(&(case.cam_from_obj_gt * frame.obj_from_sym()));
+        match scored {
+            Ok((p, x)) => {
                 let truth = case.truth(&p.halves, &grid, &frame);
                 let outcomes = eval.add(&p.distribution, truth)?;
+                if a.tau_sweep {
+                    sweep.add(&eval.rules, &p.distribution, truth)?;
+                }
+                if a.by_view {
+                    // The truth as the sensor saw it: the true half's refined axis at the true
+                    // revolution.
+                    let seen = predictor
+                        .evidence()
+                        .map(|e| e.cue_points(&x, &p.halves.candidate(&grid, truth)) >= CUE_SEEN);
+                    views.add(class, seen, Some((&p.distribution, truth)))?;
+                }
                 if let Some(dir) = &a.dump_wrong {
                     for (rule, outcome) in eval.rules.iter().zip(&outcomes) {
                         if outcome.is_correct(truth, grid.revolutions()) == Some(false) {
@@ -191,12 +225,18 @@ fn evaluate(
                     }
                 }
             }
-            // Poses the model cannot judge: counted, never decided.
-            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => {
-                eval.add_without_distribution(Unscored::Sparse)
-            }
-            Err(ModelError::RefinementFailed(_)) => {
-                eval.add_without_distribution(Unscored::RefinementFailed)
+            // Poses the model cannot judge: counted, never decided (by view: the cue unseen).
+            Err(e @ (ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }))
+            | Err(e @ ModelError::RefinementFailed(_)) => {
+                let why = match e {
+                    ModelError::RefinementFailed(_) => Unscored::RefinementFailed,
+                    _ => Unscored::Sparse,
+                };
+                eval.add_without_distribution(why);
+                sweep.add_unscored();
+                if a.by_view {
+                    views.add_unscored(class, why);
+                }
             }
             Err(e) => return Err(e.into()),
         }
@@ -205,7 +245,159 @@ fn evaluate(
     })?;
     bar.finish_and_clear();
     let ms = started.elapsed().as_secs_f64() * 1e3 / done.max(1) as f64;
-    Ok((eval, ms, dumped))
+    let views = a.by_view.then_some(views);
+    let sweep = a.tau_sweep.then(|| sweep.markdown());
+    Ok(Evaluated {
+        eval,
+        views,
+        sweep,
+        ms,
+        dumped,
+    })
+}
+
+/// What [`evaluate`] found: the evaluation, its tables by view and against τ (when asked for),
+/// the mean milliseconds per case and how many wrong certain decisions were dumped.
+struct Evaluated {
+    eval: Evaluation,
+    views: Option<ByView>,
+    sweep: Option<String>,
+    ms: f64,
+    dumped: usize,
+}
+
+/// Thresholds the sweep tabulates.
+const SWEEP_TAUS: [f32; 9] = [0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.999];
+
+/// Every rule's confidence and correctness per case, to tabulate coverage against τ.
+struct TauSweep {
+    labels: Vec<String>,
+    cases: Vec<Vec<opde_eval::ScoredCase>>,
+    unscored: usize,
+}
+
+impl TauSweep {
+    fn new(rules: &[Rule]) -> Self {
+        Self {
+            labels: rules.iter().map(Rule::label).collect(),
+            cases: vec![Vec::new(); rules.len()],
+            unscored: 0,
+        }
+    }
+
+    fn add(
+        &mut self,
+        rules: &[Rule],
+        d: &opde_eval::PoseDistribution,
+        truth: opde_geom::Bin,
+    ) -> Result<()> {
+        for (rule, cases) in rules.iter().zip(&mut self.cases) {
+            cases.push(opde_eval::score_case(&rule.policy, d, truth)?);
+        }
+        Ok(())
+    }
+
+    fn add_unscored(&mut self) {
+        self.unscored += 1;
+    }
+
+    fn markdown(&self) -> String {
+        let mut out = String::from(
+            "coverage against τ (every instance counted, the unscored ones undecided):\n\n| task | τ | decided | wrong | coverage % |\n|---|---|---|---|---|\n",
+        );
+        for (label, cases) in self.labels.iter().zip(&self.cases) {
+            let n = cases.len() + self.unscored;
+            for tau in SWEEP_TAUS {
+                let decided: Vec<_> = cases.iter().filter(|c| c.confidence >= tau).collect();
+                let wrong = decided.iter().filter(|c| !c.correct).count();
+                out.push_str(&format!(
+                    "| {label} | {tau} | {} | {wrong} | {:.1} |\n",
+                    decided.len(),
+                    100.0 * decided.len() as f64 / n.max(1) as f64
+                ));
+            }
+        }
+        out
+    }
+}
+
+/// Crop points only the cue explains from which a view counts as showing the cue.
+const CUE_SEEN: usize = 10;
+
+/// The evaluation split by view: the true axis's angle to the ray, and whether the cue shows.
+pub struct ByView {
+    orientation: Vec<(ViewClass, Evaluation)>,
+    /// `[seen, not seen]`, for a model with the evidence.
+    cue: Option<[Evaluation; 2]>,
+}
+
+impl ByView {
+    fn new(object: &str, rules: &[Rule], with_cue: bool) -> Self {
+        let eval = |what: &str| Evaluation::with_rules(&format!("{object} {what}"), rules.to_vec());
+        Self {
+            orientation: ViewClass::ALL
+                .iter()
+                .map(|&c| (c, eval(c.name())))
+                .collect(),
+            cue: with_cue.then(|| [eval("cue seen"), eval("cue not seen")]),
+        }
+    }
+
+    fn add(
+        &mut self,
+        class: ViewClass,
+        cue_seen: Option<bool>,
+        scored: Option<(&opde_eval::PoseDistribution, opde_geom::Bin)>,
+    ) -> Result<()> {
+        let mut targets: Vec<&mut Evaluation> = Vec::new();
+        if let Some((_, e)) = self.orientation.iter_mut().find(|(c, _)| *c == class) {
+            targets.push(e);
+        }
+        if let (Some(cue), Some(seen)) = (&mut self.cue, cue_seen) {
+            targets.push(&mut cue[usize::from(!seen)]);
+        }
+        for e in targets {
+            if let Some((d, truth)) = scored {
+                e.add(d, truth)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn add_unscored(&mut self, class: ViewClass, why: Unscored) {
+        if let Some((_, e)) = self.orientation.iter_mut().find(|(c, _)| *c == class) {
+            e.add_without_distribution(why);
+        }
+        if let Some(cue) = &mut self.cue {
+            cue[1].add_without_distribution(why);
+        }
+    }
+
+    /// Every table's rows, JSON.
+    fn rows(&self) -> serde_json::Value {
+        let all = self
+            .orientation
+            .iter()
+            .map(|(_, e)| e)
+            .chain(self.cue.iter().flatten());
+        serde_json::Value::Array(all.map(|e| serde_json::json!(e.rows())).collect())
+    }
+
+    /// The tables, Markdown.
+    pub fn markdown(&self) -> String {
+        let mut out = String::from(
+            "by view (the true axis to the view ray; the cue seen: ≥ 10 crop points only the cue explains, about the truth):\n\n",
+        );
+        for (_, e) in &self.orientation {
+            out.push_str(&e.markdown());
+            out.push('\n');
+        }
+        for e in self.cue.iter().flatten() {
+            out.push_str(&e.markdown());
+            out.push('\n');
+        }
+        out
+    }
 }
 
 /// Writes one wrong certain decision: `<scene>-<image>-<instance>-<seed>-<rule>.png` (Fig. 1),

@@ -100,6 +100,12 @@ impl Settings {
             }
         };
         let (axis, axis_source) = match (parse_axis(&a.axis)?, known) {
+            // A built-in's own direction (`--axis z`) is its exact line, as `opde synth` uses.
+            (Some(d), Some(k @ (AxisChoice::Line { direction, .. }, AxisSource::Builtin)))
+                if d.normalize().dot(&direction).abs() > 0.9999 =>
+            {
+                k
+            }
             (Some(d), _) => (AxisChoice::Direction(d), AxisSource::Given),
             (None, Some(k)) => k,
             (None, None) => (AxisChoice::Auto, AxisSource::Auto),

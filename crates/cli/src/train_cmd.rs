@@ -93,7 +93,7 @@ fn new_run(a: &TrainArgs, ds: &BopDataset) -> Result<RunInfo> {
             // A spec of the same part, e.g. with keypoints on its cue: the run uses its keypoints.
             if given.obj_from_sym != spec.obj_from_sym || given.radius_mm != spec.radius_mm {
                 bail!(
-                    "--object {source}: its symmetry frame or radius differs from the dataset's spec of the part; make it with the axis the dataset used (opde synth gives built-in parts --axis z)"
+                    "--object {source}: its symmetry frame or radius differs from the dataset's spec of the part; make it with the axis the dataset used (a built-in part: `opde object builtin:NAME`, its exact axis)"
                 );
             }
             spec = given;

@@ -93,7 +93,7 @@ fn object_json_and_out_agree() {
     assert_eq!(printed, saved);
     assert_eq!(printed["keypoints_obj"].as_array().map(Vec::len), Some(8));
     assert_eq!(printed["units"], "mm");
-    assert_eq!(printed["axis_source"], "auto");
+    assert_eq!(printed["axis_source"], "builtin");
 }
 
 #[test]
@@ -1034,7 +1034,7 @@ fn cell_runs_both_strategies_and_prints_the_table() {
 /// Issue 11: a model that refines the axis trains, keeps its part's body, and evaluates; the
 /// refinement reads no mask (eval with every mask deleted gives the same table).
 #[test]
-fn a_refining_model_trains_and_evaluates_without_reading_masks() {
+fn a_refining_model_trains_evaluates_without_reading_masks_and_takes_the_evidence() {
     let root = scratch("refining");
     let data = root.join("data");
     let run = root.join("run");
@@ -1076,6 +1076,21 @@ fn a_refining_model_trains_and_evaluates_without_reading_masks() {
         "2",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // Regression (issue 11): the built-in part's spec is the one `opde object` writes, on its
+    // exact axis (the mesh's z through the origin, not the surface centroid 0.15 mm off).
+    let o = opde(&["object", "builtin:object-2", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let written: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let dataset: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(data.join("models/opde_objects.json")).expect("written"),
+    )
+    .expect("JSON");
+    assert_eq!(written, dataset["1"]);
+    assert_eq!(written["axis_source"], "builtin");
+    let origin: Vec<f64> = (0..3)
+        .map(|r| written["obj_from_sym"][r][3].as_f64().expect("n"))
+        .collect();
+    assert_eq!(origin, [0.0, 0.0, 7.0]);
     let model = run.join("last");
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
@@ -1111,6 +1126,57 @@ fn a_refining_model_trains_and_evaluates_without_reading_masks() {
         }
     }
     assert_eq!(eval(), before, "eval changed without the masks");
+    // The geometric evidence: calibrate fits its weight, the folder keeps the mesh, eval and
+    // predict say what scores; without its mesh the model is refused, `none` removes both.
+    let o = opde(&["calibrate", "--model", m, "--data", d, "--evidence", "with"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("evidence weight"), "{}", stdout(&o));
+    let with: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
+            .expect("JSON");
+    assert_eq!(with["evidence"]["network"], true);
+    assert!(model.join("part.ply").is_file());
+    let o = opde(&[
+        "eval",
+        "--model",
+        m,
+        "--data",
+        d,
+        "--by-view",
+        "--tau-sweep",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.contains("scores: network + geometric evidence"),
+        "{out}"
+    );
+    for table in [
+        "end-on (< 20°)",
+        "oblique",
+        "side-on (> 70°)",
+        "cue seen",
+        "cue not seen",
+    ] {
+        assert!(
+            out.contains(&format!("object-2 {table} |")),
+            "{table}: {out}"
+        );
+    }
+    assert!(out.contains("coverage against τ"), "{out}");
+    assert!(out.contains("| pose | 0.999 |"), "{out}");
+    std::fs::rename(model.join("part.ply"), root.join("part.ply")).expect("movable");
+    let o = opde(&["eval", "--model", m, "--data", d]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("part mesh"), "{}", stderr(&o));
+    std::fs::rename(root.join("part.ply"), model.join("part.ply")).expect("movable");
+    let o = opde(&["calibrate", "--model", m, "--data", d, "--evidence", "none"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!model.join("part.ply").exists());
+    let none: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
+            .expect("JSON");
+    assert!(none.get("evidence").is_none(), "{none}");
     // A damaged model folder: refining without its body is refused, not run unrefined.
     let mut broken = meta.clone();
     broken

@@ -5,7 +5,9 @@
 //!
 //! The axis refinement (docs/refinement.md) on a generated Zivid bin of each built-in part on
 //! its exact axis: both halves (view + fits) from the crop, and the `cpu` input stage with and
-//! without it (the crop scans the whole 2.3 M-point cloud in both).
+//! without it (the crop scans the whole 2.3 M-point cloud in both), and the geometric evidence
+//! of all 720 candidates about the refined halves (docs/evidence.md); and the default pipeline
+//! end to end (crop, refinement, the `cpu` network, the evidence, the distribution).
 //!
 //! `OPDE_BENCH_CONFIGS=cpu` limits the configs; `OPDE_BENCH_KEY_WIDTH=32` overrides the key
 //! width (to measure a lighter `cpu`).
@@ -98,7 +100,7 @@ fn refinement(c: &mut Criterion) {
     let mut g = c.benchmark_group("refinement");
     g.sample_size(20);
     for part in ["object-2", "object-1"] {
-        let object = fixture::builtin_on_exact_axis(part);
+        let object = fixture::builtin(part);
         let frame = object.spec.frame();
         let refiner = opde_model::AxisRefiner::from_mesh(&object.mesh, &frame).expect("a body");
         let (scene, cloud) = fixture::zivid_bin(&object, 5);
@@ -141,6 +143,42 @@ fn refinement(c: &mut Criterion) {
                         .expect("prepares"),
                 )
             })
+        });
+        // The geometric evidence of all 720 candidates about the refined halves.
+        let x = prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
+            .expect("prepares");
+        let grid = CandidateGrid::new(cfg.grid_step_deg).expect("grid");
+        let evidence = opde_model::GeometricEvidence::new(
+            &object.mesh,
+            &object.spec,
+            Some(&refiner.profile()),
+            &grid,
+            &opde_model::EvidenceTerm::new(true, 1.0),
+        )
+        .expect("evidence");
+        g.bench_function(format!("evidence_720_candidates_{part}"), |b| {
+            b.iter(|| black_box(evidence.log_likelihoods(&x)))
+        });
+        // The default pipeline end to end, as `opde predict` runs a shipped model: crop,
+        // refinement, the cpu network over the 720 candidates, the evidence, the distribution.
+        let device = Device::flex();
+        let meta = opde_model::ModelMeta {
+            format: opde_model::checkpoint::MODEL_FORMAT.into(),
+            config: cfg.clone(),
+            object: object.spec.clone(),
+            obj_id: Some(1),
+            calibration: None,
+            certification: None,
+            revolution_body: Some(refiner.profile()),
+            evidence: None,
+        };
+        let net = cfg
+            .init(object.spec.keypoints_obj.len(), &device)
+            .expect("valid");
+        let mut predictor = opde_model::Predictor::new(net, meta, &device).expect("a predictor");
+        predictor.set_evidence(Some((opde_model::EvidenceTerm::new(true, 0.1), evidence)));
+        g.bench_function(format!("pipeline_cpu_{part}"), |b| {
+            b.iter(|| black_box(predictor.predict(&cloud, &init, 1).expect("predicts")))
         });
     }
     g.finish();

@@ -125,6 +125,12 @@ impl GeometricEvidence {
         Ok(opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?)
     }
 
+    /// How many of the input's crop points the cue alone explains for the part at
+    /// `cam_from_sym` (e.g. the truth, for a breakdown by cue visibility).
+    pub fn cue_points(&self, x: &PreparedInput, cam_from_sym: &opde_geom::Pose) -> usize {
+        self.part.cue_points(&x.crop_cam, cam_from_sym)
+    }
+
     /// Every candidate's log-likelihood of the input's crop (grid index order).
     pub fn log_likelihoods(&self, x: &PreparedInput) -> Vec<f32> {
         self.part.log_likelihoods(&x.crop_cam, &x.halves)

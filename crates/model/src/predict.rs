@@ -237,6 +237,11 @@ impl Predictor {
         Ok(Some((e, t0.elapsed())))
     }
 
+    /// The part's evidence, for a model with the term.
+    pub fn evidence(&self) -> Option<&GeometricEvidence> {
+        self.evidence.as_ref().map(|(_, e)| e)
+    }
+
     /// The network's raw logits over the whole grid and its times.
     pub fn network_logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
         let tensors = InputTensors::new(x, &self.device);

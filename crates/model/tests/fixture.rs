@@ -5,14 +5,12 @@
 use opde_data::depth::{DepthImage, depth_to_cloud};
 use opde_data::{AxisSource, ObjectSpec};
 use opde_geom::mesh::{AxisChoice, revolve_profile, sample_surface};
-use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::{PointCloud, Pose, TriMesh};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::DEPTH_SCALE;
 use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
-use opde_synth::parts::builtin_part;
 use opde_synth::scene::{Scene, SceneRecipe, make_scene};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -55,20 +53,9 @@ pub fn seen_by(mesh: &TriMesh, cam_from_obj: &Pose, n: usize, seed: u64) -> Poin
     .expect("matching")
 }
 
-/// A built-in part on its exact axis (revolved about z), as a refining model would hold it.
-pub fn builtin_on_exact_axis(name: &str) -> SynthObject {
-    SynthObject::from_mesh(
-        builtin_part(name).unwrap(),
-        name,
-        &format!("builtin:{name}"),
-        AxisChoice::Line {
-            point: Point3::origin(),
-            direction: Vector3::z(),
-        },
-        AxisSource::Given,
-        1,
-    )
-    .unwrap()
+/// A built-in part as `opde synth` loads it (its exact axis: the mesh's z through the origin).
+pub fn builtin(name: &str) -> SynthObject {
+    SynthObject::load(&format!("builtin:{name}"), 1).unwrap()
 }
 
 /// One generated Zivid bin of 12 `object`s with the default noise (seeded by `scene_id`), and

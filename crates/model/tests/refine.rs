@@ -17,7 +17,7 @@ fn quantile(mut v: Vec<f32>, q: f32) -> f32 {
 
 #[test]
 fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
-    let object = crate::fixture::builtin_on_exact_axis("object-2");
+    let object = crate::fixture::builtin("object-2");
     let frame = object.spec.frame();
     let body = RevolutionBody::new(&object.mesh, &frame).unwrap();
     let k = CameraConfig::zivid().intrinsics;
@@ -92,7 +92,7 @@ fn refinement_on_generated_bins_reaches_a_tenth_of_a_millimetre() {
 /// the initial pose put it.
 #[test]
 fn refined_candidates_revolve_about_the_part_and_label_it() {
-    let object = crate::fixture::builtin_on_exact_axis("object-2");
+    let object = crate::fixture::builtin("object-2");
     let frame = object.spec.frame();
     let refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
     let profile = serde_json::to_string(&refiner.profile()).unwrap();
@@ -155,4 +155,44 @@ fn refined_candidates_revolve_about_the_part_and_label_it() {
         prepare(&cloud, &object.spec, &init, &cfg, Axes::Initial, 1),
         Err(ModelError::Config(_))
     ));
+}
+
+/// Regression (issue 11): object-1's body is not flip-symmetric, so each half is fitted on its
+/// own, and the wrong end's body often fits a view poorly; that failed the whole pose ("no
+/// decision") for a quarter of the test instances. The failed half now revolves about the
+/// other's axis turned end for end, and the true half stays accurate.
+#[test]
+fn regression_the_wrong_halfs_poor_fit_no_longer_fails_the_pose() {
+    let object = crate::fixture::builtin("object-1");
+    let frame = object.spec.frame();
+    let refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    let mut cfg = ModelConfig::cpu();
+    cfg.refine_axis = true;
+    let grid = CandidateGrid::new(cfg.grid_step_deg).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut poses, mut failed, mut lateral) = (0, 0, Vec::new());
+    for scene_id in 0..2 {
+        let (scene, cloud) = crate::fixture::zivid_bin(&object, scene_id);
+        for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
+            let init =
+                random_initial_pose(&inst.cam_from_obj, &frame, &PoseNoise::default(), &mut rng);
+            poses += 1;
+            let x = match prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1) {
+                Ok(x) => x,
+                Err(ModelError::RefinementFailed(_)) => {
+                    failed += 1;
+                    continue;
+                }
+                Err(e) => panic!("{e}"),
+            };
+            let mut truth = inst.cam_from_obj * frame.obj_from_sym();
+            truth.translation.vector *= scene.depth_factor;
+            let bin = x.halves.ground_truth_bin(&grid, &inst.cam_from_obj, &frame);
+            lateral.push(AxisError::between(&x.halves.candidate(&grid, bin), &truth).lateral_mm);
+        }
+    }
+    assert!(poses >= 10, "{poses} poses");
+    assert!(failed * 20 <= poses, "{failed} of {poses} poses failed");
+    let median = quantile(lateral, 0.5);
+    assert!(median < 0.1, "median lateral error {median} mm");
 }

@@ -2,6 +2,7 @@
 
 mod backends;
 mod certification;
+mod evidence;
 mod fixture;
 mod input;
 mod network;

@@ -219,7 +219,6 @@ fn resume_gives_the_weights_of_an_uninterrupted_run() {
         init_from: None,
         pool_axis_draws: 0,
         revolution_body: None,
-        evidence: None,
     };
     info.model.dropout = 0.1;
     info.model.keypoint_dropout = 0.1;

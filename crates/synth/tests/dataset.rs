@@ -101,9 +101,10 @@ fn dataset_reads_back_and_visibility_matches_the_masks() {
 
 /// Golden: the digest of every byte of a tiny dataset. It changes whenever the generator's
 /// output changes (parts, physics, camera, noise, encoders): update it deliberately, with a note.
-/// Last change: `scene_noise.json` added to every scene (issue 11); every other file's bytes
-/// unchanged (the digest without that file was the previous golden, afaf7bd4…).
-const GOLDEN_DIGEST: &str = "22cacdd11becc6981cee45aafada7058f6ae4e417a89e664566d6fd6adf300c5";
+/// Last change: built-in parts take their exact axis (issue 11), so `models/opde_objects.json`
+/// (the spec's `obj_from_sym`, `axis_source`) changed; every scene's bytes are unchanged (a
+/// 12-scene object-2 set, seed 777, differs from the previous code's in that file only).
+const GOLDEN_DIGEST: &str = "bae9082b4808e22c6de9939e208f78431f6991c43385e6a071bcfd13187ddec6";
 
 #[test]
 fn same_seed_same_bytes_other_seed_other_bytes() {

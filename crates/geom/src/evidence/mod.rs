@@ -28,6 +28,8 @@ const CUE_MIN_MM: f32 = 0.3;
 /// Surface samples the cue band is found from.
 const CUE_SAMPLES: usize = 20_000;
 const CUE_SEED: u64 = 0x6576_6964;
+/// A crop point on the cue: this close to the mesh and farther than this from the body (mm).
+pub const CUE_POINT_MM: f32 = 0.3;
 
 /// How the evidence weighs a point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -135,6 +137,34 @@ impl PartEvidence {
 
     pub fn config(&self) -> &EvidenceConfig {
         &self.cfg
+    }
+
+    /// How many of `points_cam` the cue alone explains for the part at `cam_from_sym`: within
+    /// [`CUE_POINT_MM`] of the mesh and farther than that from the revolution-invariant body
+    /// (a recess floor, a tack's top). A view with a handful of them shows the cue.
+    pub fn cue_points(&self, points_cam: &[Point3<f32>], cam_from_sym: &crate::Pose) -> usize {
+        let Some((band, table)) = &self.band else {
+            return 0;
+        };
+        let sym_from_cam = cam_from_sym.inverse();
+        points_cam
+            .iter()
+            .filter(|p| {
+                let q = sym_from_cam * *p;
+                let rho = q.x.hypot(q.y);
+                if !band.holds(rho, q.z) {
+                    return false;
+                }
+                let on_mesh = table
+                    .cost(rho, q.y.atan2(q.x), q.z)
+                    .is_some_and(|c| c < CUE_POINT_MM * CUE_POINT_MM);
+                let off_body = self
+                    .body
+                    .nearest(rho, q.z)
+                    .is_none_or(|b| (rho - b.rho).hypot(q.z - b.z) > CUE_POINT_MM);
+                on_mesh && off_body
+            })
+            .count()
     }
 
     /// The log-likelihood of every candidate of the grid (its index order), up to one

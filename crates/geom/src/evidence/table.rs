@@ -96,6 +96,21 @@ impl CueTable {
         true
     }
 
+    /// The cost of the point `(ρ, φ, z)` as the half's own frame sees it (revolution 0),
+    /// nearest cell and angle bin; `None` outside the table.
+    pub fn cost(&self, rho: f32, phi: f32, z: f32) -> Option<f32> {
+        let i = ((rho - self.rho0) / self.cell).round();
+        let j = ((z - self.z0) / self.cell).round();
+        if !(i >= 0.0 && j >= 0.0) || i as usize >= self.n_rho || j as usize >= self.n_z {
+            return None;
+        }
+        let b = self.bins;
+        let f = phi.rem_euclid(std::f32::consts::TAU) / std::f32::consts::TAU * b as f32;
+        let k = (f.round() as usize) % b;
+        // Reversed rows: bin k at index (b − k) mod b.
+        Some(self.values[(j as usize * self.n_rho + i as usize) * b + (b - k) % b])
+    }
+
     /// Table entries in all (memory: 4 bytes each).
     pub fn entries(&self) -> usize {
         self.values.len()

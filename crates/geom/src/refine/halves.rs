@@ -30,7 +30,8 @@ impl AxisHalves {
     }
 
     /// Both halves refined against `body` (one fit when the body is flip-symmetric: the other
-    /// half is the same axis turned end for end). Returns the fits made.
+    /// half is the same axis turned end for end; the same when one half's fit fails). An error
+    /// only when no half can be fitted. Returns the fits that succeeded.
     pub fn refined(
         view: &ObservedView,
         body: &RevolutionBody,
@@ -40,9 +41,10 @@ impl AxisHalves {
         cfg: &RefineConfig,
     ) -> Result<(Self, Vec<AxisFit>), RefineError> {
         let init = Self::unrefined(cam_from_obj_init, frame);
-        let first = refine_axis(view, body, &init.cam_from_sym[0], cfg)?;
+        let first = refine_axis(view, body, &init.cam_from_sym[0], cfg);
         let flip = Isometry3::from_parts(Default::default(), flip());
         if flip_symmetric {
+            let first = first?;
             let halves = [first.cam_from_sym, first.cam_from_sym * flip];
             return Ok((
                 Self {
@@ -51,13 +53,31 @@ impl AxisHalves {
                 vec![first],
             ));
         }
-        let second = refine_axis(view, body, &init.cam_from_sym[1], cfg)?;
-        Ok((
-            Self {
-                cam_from_sym: [first.cam_from_sym, second.cam_from_sym],
-            },
-            vec![first, second],
-        ))
+        let second = refine_axis(view, body, &init.cam_from_sym[1], cfg);
+        // The axis is one line whichever end is which: when one half's body cannot be fitted
+        // (the wrong end's body often fits poorly — itself evidence against that reflection),
+        // it revolves about the other half's refined axis turned end for end.
+        match (first, second) {
+            (Ok(a), Ok(b)) => Ok((
+                Self {
+                    cam_from_sym: [a.cam_from_sym, b.cam_from_sym],
+                },
+                vec![a, b],
+            )),
+            (Ok(a), Err(_)) => Ok((
+                Self {
+                    cam_from_sym: [a.cam_from_sym, a.cam_from_sym * flip],
+                },
+                vec![a],
+            )),
+            (Err(_), Ok(b)) => Ok((
+                Self {
+                    cam_from_sym: [b.cam_from_sym * flip, b.cam_from_sym],
+                },
+                vec![b],
+            )),
+            (Err(e), Err(_)) => Err(e),
+        }
     }
 
     /// The candidate pose of `bin` as `cam_from_sym`.
