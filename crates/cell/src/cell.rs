@@ -503,29 +503,13 @@ impl<'a> Cell<'a> {
     /// Lets the pile settle after an action that ended in `result`; parts that fell out of the
     /// bin are gone.
     fn settle(&mut self, result: StepResult) -> Result<Executed, CellError> {
-        // A pile still creeping after 10 s gets 10 s more; one that creeps on (rapier's resting
-        // contacts can: a part tilting a few degrees over seconds) is imaged as it is, which is
-        // what a real cell would do; the step records it.
-        let mut executed = Executed {
-            result,
-            physics_steps: 0,
-            settled: false,
-        };
-        for _ in 0..2 {
-            match self.pile.settle(0, MAX_STEPS, 0) {
-                Ok(rest) => {
-                    executed.physics_steps += rest.steps;
-                    executed.settled = true;
-                    break;
-                }
-                Err(opde_synth::SynthError::Unsettled { .. }) => {
-                    executed.physics_steps += MAX_STEPS
-                }
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let (physics_steps, settled) = settle_pile(&mut self.pile, MAX_STEPS)?;
         self.remove_fallen();
-        Ok(executed)
+        Ok(Executed {
+            result,
+            physics_steps,
+            settled,
+        })
     }
 
     /// Parts that left the bin (a flip that bounced out) are gone from the cell.
@@ -670,4 +654,20 @@ pub fn run_episode(
     ep.fell_out = cell.fell_out;
     ep.seconds = started.elapsed().as_secs_f64();
     Ok(ep)
+}
+
+/// Lets `pile` settle: a pile still creeping after `max_steps` gets as many more; one that creeps
+/// on (rapier's resting contacts can: a part tilting a few degrees over seconds) is left as it
+/// is, which is what a real cell would image. Returns the physics steps taken and whether it
+/// settled.
+pub fn settle_pile(pile: &mut Pile, max_steps: usize) -> Result<(usize, bool), CellError> {
+    let mut steps = 0;
+    for _ in 0..2 {
+        match pile.settle(0, max_steps, 0) {
+            Ok(rest) => return Ok((steps + rest.steps, true)),
+            Err(opde_synth::SynthError::Unsettled { .. }) => steps += max_steps,
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok((steps, false))
 }

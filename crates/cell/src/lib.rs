@@ -21,7 +21,7 @@ mod summary;
 
 pub use cell::{
     Cell, CellConfig, Detection, Episode, Executed, Observation, StepRecord, StepResult, Stop,
-    insertion_correct, run_episode,
+    insertion_correct, run_episode, settle_pile,
 };
 pub use error::CellError;
 pub use estimator::Estimator;

@@ -38,7 +38,10 @@ fn a_certain_part_that_is_not_insertable_is_aligned_and_then_is() {
     let mut config = tiny(4, Insertability::Upright { max_deg: 20.0 });
     config.estimator = perfect();
     let (mut aligns, mut made_insertable) = (0, 0);
-    for seed in 1..=3 {
+    // Bins where the aligned part's approach stays free (seeds re-picked when the built-in
+    // parts took their exact axis: a 0.15 mm move of the frame changes which grasps get
+    // through; in bin 1 the aligned part's approach is then blocked and the cell flips another).
+    for seed in [3, 4, 6] {
         let ep = run_episode(
             &object,
             config,
@@ -152,20 +155,29 @@ fn the_same_seed_runs_the_same_episode() {
     assert_ne!(a.steps, run(22).steps);
 }
 
-/// Regression: a pile that still crept after a caught part was dropped back (bin seed 6 of the
-/// default object-1 cell, its first grasp: a part tilting 4° over 20 s simulated) aborted the
-/// whole run with "the physics did not settle"; now the cell images it as it is and says so.
+/// Regression: a pile that still crept after a caught part was dropped back (once bin seed 6 of
+/// the default object-1 cell, its first grasp: a part tilting 4° over 20 s simulated) aborted
+/// the whole run with "the physics did not settle"; now the cell images it as it is and says
+/// so. Since the built-in parts took their exact axis no seed of the first 140 creeps, so a
+/// part dropped from 30 mm with one physics step per round stands in for the creeping pile.
 #[test]
 fn regression_a_creeping_pile_aborted_the_run() {
+    use rand::SeedableRng;
     let object = SynthObject::load("builtin:object-1", 1).expect("built in");
-    let mut config = tiny(30, Insertability::Lying { max_deg: 30.0 });
-    config.camera = opde_synth::camera::CameraConfig::zivid();
-    config.bin = opde_synth::bin::BinConfig::default();
-    config.in_hand_check = Some(1.0);
-    config.grasp_budget = 1;
-    let ep = run_episode(&object, config, &baseline(None), 6, false, |_, _| {}).expect("runs on");
-    assert_eq!(ep.steps[0].result, StepResult::Caught);
-    assert!(!ep.steps[0].settled);
+    let bin = opde_synth::bin::BinConfig::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let (mut pile, _, _) =
+        opde_synth::physics::drop_until_settled(&[&object.physics], &[6], &bin, 0, &mut rng)
+            .expect("a pile");
+    let mut lifted = pile.pose(0);
+    lifted.translation.vector.z += 30.0;
+    pile.place(0, &lifted);
+    let (steps, settled) = opde_cell::settle_pile(&mut pile, 1).expect("imaged as it is");
+    assert!(!settled && steps == 2, "{steps} steps, settled {settled}");
+    // With the cell's own budget the same pile comes to rest.
+    let (_, settled) =
+        opde_cell::settle_pile(&mut pile, opde_synth::physics::MAX_STEPS).expect("settles");
+    assert!(settled);
 }
 
 /// Regression: the judge tested the approach at the part's *true* top while the strategy tested

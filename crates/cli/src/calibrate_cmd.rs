@@ -217,7 +217,13 @@ fn set_evidence(
         _ => EvidenceTerm::new(network, 1.0),
     };
     let body = predictor.meta().revolution_body.as_ref();
+    let started = std::time::Instant::now();
     let evidence = GeometricEvidence::new(&mesh, spec, body, predictor.grid(), &term)?;
+    outln!(
+        "geometric evidence: {} (built in {:.2} s)\n",
+        evidence.summary(),
+        started.elapsed().as_secs_f64()
+    );
     predictor.set_evidence(Some((term, evidence)));
     Ok(Some(mesh))
 }

@@ -105,6 +105,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         model.display(),
         predictor.meta().calibration_note()
     );
+    outln!("{}", crate::eval_cmd::scoring_line(predictor.meta()));
 
     let frame = object.spec.frame();
     let grid = *predictor.grid();

@@ -32,15 +32,52 @@ pub fn seed_pose() -> Pose {
     )
 }
 
-/// Points on a Ø20 × 14 mm cylinder around the seed pose, with outward normals.
+/// The view of a Ø20 × 14 mm cylinder (object-2's body) at the seed pose on a floor 30 mm
+/// behind it, ray-cast on a coarse pixel grid (f = 600 px) over the crop, with normals toward
+/// the camera: a cloud the axis refinement fits, so the seeds reach the network.
 pub fn seed_cloud() -> PointCloud {
+    const F: f32 = 600.0;
+    const REACH: i32 = 30;
+    let cam_from_sym = seed_pose()
+        * Pose::from_parts(Translation3::new(0.0, 0.0, 7.0), UnitQuaternion::identity());
+    let sym_from_cam = cam_from_sym.inverse();
+    let floor = CENTRE_Z_MM + 30.0;
     let (mut points, mut normals) = (Vec::new(), Vec::new());
-    for i in 0..24 {
-        let a = i as f32 / 24.0 * std::f32::consts::TAU;
-        for j in 0..12 {
-            let z = -7.0 + 14.0 * j as f32 / 11.0;
-            points.push(Point3::new(10.0 * a.cos(), 10.0 * a.sin(), z + CENTRE_Z_MM));
-            normals.push(Vector3::new(a.cos(), a.sin(), 0.0));
+    for v in -REACH..=REACH {
+        for u in -REACH..=REACH {
+            let ray = Vector3::new(u as f32 / F, v as f32 / F, 1.0);
+            let (mut best, mut normal) = (floor, Vector3::new(0.0, 0.0, -1.0));
+            let o = sym_from_cam * Point3::origin();
+            let d = sym_from_cam.rotation * ray;
+            let (a, b, c) = (
+                d.x * d.x + d.y * d.y,
+                2.0 * (o.x * d.x + o.y * d.y),
+                o.x * o.x + o.y * o.y - 100.0,
+            );
+            let disc = b * b - 4.0 * a * c;
+            if a > 1e-12 && disc >= 0.0 {
+                let t = (-b - disc.sqrt()) / (2.0 * a);
+                let p = o + d * t;
+                if t > 0.0 && p.z.abs() <= 7.0 && t < best {
+                    best = t;
+                    normal = cam_from_sym.rotation * Vector3::new(p.x, p.y, 0.0).normalize();
+                }
+            }
+            for cap in [-7.0f32, 7.0] {
+                let t = (cap - o.z) / d.z;
+                let p = o + d * t;
+                if t > 0.0 && p.x * p.x + p.y * p.y <= 100.0 && t < best {
+                    best = t;
+                    normal = cam_from_sym.rotation * Vector3::new(0.0, 0.0, cap.signum());
+                }
+            }
+            let p = Point3::from(ray * best);
+            points.push(p);
+            normals.push(if normal.dot(&p.coords) > 0.0 {
+                -normal
+            } else {
+                normal
+            });
         }
     }
     PointCloud {

@@ -79,7 +79,9 @@ impl Target {
             Target::Poses => "initial-poses JSON → read → predict each (first 3)",
             Target::SceneCamera => "BOP scene_camera.json → scene read → clouds of each camera",
             Target::SceneGt => "BOP scene_gt.json → scene read → every ground-truth pose",
-            Target::ModelJson => "model.json beside the shipped weights → load → predict",
+            Target::ModelJson => {
+                "model.json beside the shipped weights and part mesh → load → predict"
+            }
             Target::Safetensors => {
                 "model.safetensors beside the shipped model.json → load → predict"
             }
@@ -256,10 +258,10 @@ fn exec(target: Target, file: &Path) -> Outcome {
         Target::ModelJson | Target::Safetensors => {
             let scratch = Scratch::new()?;
             let seed = seeds::model_dir();
-            for name in ["model.json", "model.safetensors"] {
+            for name in ["model.json", "model.safetensors", opde_model::PART_FILE] {
                 if name == target.file_name() {
                     std::fs::copy(file, scratch.0.join(name)).map_err(s)?;
-                } else {
+                } else if seed.join(name).exists() {
                     std::fs::copy(seed.join(name), scratch.0.join(name)).map_err(s)?;
                 }
             }
@@ -324,6 +326,8 @@ fn predict_on(cloud: &PointCloud, poses: &[Pose], model: &Path) -> Outcome {
                     return Err("a prediction's reflection mass is not finite".into());
                 }
             }
+            // No decision, as `opde predict` prints it: an answer for this pose.
+            Err(opde_model::ModelError::RefinementFailed(_)) => {}
             // A pose far from the points, say: a refusal is an answer.
             Err(e) => return Err(s(e)),
         }

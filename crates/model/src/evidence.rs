@@ -125,6 +125,24 @@ impl GeometricEvidence {
         Ok(opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?)
     }
 
+    /// One line about the evidence: the cue band and the size of its cost table.
+    pub fn summary(&self) -> String {
+        match self.part.band() {
+            None => "no cue: every revolution of a half scores alike".into(),
+            Some(b) => {
+                let n = self.part.table_entries();
+                format!(
+                    "cue band ρ {:.2}–{:.2} mm, z {:.2}–{:.2} mm (symmetry frame); cost table {n} entries ({:.1} MB)",
+                    b.rho.0,
+                    b.rho.1,
+                    b.z.0,
+                    b.z.1,
+                    n as f64 * 4.0 / 1e6
+                )
+            }
+        }
+    }
+
     /// How many of the input's crop points the cue alone explains for the part at
     /// `cam_from_sym` (e.g. the truth, for a breakdown by cue visibility).
     pub fn cue_points(&self, x: &PreparedInput, cam_from_sym: &opde_geom::Pose) -> usize {

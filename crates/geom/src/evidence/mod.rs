@@ -135,6 +135,11 @@ impl PartEvidence {
         self.band.as_ref().map(|(b, _)| *b)
     }
 
+    /// Entries of the cue band's cost table (4 bytes each; 0 without a cue).
+    pub fn table_entries(&self) -> usize {
+        self.band.as_ref().map_or(0, |(_, t)| t.entries())
+    }
+
     pub fn config(&self) -> &EvidenceConfig {
         &self.cfg
     }
