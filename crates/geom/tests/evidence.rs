@@ -140,7 +140,7 @@ proptest! {
     /// A point's row holds, at each revolution a, the clipped squared distance of the point
     /// turned by −a (as the candidate turned by a sees it), to within the table's cells.
     #[test]
-    fn a_table_row_is_the_turned_points_cost(rho in 0.6f32..6.9, phi in 0.0f32..6.28, z in 1.05f32..2.95, a in 0usize..360) {
+    fn a_table_row_is_the_turned_points_cost(rho in 0.6f32..6.9, phi in 0.0f32..std::f32::consts::TAU, z in 1.05f32..2.95, a in 0usize..360) {
         let (mesh, _, table) = box_table();
         let mut costs = vec![0.0f32; 360];
         prop_assert!(table.add_costs(rho, phi, z, &mut costs));

@@ -45,8 +45,8 @@ impl CueTable {
                 let distance = &distance;
                 (0..bins).map(move |m| {
                     let (s, c) = (-(m as f32) * step).sin_cos();
-                    let d = distance.distance(&Point3::new(rho * c, rho * s, z));
-                    d.min(clip_mm).powi(2)
+                    let d = distance.distance_within(&Point3::new(rho * c, rho * s, z), clip_mm);
+                    d.powi(2)
                 })
             })
             .collect();

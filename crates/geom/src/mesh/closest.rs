@@ -62,10 +62,16 @@ impl MeshDistance {
 
     /// The distance (mm) from `p` to the nearest point of the surface; infinite for an empty mesh.
     pub fn distance(&self, p: &Point3<f32>) -> f32 {
+        self.distance_within(p, f32::INFINITY)
+    }
+
+    /// `min(distance(p), limit)`: the search prunes everything farther than `limit`, so points
+    /// far from the surface cost a few box tests.
+    pub fn distance_within(&self, p: &Point3<f32>, limit: f32) -> f32 {
         if self.nodes.is_empty() {
-            return f32::INFINITY;
+            return limit;
         }
-        let mut best = f32::INFINITY;
+        let mut best = limit * limit;
         let mut stack = vec![0usize];
         while let Some(i) = stack.pop() {
             if self.nodes[i].bounds().dist2(p) >= best {
@@ -94,7 +100,7 @@ impl MeshDistance {
                 }
             }
         }
-        best.sqrt()
+        best.sqrt().min(limit)
     }
 }
 
