@@ -115,7 +115,13 @@ impl GeometricEvidence {
                 path.display()
             ))
         })?;
-        check_mesh(&mesh, spec, &path.display().to_string())?;
+        if opde_data::object_spec::mesh_sha256(&mesh) != spec.mesh.sha256 {
+            return Err(ModelError::Config(format!(
+                "{} is not the mesh of {:?} (its sha256 differs from the model's spec): restore the folder's own part.ply, or recalibrate with --evidence with on the part's data",
+                path.display(),
+                spec.name
+            )));
+        }
         Self::new(&mesh, spec, body, grid, term)
     }
 

@@ -73,7 +73,7 @@ fn a_model_folder_keeps_the_part_and_refuses_another() {
     GeometricEvidence::save_part(&dir, &object.mesh, &object.spec).unwrap();
     GeometricEvidence::load(&dir, &object.spec, None, &grid, &term).expect("the same part");
     let e = GeometricEvidence::load(&dir, &other.spec, None, &grid, &term).unwrap_err();
-    assert!(matches!(e, ModelError::WrongObject { .. }), "{e}");
+    assert!(e.to_string().contains("is not the mesh of"), "{e}");
     assert!(GeometricEvidence::save_part(&dir, &other.mesh, &object.spec).is_err());
     std::fs::remove_file(dir.join(opde_model::PART_FILE)).unwrap();
     let e = GeometricEvidence::load(&dir, &object.spec, None, &grid, &term).unwrap_err();
