@@ -402,3 +402,15 @@ proptest! {
         prop_assert!(off <= 0.5 + 0.05, "candidate {off}° from the truth at bin {bin:?}");
     }
 }
+
+/// Regression (fuzzer, a mutated model.json): one profile point at z = 10⁹ mm sized the body's
+/// lookup grid to 5 TB and aborted the process; a profile larger than any part is now refused.
+#[test]
+fn regression_a_profile_point_a_kilometre_off_exhausted_memory() {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let mut points = body.points().to_vec();
+    points[0].z = 1e9;
+    let e = RevolutionBody::from_profile(points, body.cell).unwrap_err();
+    assert!(e.to_string().contains("mm across"), "{e}");
+}

@@ -24,6 +24,8 @@ const MIN_CELL_MM: f32 = 0.05;
 const MAX_CELLS_PER_SIDE: f32 = 1200.0;
 /// How far from the body the nearest-point lookup reaches (mm).
 pub const BODY_REACH_MM: f32 = 3.0;
+/// Cells of the nearest-point lookup at most (8 bytes each while it is built).
+const MAX_LOOKUP_CELLS: usize = 16 << 20;
 /// Spacing of the profile points the contour is drawn from (mm, at least).
 const CONTOUR_SPACING_MM: f32 = 0.2;
 /// Two normals in one cell closer than this (cosine) are one face.
@@ -185,6 +187,14 @@ impl RevolutionBody {
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
                 (a.min(p.z), b.max(p.z))
             });
+        // A damaged or hostile profile (a point a kilometre off) must not size the lookup grid.
+        let extent_mm = rho_max.max(z1 - z0);
+        if extent_mm > crate::mesh::MAX_PART_DIAGONAL_MM {
+            return Err(GeomError::MeshTooLarge {
+                extent_mm,
+                limit_mm: crate::mesh::MAX_PART_DIAGONAL_MM,
+            });
+        }
         let spacing = CONTOUR_SPACING_MM.max(2.0 * cell);
         let mut taken = HashMap::new();
         let mut contour = Vec::new();
@@ -204,6 +214,13 @@ impl RevolutionBody {
         let z_origin = z0 - BODY_REACH_MM;
         let cols = ((rho_max + BODY_REACH_MM) / lookup_cell).ceil() as usize + 1;
         let rows = ((z1 - z0 + 2.0 * BODY_REACH_MM) / lookup_cell).ceil() as usize + 1;
+        if cols * rows > MAX_LOOKUP_CELLS {
+            return Err(GeomError::TooFew {
+                what: "lookup cells for a profile this large (coarser cells needed)",
+                asked: cols * rows,
+                available: MAX_LOOKUP_CELLS,
+            });
+        }
         let mut nearest = vec![NONE; cols * rows];
         let mut best = vec![f32::INFINITY; cols * rows];
         let reach = (BODY_REACH_MM / lookup_cell).ceil() as i64;
