@@ -39,10 +39,15 @@ struct HeldOut {
 impl HeldOut {
     /// The case's raw logits under `term` (the network's alone without one).
     fn logits(&self, term: Option<&EvidenceTerm>) -> Vec<f32> {
-        match (term, &self.evidence) {
-            (Some(t), Some(e)) => t.combine(&self.network, e),
-            _ => self.network.clone(),
-        }
+        combined(term, &self.network, self.evidence.as_deref())
+    }
+}
+
+/// Raw logits under `term`: the network's with the evidence, or the network's alone.
+fn combined(term: Option<&EvidenceTerm>, network: &[f32], evidence: Option<&[f32]>) -> Vec<f32> {
+    match (term, evidence) {
+        (Some(t), Some(e)) => t.combine(network, e),
+        _ => network.to_vec(),
     }
 }
 
@@ -654,10 +659,11 @@ fn held_out_cases(
             Ok(x) => {
                 let (network, evidence, _) = predictor.scores(&x)?;
                 let truth = case.truth(&x.halves, &grid, &frame);
-                let logits = match (predictor.meta().evidence, &evidence) {
-                    (Some(t), Some(e)) => t.combine(&network, e),
-                    _ => network.clone(),
-                };
+                let logits = combined(
+                    predictor.meta().evidence.as_ref(),
+                    &network,
+                    evidence.as_deref(),
+                );
                 cases.push(HeldOut {
                     scene: case.scene_id,
                     points: x.points_in_crop,

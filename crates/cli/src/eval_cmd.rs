@@ -208,7 +208,7 @@ fn evaluate(
                     let seen = predictor
                         .evidence()
                         .map(|e| e.cue_points(&x, &p.halves.candidate(&grid, truth)) >= CUE_SEEN);
-                    views.add(class, seen, Some((&p.distribution, truth)))?;
+                    views.add(class, seen, &p.distribution, truth)?;
                 }
                 if let Some(dir) = &a.dump_wrong {
                     for (rule, outcome) in eval.rules.iter().zip(&outcomes) {
@@ -347,7 +347,8 @@ impl ByView {
         &mut self,
         class: ViewClass,
         cue_seen: Option<bool>,
-        scored: Option<(&opde_eval::PoseDistribution, opde_geom::Bin)>,
+        d: &opde_eval::PoseDistribution,
+        truth: opde_geom::Bin,
     ) -> Result<()> {
         let mut targets: Vec<&mut Evaluation> = Vec::new();
         if let Some((_, e)) = self.orientation.iter_mut().find(|(c, _)| *c == class) {
@@ -357,9 +358,7 @@ impl ByView {
             targets.push(&mut cue[usize::from(!seen)]);
         }
         for e in targets {
-            if let Some((d, truth)) = scored {
-                e.add(d, truth)?;
-            }
+            e.add(d, truth)?;
         }
         Ok(())
     }

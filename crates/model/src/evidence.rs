@@ -90,6 +90,17 @@ impl GeometricEvidence {
         term: &EvidenceTerm,
     ) -> Result<Self, ModelError> {
         check_mesh(mesh, spec, "the mesh")?;
+        Self::of_checked(mesh, spec, body, grid, term)
+    }
+
+    /// [`GeometricEvidence::new`] for a mesh whose hash is already checked against the spec.
+    fn of_checked(
+        mesh: &TriMesh,
+        spec: &ObjectSpec,
+        body: Option<&BodyProfile>,
+        grid: &CandidateGrid,
+        term: &EvidenceTerm,
+    ) -> Result<Self, ModelError> {
         let frame = spec.frame();
         let body = match body {
             Some(p) => RevolutionBody::from_profile(p.points.clone(), p.cell_mm)?,
@@ -122,7 +133,7 @@ impl GeometricEvidence {
                 spec.name
             )));
         }
-        Self::new(&mesh, spec, body, grid, term)
+        Self::of_checked(&mesh, spec, body, grid, term)
     }
 
     /// Writes the part's mesh into a model folder (`part.ply`).
