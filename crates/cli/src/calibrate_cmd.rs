@@ -17,7 +17,7 @@ use opde_geom::{Bin, CandidateGrid};
 use opde_model::bop_views::{CaseDraw, split_views};
 use opde_model::{
     Calibration, Certification, CertifiedRule, DataRef, EvidenceTerm, GeometricEvidence,
-    ModelError, PART_FILE, Predictor, check_object, device_by_name, not_certified_reason,
+    ModelError, Predictor, check_object, device_by_name, not_certified_reason,
 };
 
 use crate::args::{CalibrateArgs, EvidenceMode};
@@ -69,7 +69,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         p.validate(grid.revolutions())?;
     }
     let device = device_by_name(&a.device)?;
-    let mut predictor = Predictor::load(&a.model, &device)?;
+    let mut predictor = crate::model_load::load_predictor(&a.model, &device)?;
     let ds = BopDataset::new(&a.data);
     let (obj_id, spec) = ds.object(predictor.meta().obj_id)?;
     check_object(predictor.meta(), &spec)?;
@@ -165,14 +165,9 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
         outln!("--dry-run: {} left as it was", a.model.display());
         return Ok(());
     }
-    match &part_mesh {
-        Some(mesh) => GeometricEvidence::save_part(&a.model, mesh, &spec)?,
-        None => {
-            let part = a.model.join(PART_FILE);
-            if part.exists() {
-                std::fs::remove_file(&part)?;
-            }
-        }
+    match (&part_mesh, predictor.evidence()) {
+        (Some(mesh), Some(evidence)) => evidence.save(&a.model, mesh, &spec)?,
+        _ => GeometricEvidence::remove(&a.model)?,
     }
     meta.write(&a.model)?;
     outln!(

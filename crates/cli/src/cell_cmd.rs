@@ -10,7 +10,7 @@ use opde_cell::{
     CellConfig, Episode, Estimator, Gripper, Insertability, Panel, Scorer, Summary,
     binomial_two_sided, run_episode, write_strip,
 };
-use opde_model::{Predictor, check_object, device_by_name};
+use opde_model::{check_object, device_by_name};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::noise::NoiseConfig;
@@ -107,7 +107,7 @@ impl Settings {
 pub fn run(a: CellArgs) -> Result<()> {
     let started = Instant::now();
     let s = Settings::from_args(&a)?;
-    let predictor = Predictor::load(&s.model, &device_by_name("cpu")?)
+    let predictor = crate::model_load::load_predictor(&s.model, &device_by_name("cpu")?)
         .with_context(|| format!("the cell needs a model of the part: {}", s.model.display()))?;
     check_object(predictor.meta(), &s.object.spec)?;
     let rule = predictor

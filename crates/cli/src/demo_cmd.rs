@@ -11,7 +11,7 @@ use opde_data::depth::DepthImage;
 use opde_eval::{Evaluation, Outcome, Rule, Tally, plot_distribution};
 use opde_geom::{PoseNoise, random_initial_pose};
 use opde_model::bop_views::case_seed;
-use opde_model::{Predictor, check_object, device_by_name};
+use opde_model::{check_object, device_by_name};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::{DEPTH_SCALE, MAX_PARTS_PER_SCENE};
@@ -58,7 +58,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     }
     check_policy(&a.policy)?;
     let model = a.model.clone().unwrap_or_else(|| shipped_model("object-2"));
-    let predictor = Predictor::load(&model, &device_by_name("cpu")?)
+    let predictor = crate::model_load::load_predictor(&model, &device_by_name("cpu")?)
         .with_context(|| format!("the demo needs the shipped model {}", model.display()))?;
     let object = SynthObject::load(PART, 1)?;
     check_object(predictor.meta(), &object.spec)?;

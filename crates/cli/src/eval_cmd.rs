@@ -28,7 +28,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         );
     }
     let device = device_by_name(&a.device)?;
-    let predictor = Predictor::load(&a.model, &device)?;
+    let predictor = crate::model_load::load_predictor(&a.model, &device)?;
     let mut labels = vec!["reflection", "pose"];
     labels.extend(a.also.iter().map(String::as_str));
     let rules = predictor.meta().rules(&labels, a.window_deg, a.tau)?;

@@ -7,6 +7,7 @@ mod cell_cmd;
 mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
+mod model_load;
 mod object_cmd;
 mod onboard_cmd;
 mod out;

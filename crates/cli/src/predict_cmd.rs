@@ -11,7 +11,7 @@ use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
 use opde_eval::{Outcome, Policy, Rule, plot_distribution};
 use opde_geom::PointCloud;
 use opde_geom::pose::pose_to_matrix;
-use opde_model::{ModelMeta, Predictor, StageTimes, check_object, device_by_name};
+use opde_model::{ModelMeta, StageTimes, check_object, device_by_name};
 use serde::Serialize;
 
 use crate::args::{PolicyArgs, PredictArgs};
@@ -236,7 +236,7 @@ fn check_dataset_object(scene_dir: &Path, meta: &ModelMeta) -> Result<()> {
 pub fn run(a: PredictArgs) -> Result<()> {
     let s = Settings::from_args(a)?;
     let device = device_by_name(&s.device)?;
-    let predictor = Predictor::load(&s.model, &device)?;
+    let predictor = crate::model_load::load_predictor(&s.model, &device)?;
     if let SceneSource::Bop { dir, .. } = &s.scene {
         check_dataset_object(dir, predictor.meta())?;
     }

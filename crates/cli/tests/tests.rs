@@ -1136,6 +1136,10 @@ fn a_refining_model_trains_evaluates_without_reading_masks_and_takes_the_evidenc
             .expect("JSON");
     assert_eq!(with["evidence"]["network"], true);
     assert!(model.join("part.ply").is_file());
+    assert!(
+        model.join("part-evidence.bin").is_file(),
+        "the cost table is stored"
+    );
     let o = opde(&[
         "eval",
         "--model",
@@ -1173,6 +1177,7 @@ fn a_refining_model_trains_evaluates_without_reading_masks_and_takes_the_evidenc
     let o = opde(&["calibrate", "--model", m, "--data", d, "--evidence", "none"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!model.join("part.ply").exists());
+    assert!(!model.join("part-evidence.bin").exists());
     let none: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
             .expect("JSON");

@@ -258,7 +258,12 @@ fn exec(target: Target, file: &Path) -> Outcome {
         Target::ModelJson | Target::Safetensors => {
             let scratch = Scratch::new()?;
             let seed = seeds::model_dir();
-            for name in ["model.json", "model.safetensors", opde_model::PART_FILE] {
+            for name in [
+                "model.json",
+                "model.safetensors",
+                opde_model::PART_FILE,
+                opde_model::evidence_store::TABLE_FILE,
+            ] {
                 if name == target.file_name() {
                     std::fs::copy(file, scratch.0.join(name)).map_err(s)?;
                 } else if seed.join(name).exists() {

@@ -63,4 +63,6 @@ pub enum GeomError {
     },
     #[error("evidence settings must have positive, finite distances: {0}")]
     BadEvidenceConfig(String),
+    #[error("a stored evidence table is unusable: {0}")]
+    BadEvidenceTable(String),
 }

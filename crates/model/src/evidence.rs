@@ -2,7 +2,9 @@
 //! under the part's mesh posed as the candidate (`opde_geom::evidence`), added to the network's
 //! logits with a weight `opde calibrate --evidence` fits on held-out data (a product of
 //! experts), or used alone as the geometric reference. The mesh lives in the model folder as
-//! `part.ply`, checked against the spec's hash when the model loads.
+//! `part.ply`, checked against the spec's hash when the model loads; the cue band's cost table
+//! beside it as `part-evidence.bin` (`evidence_store`), rebuilt from the mesh when it is
+//! missing, stale or damaged.
 
 use std::path::Path;
 
@@ -12,6 +14,7 @@ use opde_geom::refine::RevolutionBody;
 use opde_geom::{CandidateGrid, TriMesh};
 use serde::{Deserialize, Serialize};
 
+use crate::evidence_store::{self, NotStored, TableKey};
 use crate::{BodyProfile, ModelError, PreparedInput};
 
 /// The part's mesh in a model folder with an evidence term.
@@ -73,10 +76,24 @@ impl EvidenceTerm {
     }
 }
 
+/// Where a model's cost table came from when it loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TableSource {
+    /// Built from the mesh here (a new evidence term).
+    Built,
+    /// Read from the folder's `part-evidence.bin`.
+    Stored,
+    /// Rebuilt from `part.ply` because the stored one was not usable (`saved`: whether the new
+    /// one could be written back).
+    Rebuilt { why: NotStored, saved: bool },
+}
+
 /// A part's evidence, ready to score prepared inputs.
 #[derive(Debug, Clone)]
 pub struct GeometricEvidence {
     part: PartEvidence,
+    key: TableKey,
+    source: TableSource,
 }
 
 impl GeometricEvidence {
@@ -102,16 +119,18 @@ impl GeometricEvidence {
         term: &EvidenceTerm,
     ) -> Result<Self, ModelError> {
         let frame = spec.frame();
-        let body = match body {
-            Some(p) => RevolutionBody::from_profile(p.points.clone(), p.cell_mm)?,
-            None => RevolutionBody::new(mesh, &frame)?,
-        };
+        let body = body_of(mesh, spec, body)?;
         Ok(Self {
             part: PartEvidence::new(mesh, &frame, body, grid, term.config())?,
+            key: TableKey::new(spec, grid.revolutions() as usize, term.clip_mm),
+            source: TableSource::Built,
         })
     }
 
-    /// The evidence of a model folder: its `part.ply`, checked against `spec`.
+    /// The evidence of a model folder: its `part.ply`, checked against `spec`, and its stored
+    /// cost table when that was built for this mesh, frame, grid and clip (else the table is
+    /// built, and written back where the folder allows: [`GeometricEvidence::source`] says
+    /// which).
     pub fn load(
         dir: &Path,
         spec: &ObjectSpec,
@@ -133,13 +152,58 @@ impl GeometricEvidence {
                 spec.name
             )));
         }
-        Self::of_checked(&mesh, spec, body, grid, term)
+        let key = TableKey::new(spec, grid.revolutions() as usize, term.clip_mm);
+        let why = match evidence_store::read(dir, &key) {
+            Ok(band) => {
+                let body = body_of(&mesh, spec, body)?;
+                return Ok(Self {
+                    part: PartEvidence::from_parts(body, band, grid, term.config())?,
+                    key,
+                    source: TableSource::Stored,
+                });
+            }
+            Err(why) => why,
+        };
+        let mut e = Self::of_checked(&mesh, spec, body, grid, term)?;
+        let saved = evidence_store::write(dir, &e.key, e.part.cue_table()).is_ok();
+        e.source = TableSource::Rebuilt { why, saved };
+        Ok(e)
     }
 
-    /// Writes the part's mesh into a model folder (`part.ply`).
-    pub fn save_part(dir: &Path, mesh: &TriMesh, spec: &ObjectSpec) -> Result<(), ModelError> {
+    /// Writes the part's mesh (`part.ply`) and the evidence's cost table
+    /// (`part-evidence.bin`) into a model folder.
+    pub fn save(&self, dir: &Path, mesh: &TriMesh, spec: &ObjectSpec) -> Result<(), ModelError> {
         check_mesh(mesh, spec, "the mesh")?;
-        Ok(opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?)
+        if TableKey::new(spec, self.key.revolutions, self.key.clip_mm) != self.key {
+            return Err(ModelError::WrongObject {
+                model: spec.name.clone(),
+                given: "this evidence".into(),
+                what: "frames",
+            });
+        }
+        opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?;
+        evidence_store::write(dir, &self.key, self.part.cue_table()).map_err(|e| {
+            ModelError::Config(format!(
+                "cannot write {}: {e}",
+                dir.join(evidence_store::TABLE_FILE).display()
+            ))
+        })
+    }
+
+    /// Removes a folder's evidence files (a model calibrated without evidence).
+    pub fn remove(dir: &Path) -> std::io::Result<()> {
+        for f in [PART_FILE, evidence_store::TABLE_FILE] {
+            match std::fs::remove_file(dir.join(f)) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Where the cost table came from.
+    pub fn source(&self) -> &TableSource {
+        &self.source
     }
 
     /// One line about the evidence: the cue band and the size of its cost table.
@@ -170,6 +234,17 @@ impl GeometricEvidence {
     pub fn log_likelihoods(&self, x: &PreparedInput) -> Vec<f32> {
         self.part.log_likelihoods(&x.crop_cam, &x.halves)
     }
+}
+
+fn body_of(
+    mesh: &TriMesh,
+    spec: &ObjectSpec,
+    body: Option<&BodyProfile>,
+) -> Result<RevolutionBody, ModelError> {
+    Ok(match body {
+        Some(p) => RevolutionBody::from_profile(p.points.clone(), p.cell_mm)?,
+        None => RevolutionBody::new(mesh, &spec.frame())?,
+    })
 }
 
 fn check_mesh(mesh: &TriMesh, spec: &ObjectSpec, what: &str) -> Result<(), ModelError> {

@@ -10,6 +10,7 @@ mod config;
 mod device;
 mod error;
 mod evidence;
+pub mod evidence_store;
 pub mod input;
 pub mod network;
 mod predict;
@@ -22,7 +23,7 @@ pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_mode
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;
-pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE};
+pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{DropoutMasks, InputTensors, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};

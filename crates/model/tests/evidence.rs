@@ -1,10 +1,13 @@
 //! The geometric evidence on generated Zivid bins of object-2 (exact axis, the simulated
 //! sensor's noise, neighbours in the crop): about refined axes it finds the revolution of a part
-//! whose recess faces the camera; the model folder keeps the mesh, checked by its hash.
+//! whose recess faces the camera; the model folder keeps the mesh, checked by its hash, and the
+//! cue band's cost table, used only while it is intact and built for the same part.
 
 use opde_geom::{CandidateGrid, PoseNoise, random_initial_pose};
+use opde_model::evidence_store::{NotStored, TABLE_FILE};
 use opde_model::{
-    Axes, AxisRefiner, EvidenceTerm, GeometricEvidence, ModelConfig, ModelError, prepare,
+    Axes, AxisRefiner, EvidenceTerm, GeometricEvidence, ModelConfig, ModelError, TableSource,
+    prepare,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -70,13 +73,100 @@ fn a_model_folder_keeps_the_part_and_refuses_another() {
     std::fs::create_dir_all(&dir).unwrap();
     let grid = CandidateGrid::default();
     let term = EvidenceTerm::new(true, 0.1);
-    GeometricEvidence::save_part(&dir, &object.mesh, &object.spec).unwrap();
+    let built = GeometricEvidence::new(&object.mesh, &object.spec, None, &grid, &term).unwrap();
+    built.save(&dir, &object.mesh, &object.spec).unwrap();
     GeometricEvidence::load(&dir, &object.spec, None, &grid, &term).expect("the same part");
     let e = GeometricEvidence::load(&dir, &other.spec, None, &grid, &term).unwrap_err();
     assert!(e.to_string().contains("is not the mesh of"), "{e}");
-    assert!(GeometricEvidence::save_part(&dir, &other.mesh, &object.spec).is_err());
+    assert!(built.save(&dir, &other.mesh, &object.spec).is_err());
+    assert!(
+        built.save(&dir, &other.mesh, &other.spec).is_err(),
+        "another part's frame"
+    );
     std::fs::remove_file(dir.join(opde_model::PART_FILE)).unwrap();
     let e = GeometricEvidence::load(&dir, &object.spec, None, &grid, &term).unwrap_err();
     assert!(e.to_string().contains("--evidence none"), "{e}");
+    GeometricEvidence::remove(&dir).unwrap();
+    assert!(!dir.join(TABLE_FILE).exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The stored cost table scores exactly as a freshly built one; a truncated, altered or stale
+/// file is rebuilt (and written back), never used.
+#[test]
+fn a_stored_cost_table_scores_as_a_built_one_and_a_damaged_one_is_rebuilt() {
+    let object = crate::fixture::builtin("object-2");
+    let frame = object.spec.frame();
+    let dir = std::env::temp_dir().join(format!("opde-evidence-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let grid = CandidateGrid::default();
+    let term = EvidenceTerm::new(true, 0.1);
+    let built = GeometricEvidence::new(&object.mesh, &object.spec, None, &grid, &term).unwrap();
+    built.save(&dir, &object.mesh, &object.spec).unwrap();
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
+    let inst = &scene.instances[0];
+    let init = random_initial_pose(
+        &inst.cam_from_obj,
+        &frame,
+        &PoseNoise::default(),
+        &mut ChaCha8Rng::seed_from_u64(3),
+    );
+    let x = prepare(
+        &cloud,
+        &object.spec,
+        &init,
+        &ModelConfig::cpu(),
+        Axes::Initial,
+        1,
+    )
+    .unwrap();
+    let expected = built.log_likelihoods(&x);
+    let load = || GeometricEvidence::load(&dir, &object.spec, None, &grid, &term).unwrap();
+    let stored = load();
+    assert_eq!(stored.source(), &TableSource::Stored);
+    assert_eq!(stored.log_likelihoods(&x), expected);
+    let path = dir.join(TABLE_FILE);
+    let good = std::fs::read(&path).unwrap();
+    let mut altered = good.clone();
+    *altered.last_mut().unwrap() ^= 0x40;
+    let damaged: [(&str, Vec<u8>); 4] = [
+        ("truncated", good[..good.len() / 2].to_vec()),
+        ("altered", altered),
+        ("not a table", b"solid ascii\n".to_vec()),
+        ("empty", Vec::new()),
+    ];
+    for (what, bytes) in damaged {
+        std::fs::write(&path, bytes).unwrap();
+        let e = load();
+        assert!(
+            matches!(
+                e.source(),
+                TableSource::Rebuilt {
+                    why: NotStored::Damaged(_),
+                    saved: true
+                }
+            ),
+            "{what}: {:?}",
+            e.source()
+        );
+        assert_eq!(e.log_likelihoods(&x), expected, "{what}");
+        assert_eq!(std::fs::read(&path).unwrap(), good, "{what}: written back");
+    }
+    let wider = EvidenceTerm {
+        clip_mm: 1.5,
+        ..term
+    };
+    let e = GeometricEvidence::load(&dir, &object.spec, None, &grid, &wider).unwrap();
+    assert!(
+        matches!(
+            e.source(),
+            TableSource::Rebuilt {
+                why: NotStored::Stale,
+                ..
+            }
+        ),
+        "{:?}",
+        e.source()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

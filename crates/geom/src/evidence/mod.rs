@@ -12,7 +12,7 @@
 
 mod table;
 
-pub use table::CueTable;
+pub use table::{CueTable, MAX_STORED_ENTRIES, TableLayout};
 
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
@@ -28,6 +28,9 @@ const CUE_MIN_MM: f32 = 0.3;
 /// Surface samples the cue band is found from.
 const CUE_SAMPLES: usize = 20_000;
 const CUE_SEED: u64 = 0x6576_6964;
+/// Bumped whenever the band or the table would come out differently for the same mesh, frame,
+/// grid and clip: a stored table of another version is rebuilt.
+pub const TABLE_VERSION: u32 = 1;
 /// A crop point on the cue: this close to the mesh and farther than this from the body (mm).
 pub const CUE_POINT_MM: f32 = 0.3;
 
@@ -78,7 +81,7 @@ pub struct PartEvidence {
 
 impl PartEvidence {
     /// The evidence of `mesh` (object frame, mm) about `frame`'s axis, with its body, for the
-    /// candidates of `grid`.
+    /// candidates of `grid`: finds the cue band and builds its cost table.
     pub fn new(
         mesh: &TriMesh,
         frame: &SymmetryFrame,
@@ -87,38 +90,9 @@ impl PartEvidence {
         cfg: EvidenceConfig,
     ) -> Result<Self, GeomError> {
         mesh.validate()?;
-        let positive = |v: f32| v.is_finite() && v > 0.0;
-        if !(positive(cfg.clip_mm) && positive(cfg.sigma_mm)) {
-            return Err(GeomError::BadEvidenceConfig(format!("{cfg:?}")));
-        }
+        check_config(&cfg)?;
         let sym_mesh = mesh.transformed(&frame.sym_from_obj());
-        let distance = MeshDistance::new(&sym_mesh);
-        let samples = sample_surface(&sym_mesh, CUE_SAMPLES, CUE_SEED)?.points;
-        let turns: Vec<UnitQuaternion<f32>> = CUE_TEST_DEG
-            .iter()
-            .map(|d| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians()))
-            .collect();
-        let mut band: Option<CueBand> = None;
-        for p in &samples {
-            if turns
-                .iter()
-                .any(|t| distance.distance(&(t * p)) >= CUE_MIN_MM)
-            {
-                let rho = p.x.hypot(p.y);
-                let b = band.get_or_insert(CueBand {
-                    rho: (rho, rho),
-                    z: (p.z, p.z),
-                });
-                b.rho = (b.rho.0.min(rho), b.rho.1.max(rho));
-                b.z = (b.z.0.min(p.z), b.z.1.max(p.z));
-            }
-        }
-        let band = band.map(|b| {
-            let w = cfg.clip_mm;
-            let band = CueBand {
-                rho: ((b.rho.0 - w).max(0.0), b.rho.1 + w),
-                z: (b.z.0 - w, b.z.1 + w),
-            };
+        let band = cue_band(&sym_mesh, &cfg)?.map(|band| {
             let table = CueTable::new(&sym_mesh, &band, grid.revolutions() as usize, cfg.clip_mm);
             (band, table)
         });
@@ -128,6 +102,46 @@ impl PartEvidence {
             grid: *grid,
             cfg,
         })
+    }
+
+    /// The evidence from a band and table built before (by [`PartEvidence::new`] for the same
+    /// mesh, frame, grid and clip, e.g. stored beside a model): checks that they fit the grid
+    /// and the clip, not that they are the mesh's.
+    pub fn from_parts(
+        body: RevolutionBody,
+        band: Option<(CueBand, CueTable)>,
+        grid: &CandidateGrid,
+        cfg: EvidenceConfig,
+    ) -> Result<Self, GeomError> {
+        check_config(&cfg)?;
+        if let Some((b, t)) = &band {
+            let finite = [b.rho.0, b.rho.1, b.z.0, b.z.1]
+                .iter()
+                .all(|v| v.is_finite());
+            if !(finite && b.rho.0 >= 0.0 && b.rho.0 <= b.rho.1 && b.z.0 <= b.z.1) {
+                return Err(GeomError::BadEvidenceTable(format!(
+                    "its band {b:?} is empty or not finite"
+                )));
+            }
+            if t.bins() != grid.revolutions() as usize {
+                return Err(GeomError::BadEvidenceTable(format!(
+                    "it has {} angle bins but the grid {} revolutions",
+                    t.bins(),
+                    grid.revolutions()
+                )));
+            }
+        }
+        Ok(Self {
+            body,
+            band,
+            grid: *grid,
+            cfg,
+        })
+    }
+
+    /// The cue band and its table, `None` for a part without a cue.
+    pub fn cue_table(&self) -> Option<(CueBand, &CueTable)> {
+        self.band.as_ref().map(|(b, t)| (*b, t))
     }
 
     /// The cue band, `None` for a part without a cue.
@@ -205,4 +219,43 @@ impl PartEvidence {
         }
         out
     }
+}
+
+fn check_config(cfg: &EvidenceConfig) -> Result<(), GeomError> {
+    let positive = |v: f32| v.is_finite() && v > 0.0;
+    if !(positive(cfg.clip_mm) && positive(cfg.sigma_mm)) {
+        return Err(GeomError::BadEvidenceConfig(format!("{cfg:?}")));
+    }
+    Ok(())
+}
+
+/// The `(ρ, z)` ranges of `sym_mesh`'s surface (symmetry frame) that some revolution moves off
+/// the surface, widened by the clip; `None` for a mesh without a cue.
+fn cue_band(sym_mesh: &TriMesh, cfg: &EvidenceConfig) -> Result<Option<CueBand>, GeomError> {
+    let distance = MeshDistance::new(sym_mesh);
+    let samples = sample_surface(sym_mesh, CUE_SAMPLES, CUE_SEED)?.points;
+    let turns: Vec<UnitQuaternion<f32>> = CUE_TEST_DEG
+        .iter()
+        .map(|d| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), d.to_radians()))
+        .collect();
+    let mut band: Option<CueBand> = None;
+    for p in &samples {
+        if turns
+            .iter()
+            .any(|t| distance.distance(&(t * p)) >= CUE_MIN_MM)
+        {
+            let rho = p.x.hypot(p.y);
+            let b = band.get_or_insert(CueBand {
+                rho: (rho, rho),
+                z: (p.z, p.z),
+            });
+            b.rho = (b.rho.0.min(rho), b.rho.1.max(rho));
+            b.z = (b.z.0.min(p.z), b.z.1.max(p.z));
+        }
+    }
+    let w = cfg.clip_mm;
+    Ok(band.map(|b| CueBand {
+        rho: ((b.rho.0 - w).max(0.0), b.rho.1 + w),
+        z: (b.z.0 - w, b.z.1 + w),
+    }))
 }

@@ -8,10 +8,28 @@ use rayon::prelude::*;
 use super::CueBand;
 use crate::mesh::{MeshDistance, TriMesh};
 
+use crate::GeomError;
+
 /// Finest `(ρ, z)` cell of the table (mm).
 const MIN_CELL_MM: f32 = 0.1;
 /// Table entries at most (4 bytes each): a larger band gets coarser cells.
 const MAX_ENTRIES: f32 = 8.0e6;
+/// Entries a stored table may hold (the cells are rounded up, so a little over [`MAX_ENTRIES`]).
+pub const MAX_STORED_ENTRIES: usize = 9_000_000;
+
+/// Where a table's cells lie: its layout without the values, for storing it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TableLayout {
+    /// The first cell's `ρ` and `z` (mm, symmetry frame).
+    pub rho0: f32,
+    pub z0: f32,
+    /// A cell's side (mm).
+    pub cell: f32,
+    pub n_rho: usize,
+    pub n_z: usize,
+    /// Angle bins over the circle.
+    pub bins: usize,
+}
 
 /// `min(d, clip)²` of the mesh (symmetry frame) over the band, `[z][ρ][angle]`.
 #[derive(Debug, Clone)]
@@ -59,6 +77,68 @@ impl CueTable {
             bins,
             values,
         }
+    }
+
+    /// A stored table: its layout and values (`[z][ρ][angle]`, rows reversed), each value a
+    /// clipped squared distance, so within `0..=clip_mm²`. Refuses anything else.
+    pub fn from_parts(
+        layout: TableLayout,
+        values: Vec<f32>,
+        clip_mm: f32,
+    ) -> Result<Self, GeomError> {
+        let bad = |why: String| Err(GeomError::BadEvidenceTable(why));
+        let TableLayout {
+            rho0,
+            z0,
+            cell,
+            n_rho,
+            n_z,
+            bins,
+        } = layout;
+        if !(rho0.is_finite() && rho0 >= 0.0 && z0.is_finite() && cell.is_finite() && cell > 0.0) {
+            return bad(format!("its layout {layout:?} is not finite and positive"));
+        }
+        let entries = n_rho
+            .checked_mul(n_z)
+            .and_then(|n| n.checked_mul(bins))
+            .filter(|&n| n > 0 && n <= MAX_STORED_ENTRIES);
+        if entries != Some(values.len()) {
+            return bad(format!(
+                "its layout {layout:?} does not fit its {} values (at most {MAX_STORED_ENTRIES})",
+                values.len()
+            ));
+        }
+        let top = clip_mm * clip_mm;
+        if let Some(v) = values.iter().find(|v| !(**v >= 0.0 && **v <= top)) {
+            return bad(format!(
+                "a value {v} is not a clipped squared distance (0 to {top})"
+            ));
+        }
+        Ok(Self {
+            rho0,
+            z0,
+            cell,
+            n_rho,
+            n_z,
+            bins,
+            values,
+        })
+    }
+
+    pub fn layout(&self) -> TableLayout {
+        TableLayout {
+            rho0: self.rho0,
+            z0: self.z0,
+            cell: self.cell,
+            n_rho: self.n_rho,
+            n_z: self.n_z,
+            bins: self.bins,
+        }
+    }
+
+    /// The values, `[z][ρ][angle]` with every row reversed.
+    pub fn values(&self) -> &[f32] {
+        &self.values
     }
 
     pub fn bins(&self) -> usize {
