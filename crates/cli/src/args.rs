@@ -48,6 +48,53 @@ pub enum Command {
     /// part, align a certain one, flip when nothing is certain) against the previous system
     /// that inserts the estimator's pose as it is, over many seeded bins; the paper's table.
     Cell(CellArgs),
+    /// The network's speed on this machine: per repetition and stage (encoder, aggregator,
+    /// head; the input stage; or a training step), in the layout of the PyTorch reference so
+    /// that the two can be compared side by side.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchMode {
+    /// One forward pass over the 720 candidates.
+    Infer,
+    /// One training step (forward, backward, Adam) at --candidates candidates.
+    Train,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchImpl {
+    /// What `opde predict` runs: the plain-Rust forward pass on the CPU; burn's autodiff for a
+    /// training step.
+    Opde,
+    /// burn's tensor forward pass (the path of a GPU device), inference only.
+    Burn,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// The model config: cpu or paper.
+    #[arg(long, default_value = "cpu")]
+    pub config: String,
+    #[arg(long, value_enum, default_value = "infer")]
+    pub mode: BenchMode,
+    #[arg(long = "backend", value_enum, default_value = "opde")]
+    pub backend: BenchImpl,
+    /// Worker threads (the comparison with PyTorch uses 1 on both sides).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Timed repetitions.
+    #[arg(long, default_value_t = 20)]
+    pub reps: usize,
+    /// Untimed repetitions first.
+    #[arg(long, default_value_t = 3)]
+    pub warmup: usize,
+    /// Candidates per training step (--mode train).
+    #[arg(long, default_value_t = 128)]
+    pub candidates: usize,
+    /// One JSON line of per-repetition times (ms), as the PyTorch reference prints.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

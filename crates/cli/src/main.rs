@@ -1,6 +1,7 @@
 //! `opde`: revolution and reflection uncertainty for rotationally symmetric parts.
 
 mod args;
+mod bench_cmd;
 mod builtin;
 mod calibrate_cmd;
 mod cell_cmd;
@@ -42,6 +43,7 @@ pub fn dispatch(command: args::Command) -> anyhow::Result<()> {
     match command {
         args::Command::Object(a) => object_cmd::run(a),
         args::Command::Info(a) => info_cmd::run(a),
+        args::Command::Bench(a) => bench_cmd::run(a),
         args::Command::Synth(a) => synth_cmd::run(a),
         args::Command::Predict(a) => predict_cmd::run(a),
         args::Command::Eval(a) => eval_cmd::run(a),

@@ -1,7 +1,8 @@
 //! Inference for one part by stage, for the `cpu` (N = 1024) and `paper` (N = 4096) configs on
 //! the Flex CPU backend: the input stage (crop + normals, candidate keypoints and their nearest
 //! crop points), the whole forward pass over the 720 candidates, and the scoring part (the
-//! aggregator and the head) per 1,000 candidates.
+//! aggregator and the head) per 1,000 candidates; and the plain-Rust forward pass of the same
+//! weights (`CpuNet`, what the predictor runs on the CPU) beside burn's.
 //!
 //! The axis refinement (docs/refinement.md) on a generated Zivid bin of each built-in part on
 //! its exact axis: both halves (view + fits) from the crop, and the `cpu` input stage with and
@@ -66,6 +67,12 @@ fn inference(c: &mut Criterion) {
         g.bench_function(format!("forward_720_candidates_{name}"), |b| {
             b.iter(|| black_box(net.forward(&t).into_data()))
         });
+        // The same weights through the plain-Rust forward pass (what `Predictor` runs on the
+        // CPU): burn's pass above is the before, this the after, in one run.
+        let cpu_net = opde_model::CpuNet::of(&net).expect("weights");
+        g.bench_function(format!("cpu_forward_720_candidates_{name}"), |b| {
+            b.iter(|| black_box(cpu_net.forward(&x).expect("fits")))
+        });
         // The scoring part alone: the same pass on 1,000 vs 0 extra candidates isolates it,
         // so time 1,000 candidates (the grid's bins repeated) against the encoder-only cost.
         let grid = CandidateGrid::default();
@@ -93,6 +100,11 @@ fn inference(c: &mut Criterion) {
         rows.sort_by_key(|(_, n)| n.encoder + n.aggregator + n.head);
         let (input, net_times) = rows[rows.len() / 2];
         println!("stages_{name} (median of 9 by total): {input:?} {net_times:?}");
+        let mut rows: Vec<_> = (0..9)
+            .map(|_| cpu_net.forward(&x).expect("fits").1)
+            .collect();
+        rows.sort_by_key(|n| n.encoder + n.aggregator + n.head);
+        println!("cpu_stages_{name} (median of 9 by total): {:?}", rows[4]);
     }
 }
 

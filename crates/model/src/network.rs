@@ -13,6 +13,9 @@ use crate::ModelError;
 use crate::config::{EncoderKind, ModelConfig};
 use crate::input::PreparedInput;
 
+mod cpu;
+pub use cpu::CpuNet;
+
 const GROUPS: usize = 32;
 const SLOPE: f64 = 0.2;
 

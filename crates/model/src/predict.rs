@@ -12,7 +12,7 @@ use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
 
 use crate::checkpoint::{ModelMeta, load_model};
 use crate::input::{Axes, prepare};
-use crate::network::{InputTensors, NetTimes, PoseNet};
+use crate::network::{CpuNet, InputTensors, NetTimes, PoseNet};
 use crate::{AxisRefiner, EvidenceTerm, GeometricEvidence, ModelError, PreparedInput};
 
 /// Wall time of each inference stage once the scene is loaded.
@@ -77,6 +77,8 @@ impl Prediction {
 /// A model ready to score: weights, metadata and the device they live on.
 pub struct Predictor {
     net: PoseNet,
+    /// The plain-Rust forward pass of the same weights, on the CPU device (`network::cpu`).
+    cpu_net: Option<CpuNet>,
     meta: ModelMeta,
     grid: CandidateGrid,
     refiner: Option<AxisRefiner>,
@@ -128,8 +130,14 @@ impl Predictor {
                 ));
             }
         };
+        let cpu_net = if *device == Device::flex() {
+            Some(CpuNet::of(&net)?)
+        } else {
+            None
+        };
         Ok(Self {
             net,
+            cpu_net,
             meta,
             grid,
             refiner,
@@ -244,6 +252,9 @@ impl Predictor {
 
     /// The network's raw logits over the whole grid and its times.
     pub fn network_logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, NetTimes), ModelError> {
+        if let Some(net) = &self.cpu_net {
+            return net.forward(x);
+        }
         let tensors = InputTensors::new(x, &self.device);
         let (logits, net_times) = self.net.forward_timed(&tensors);
         let logits = logits

@@ -202,3 +202,74 @@ fn calibration(reflection_temperature: f32) -> opde_model::Calibration {
         reflection_nll_after: 0.5,
     }
 }
+
+/// The largest |a − b| over two equally long logit vectors.
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// The plain-Rust forward pass equals burn's to 1e-4 on every logit, for the weights of `net`
+/// and its ablations.
+fn cpu_forward_matches(net: opde_model::PoseNet, x: &opde_model::PreparedInput) {
+    let device = Device::flex();
+    let t = InputTensors::new(x, &device);
+    for (offsets, features) in [(true, true), (false, true), (true, false)] {
+        let net = net.clone().ablated(offsets, features);
+        let burn = to_vec(net.forward(&t));
+        let (ours, _) = opde_model::CpuNet::of(&net)
+            .expect("weights")
+            .forward(x)
+            .expect("fits");
+        let d = max_diff(&burn, &ours);
+        assert!(
+            d <= 1e-4,
+            "offsets {offsets}, features {features}: max |burn − cpu| = {d}"
+        );
+    }
+}
+
+#[test]
+fn the_cpu_forward_matches_burn_for_the_shipped_model() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2");
+    let (net, meta) = opde_model::load_model(&dir, &Device::flex()).expect("shipped model");
+    let object = crate::fixture::builtin("object-2");
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
+    let inst = &scene.instances[0];
+    let mut cfg = meta.config.clone();
+    cfg.refine_axis = false;
+    let x = prepare(
+        &cloud,
+        &meta.object,
+        &inst.cam_from_obj,
+        &cfg,
+        Axes::Initial,
+        1,
+    )
+    .expect("prepares");
+    cpu_forward_matches(net, &x);
+}
+
+#[test]
+fn the_cpu_forward_matches_burn_for_fresh_cpu_weights() {
+    let cfg = ModelConfig::cpu();
+    let (x, k) = input(&cfg);
+    cpu_forward_matches(cfg.init(k, &Device::flex()).expect("valid"), &x);
+}
+
+/// The paper config's dynamic graph: the blocked k-NN in feature space gives burn's neighbour
+/// sets (random features: no ties at the k-th distance), so the logits agree.
+#[test]
+fn the_cpu_forward_matches_burn_for_the_paper_config() {
+    let cfg = ModelConfig::paper();
+    let (x, k) = input(&cfg);
+    let net = cfg.init(k, &Device::flex()).expect("valid");
+    let t = InputTensors::new(&x, &Device::flex());
+    let burn = to_vec(net.forward(&t));
+    let (ours, _) = opde_model::CpuNet::of(&net).unwrap().forward(&x).unwrap();
+    let d = max_diff(&burn, &ours);
+    assert!(d <= 1e-4, "max |burn − cpu| = {d}");
+}
