@@ -3,7 +3,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_geom::nalgebra::Point3;
-use opde_geom::{KdIndex, estimate_normals};
+use opde_geom::{KdIndex, PointCloud, crop_sphere_indices, estimate_normals};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -56,5 +56,41 @@ fn normals(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, nn_queries, normals);
+/// The crop of one pose in a Zivid-sized scene (2.3 M points over a 400 mm bin, a 15 mm
+/// sphere): the blocked scan against the plain filter it replaced (issue 15), in one run.
+fn crop(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let points: Vec<Point3<f32>> = (0..2_332_800)
+        .map(|_| {
+            let (x, y): (f32, f32) = (
+                rng.random_range(-200.0..200.0),
+                rng.random_range(-130.0..130.0),
+            );
+            Point3::new(x, y, 600.0 + 40.0 * (x * 0.03).sin())
+        })
+        .collect();
+    let cloud = PointCloud::new(points);
+    let centre = cloud.points[12_345];
+    let mut g = c.benchmark_group("crop");
+    g.sample_size(20);
+    g.bench_function("blocked_2_3m_points", |b| {
+        b.iter(|| black_box(crop_sphere_indices(&cloud, &centre, 15.0)))
+    });
+    g.bench_function("plain_filter_2_3m_points", |b| {
+        b.iter(|| {
+            let r2 = 15.0f32 * 15.0;
+            let v: Vec<usize> = cloud
+                .points
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| (*p - centre).norm_squared() <= r2)
+                .map(|(i, _)| i)
+                .collect();
+            black_box(v)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, nn_queries, normals, crop);
 criterion_main!(benches);

@@ -48,16 +48,37 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_mm: f32) -> Result<PointCloud,
     Ok(PointCloud { points, normals })
 }
 
-/// Indices of the points within `radius_mm` of `centre` (inclusive), in cloud order.
+/// Points tested at once by [`crop_sphere_indices`]: a block with no point inside is skipped
+/// after one branch-free pass (in a bin scene nearly every block).
+const CROP_BLOCK: usize = 32;
+
+/// Indices of the points within `radius_mm` of `centre` (inclusive), in cloud order (NaN
+/// points never).
 pub fn crop_sphere_indices(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: f32) -> Vec<usize> {
     let r2 = radius_mm * radius_mm;
-    cloud
-        .points
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| (*p - centre).norm_squared() <= r2)
-        .map(|(i, _)| i)
-        .collect()
+    let d2 = |p: &Point3<f32>| {
+        let (x, y, z) = (p.x - centre.x, p.y - centre.y, p.z - centre.z);
+        x * x + y * y + z * z
+    };
+    let mut out = Vec::new();
+    for (b, block) in cloud.points.chunks(CROP_BLOCK).enumerate() {
+        // The block's nearest squared distance, NaN ignored (a NaN compares false).
+        let nearest = block.iter().fold(f32::INFINITY, |m, p| {
+            let d = d2(p);
+            if d < m { d } else { m }
+        });
+        if nearest <= r2 {
+            let first = b * CROP_BLOCK;
+            out.extend(
+                block
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| d2(p) <= r2)
+                    .map(|(i, _)| first + i),
+            );
+        }
+    }
+    out
 }
 
 /// The points within `radius_mm` of `centre`.

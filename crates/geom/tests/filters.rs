@@ -34,6 +34,21 @@ proptest! {
         prop_assert!(cropped.points.iter().all(|p| (p - c).norm() <= r + 1e-4));
     }
 
+    /// The blocked scan returns what a plain filter returns, in cloud order, NaN points never.
+    #[test]
+    fn crop_indices_equal_a_plain_filter(cloud in points(0..300, 50.0), nan_every in 2usize..40, r in 1.0f32..60.0) {
+        let c = Point3::new(5.0, -3.0, 2.0);
+        let mut pts = cloud;
+        for p in pts.iter_mut().step_by(nan_every) {
+            p.y = f32::NAN;
+        }
+        let cloud = PointCloud::new(pts);
+        let plain: Vec<usize> = (0..cloud.len())
+            .filter(|&i| (cloud.points[i] - c).norm_squared() <= r * r)
+            .collect();
+        prop_assert_eq!(opde_geom::crop_sphere_indices(&cloud, &c, r), plain);
+    }
+
     #[test]
     fn voxels_keep_one_point_per_occupied_cell(cloud in points(1..400, 30.0), voxel in 0.5f32..10.0) {
         let cloud = PointCloud::new(cloud);

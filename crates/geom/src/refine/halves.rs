@@ -41,10 +41,10 @@ impl AxisHalves {
         cfg: &RefineConfig,
     ) -> Result<(Self, Vec<AxisFit>), RefineError> {
         let init = Self::unrefined(cam_from_obj_init, frame);
-        let first = refine_axis(view, body, &init.cam_from_sym[0], cfg);
         let flip = Isometry3::from_parts(Default::default(), flip());
+        let fit = |r: usize| refine_axis(view, body, &init.cam_from_sym[r], cfg);
         if flip_symmetric {
-            let first = first?;
+            let first = fit(0)?;
             let halves = [first.cam_from_sym, first.cam_from_sym * flip];
             return Ok((
                 Self {
@@ -53,7 +53,8 @@ impl AxisHalves {
                 vec![first],
             ));
         }
-        let second = refine_axis(view, body, &init.cam_from_sym[1], cfg);
+        // The two fits are independent: side by side where a second thread is free.
+        let (first, second) = rayon::join(|| fit(0), || fit(1));
         // The axis is one line whichever end is which: when one half's body cannot be fitted
         // (the wrong end's body often fits poorly — itself evidence against that reflection),
         // it revolves about the other half's refined axis turned end for end.

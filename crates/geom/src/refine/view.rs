@@ -86,9 +86,10 @@ const LATTICE_SAMPLE: usize = 4096;
 /// there is one: the median gap between neighbouring distinct values is the step candidate.
 fn lattice(values: &[f32]) -> Option<(f32, f32)> {
     let mut v = values.to_vec();
-    v.sort_by(f32::total_cmp);
+    // Unstable is exact here: values equal under total_cmp are the same bits.
+    v.sort_unstable_by(|a, b| a.total_cmp(b));
     let lo = v[0];
-    let gaps: Vec<f32> = v
+    let mut gaps: Vec<f32> = v
         .windows(2)
         .map(|w| w[1] - w[0])
         .filter(|&g| g > 1e-7)
@@ -96,9 +97,8 @@ fn lattice(values: &[f32]) -> Option<(f32, f32)> {
     if gaps.len() < 4 {
         return None;
     }
-    let mut sorted = gaps.clone();
-    sorted.sort_by(f32::total_cmp);
-    let step = sorted[sorted.len() / 2];
+    let mid = gaps.len() / 2;
+    let step = *gaps.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1;
     let on = v
         .iter()
         .filter(|&&x| {
@@ -123,8 +123,8 @@ fn median_spacing(a: &[f32], b: &[f32]) -> f32 {
                 .fold(f32::INFINITY, f32::min)
         })
         .collect();
-    nearest.sort_by(f32::total_cmp);
-    nearest[nearest.len() / 2]
+    let mid = nearest.len() / 2;
+    *nearest.select_nth_unstable_by(mid, |a, b| a.total_cmp(b)).1
 }
 
 /// A depth step across neighbouring pixels at least this large (mm) can be an occluding edge …

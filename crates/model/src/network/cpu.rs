@@ -526,38 +526,42 @@ fn feature_graph(x: &[f32], n: usize, k: usize) -> Vec<u32> {
             let keys = &mut dots[r * n..][..n];
             ranking_keys(keys, &sq);
             let best = k_smallest(keys, k);
-            for (s, (_, j)) in best.into_iter().enumerate() {
-                graph[i * k + s] = j;
-            }
+            let row = &mut graph[i * k..][..k];
+            // Fewer than k only where keys are NaN (damaged weights): the point itself fills.
+            row.fill(i as u32);
+            row[..best.len()].copy_from_slice(&best);
         }
     }
     graph
 }
 
-/// Keys scanned per chunk in [`k_smallest`]: a chunk whose minimum is no better than the
-/// current k-th is skipped whole.
+/// Keys per chunk in [`k_smallest`]: the chunks' minima bound the k-th smallest key.
 const SCAN_CHUNK: usize = 64;
 
-/// The `k` smallest of `keys` with their indices, ascending (ties: the lower index first).
-fn k_smallest(keys: &[f32], k: usize) -> Vec<(f32, u32)> {
-    let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-    let mut worst = f32::INFINITY;
-    for (c, chunk) in keys.chunks(SCAN_CHUNK).enumerate() {
-        if best.len() == k && chunk_min(chunk) >= worst {
-            continue;
-        }
-        for (o, &v) in chunk.iter().enumerate() {
-            if best.len() < k || v < worst {
-                let at = best.partition_point(|b| b.0 <= v);
-                best.insert(at, (v, (c * SCAN_CHUNK + o) as u32));
-                best.truncate(k);
-                if best.len() == k {
-                    worst = best[k - 1].0;
+/// The indices of the `k` smallest of `keys`, ascending (ties: the lower index first; NaN keys
+/// never chosen). The k-th smallest of the chunks' minima is at least the k-th smallest key
+/// (those k minima are k distinct keys), so only keys up to it are candidates: two vectorised
+/// passes and a sort of a few dozen candidates, instead of an insertion per key.
+fn k_smallest(keys: &[f32], k: usize) -> Vec<u32> {
+    let minima: Vec<f32> = keys.chunks(SCAN_CHUNK).map(chunk_min).collect();
+    let bound = if minima.len() >= k && k > 0 {
+        let mut m = minima.clone();
+        *m.select_nth_unstable_by(k - 1, f32::total_cmp).1
+    } else {
+        f32::INFINITY
+    };
+    let mut found: Vec<(f32, u32)> = Vec::with_capacity(4 * k);
+    for (c, (chunk, &min)) in keys.chunks(SCAN_CHUNK).zip(&minima).enumerate() {
+        if min <= bound {
+            for (o, &v) in chunk.iter().enumerate() {
+                if v <= bound {
+                    found.push((v, (c * SCAN_CHUNK + o) as u32));
                 }
             }
         }
     }
-    best
+    found.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    found.into_iter().take(k).map(|(_, j)| j).collect()
 }
 
 kernel! {
