@@ -4,7 +4,7 @@
 
 use burn::nn::{GroupNorm, GroupNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::leaky_relu;
+use burn::tensor::activation::relu;
 use burn::tensor::{Int, TensorData};
 use rand::Rng;
 use std::time::{Duration, Instant};
@@ -41,8 +41,16 @@ impl ConvBlock {
 
     /// GroupNorm + LeakyReLU of an already mapped `[rows, d_out]`.
     fn activate(&self, y: Tensor<2>) -> Tensor<2> {
-        leaky_relu(group_norm_rows(&self.norm, y), SLOPE)
+        leaky(group_norm_rows(&self.norm, y))
     }
+}
+
+/// LeakyReLU(0.2) as `0.2·x + 0.8·relu(x)`: burn's `leaky_relu` goes through a masked select
+/// forward and backward, which on the Flex backend costs ten times an elementwise op (a third of
+/// a training step went there). Exact for x < 0, within an ulp of x for x ≥ 0.
+/// # Shapes: any, elementwise.
+fn leaky(x: Tensor<2>) -> Tensor<2> {
+    x.clone().mul_scalar(SLOPE) + relu(x).mul_scalar(1.0 - SLOPE)
 }
 
 /// burn's `GroupNorm` on a `[rows, C]` layout, all rows one sample: the same statistics (mean
@@ -229,7 +237,8 @@ fn max_over_slabs(mut e: Tensor<2>, mut slabs: usize) -> Tensor<2> {
         let half = slabs / 2;
         let low = e.clone().slice([0..half * n, 0..c]);
         let high = e.clone().slice([half * n..2 * half * n, 0..c]);
-        let mut m = low.max_pair(high);
+        // max(a, b) = b + relu(a − b): no masked select (see [`leaky`]).
+        let mut m = high.clone() + relu(low - high);
         if slabs % 2 == 1 {
             m = Tensor::cat(vec![m, e.slice([2 * half * n..slabs * n, 0..c])], 0);
         }
@@ -239,9 +248,23 @@ fn max_over_slabs(mut e: Tensor<2>, mut slabs: usize) -> Tensor<2> {
     e
 }
 
-/// The k nearest neighbours in feature space (the point itself included).
+/// The k nearest neighbours in feature space (the point itself included). On the CPU the
+/// blocked search of [`cpu`] (the indices carry no gradient, so training takes them from there
+/// too); elsewhere burn's `[N, N]` distances and top-k.
 /// # Shapes: `[N, C]` → `[N, k]`.
 fn feature_graph(x: Tensor<2>, k: usize) -> Tensor<2, Int> {
+    let device = x.device();
+    if device == Device::flex() {
+        let [n, _] = x.dims();
+        if let Ok(values) = x.clone().into_data().convert::<f32>().try_to_vec::<f32>() {
+            let graph: Vec<i64> = cpu::feature_graph(&values, n, k)
+                .into_iter()
+                .map(i64::from)
+                .collect();
+            let k = graph.len() / n.max(1);
+            return Tensor::from_data(TensorData::new(graph, [n, k]), &device);
+        }
+    }
     let sq = x.clone().powi_scalar(2).sum_dim(1); // [N, 1]
     let d2 = sq.clone() + sq.transpose() - x.clone().matmul(x.transpose()).mul_scalar(2.0); // [N, N]
     d2.neg().topk_with_indices(k, 1).1
@@ -587,8 +610,9 @@ mod tests {
             let want = e.clone().reshape([k, 7, 4]).max_dim(0).squeeze_dim::<2>(0);
             let got = max_over_slabs(e, k);
             assert_eq!(got.dims(), [7, 4]);
+            // b + relu(a − b) is the max to within an ulp of the operands.
             let diff: f32 = (want - got).abs().max().into_scalar();
-            assert_eq!(diff, 0.0, "k = {k}");
+            assert!(diff <= 1e-6, "k = {k}: {diff}");
         }
     }
 

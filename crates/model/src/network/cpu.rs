@@ -483,7 +483,7 @@ fn matmul(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usiz
 /// The k nearest rows of `x` in feature space (itself included), blocked: the squared
 /// distances `|x_i|² + |x_j|² − 2 x_i·x_j` of `KNN_BLOCK_ROWS` rows at a time, each row's k
 /// smallest kept by insertion. # Shapes: `[N, C]` → `[N · k]`.
-fn feature_graph(x: &[f32], n: usize, k: usize) -> Vec<u32> {
+pub(super) fn feature_graph(x: &[f32], n: usize, k: usize) -> Vec<u32> {
     let c = x.len() / n;
     let k = k.min(n);
     let sq: Vec<f32> = x
