@@ -52,19 +52,22 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel_mm: f32) -> Result<PointCloud,
 /// after one branch-free pass (in a bin scene nearly every block).
 const CROP_BLOCK: usize = 32;
 
+/// Squared distance from `centre`, the one test of every sphere crop here.
+#[inline]
+fn dist2_from(p: &Point3<f32>, centre: &Point3<f32>) -> f32 {
+    let (x, y, z) = (p.x - centre.x, p.y - centre.y, p.z - centre.z);
+    x * x + y * y + z * z
+}
+
 /// Indices of the points within `radius_mm` of `centre` (inclusive), in cloud order (NaN
 /// points never).
 pub fn crop_sphere_indices(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: f32) -> Vec<usize> {
     let r2 = radius_mm * radius_mm;
-    let d2 = |p: &Point3<f32>| {
-        let (x, y, z) = (p.x - centre.x, p.y - centre.y, p.z - centre.z);
-        x * x + y * y + z * z
-    };
     let mut out = Vec::new();
     for (b, block) in cloud.points.chunks(CROP_BLOCK).enumerate() {
         // The block's nearest squared distance, NaN ignored (a NaN compares false).
         let nearest = block.iter().fold(f32::INFINITY, |m, p| {
-            let d = d2(p);
+            let d = dist2_from(p, centre);
             if d < m { d } else { m }
         });
         if nearest <= r2 {
@@ -73,12 +76,37 @@ pub fn crop_sphere_indices(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: 
                 block
                     .iter()
                     .enumerate()
-                    .filter(|(_, p)| d2(p) <= r2)
+                    .filter(|(_, p)| dist2_from(p, centre) <= r2)
                     .map(|(i, _)| first + i),
             );
         }
     }
     out
+}
+
+/// The crop of `centre` (`radius_mm`) cut from `near`, the indices of the points within
+/// `near_radius_mm` of `near_centre` (in cloud order, e.g. from [`crop_sphere_indices`]): the
+/// same indices as [`crop_sphere_indices`] on the whole cloud whenever the crop's ball lies
+/// inside `near`'s (else it is cut from the whole cloud), so no crop is ever bounded by where
+/// `near` was cut.
+pub fn crop_sphere_within(
+    cloud: &PointCloud,
+    near: &[usize],
+    near_centre: &Point3<f32>,
+    near_radius_mm: f32,
+    centre: &Point3<f32>,
+    radius_mm: f32,
+) -> Vec<usize> {
+    // A thousandth of a millimetre of slack for the rounding at the balls' boundaries.
+    if (centre - near_centre).norm() + radius_mm + 1e-3 <= near_radius_mm {
+        let r2 = radius_mm * radius_mm;
+        near.iter()
+            .copied()
+            .filter(|&i| dist2_from(&cloud.points[i], centre) <= r2)
+            .collect()
+    } else {
+        crop_sphere_indices(cloud, centre, radius_mm)
+    }
 }
 
 /// The points within `radius_mm` of `centre`.

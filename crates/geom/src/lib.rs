@@ -20,7 +20,8 @@ mod symmetry;
 pub use cloud::{Bounds, PointCloud};
 pub use error::GeomError;
 pub use filter::{
-    crop_sphere, crop_sphere_indices, normalise, resample, resample_indices, voxel_downsample,
+    crop_sphere, crop_sphere_indices, crop_sphere_within, normalise, resample, resample_indices,
+    voxel_downsample,
 };
 pub use fps::farthest_point_sampling;
 pub use grid::{Bin, CandidateGrid, MIN_GRID_STEP_DEG};

@@ -49,6 +49,25 @@ proptest! {
         prop_assert_eq!(opde_geom::crop_sphere_indices(&cloud, &c, r), plain);
     }
 
+    /// A crop cut from a pre-cut neighbourhood is the whole cloud's crop, wherever the
+    /// neighbourhood was cut (inside it or not).
+    #[test]
+    fn a_crop_within_a_neighbourhood_is_the_whole_clouds_crop(
+        cloud in points(0..300, 30.0),
+        off in (-8.0f32..8.0, -8.0f32..8.0, -8.0f32..8.0),
+        r in 1.0f32..15.0,
+    ) {
+        let cloud = PointCloud::new(cloud);
+        let near_centre = Point3::new(1.0, 2.0, -1.0);
+        let near_r = r + 5.0;
+        let near = opde_geom::crop_sphere_indices(&cloud, &near_centre, near_r);
+        let centre = near_centre + Vector3::new(off.0, off.1, off.2);
+        prop_assert_eq!(
+            opde_geom::crop_sphere_within(&cloud, &near, &near_centre, near_r, &centre, r),
+            opde_geom::crop_sphere_indices(&cloud, &centre, r)
+        );
+    }
+
     #[test]
     fn voxels_keep_one_point_per_occupied_cell(cloud in points(1..400, 30.0), voxel in 0.5f32..10.0) {
         let cloud = PointCloud::new(cloud);

@@ -196,3 +196,68 @@ fn regression_the_wrong_halfs_poor_fit_no_longer_fails_the_pose() {
     let median = quantile(lateral, 0.5);
     assert!(median < 0.1, "median lateral error {median} mm");
 }
+
+/// Issue 11: a pool view is cut around the truth with 5 mm to spare, and each initial pose's
+/// crop is cut from it; wherever the view was cut (its centre moved by up to 5 mm), the refined
+/// halves equal those refined from the whole image's crop — the cut never bounds a crop.
+#[test]
+fn moving_a_pool_views_centre_by_5_mm_leaves_refined_poses_unchanged() {
+    use opde_geom::{crop_sphere_indices, crop_sphere_within};
+    let object = crate::fixture::builtin("object-2");
+    let frame = object.spec.frame();
+    let refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    let crop_mm = ModelConfig::cpu().crop_factor * object.spec.radius_mm;
+    let near_mm = crop_mm + 5.0;
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut compared, mut from_near) = (0, 0);
+    for inst in scene
+        .instances
+        .iter()
+        .filter(|i| i.visib_fract() >= 0.5)
+        .take(6)
+    {
+        let init = perturbed_pose(
+            &inst.cam_from_obj,
+            &frame,
+            false,
+            0.0,
+            &PoseNoise::default(),
+            &mut rng,
+        );
+        let centre = frame.centre_in(&init);
+        let whole = crop_sphere_indices(&cloud, &centre, crop_mm);
+        let Ok((want, _)) = refiner.halves(&cloud, &whole, &init, &frame) else {
+            continue;
+        };
+        let truth = frame.centre_in(&inst.cam_from_obj);
+        for offset in [
+            [0.0, 0.0, 0.0],
+            [5.0, 0.0, 0.0],
+            [0.0, -5.0, 0.0],
+            [0.0, 0.0, 5.0],
+            [2.0, 2.0, -1.0],
+        ] {
+            let view_centre = truth + opde_geom::nalgebra::Vector3::from(offset);
+            let near = crop_sphere_indices(&cloud, &view_centre, near_mm);
+            let inside = crop_sphere_within(&cloud, &near, &view_centre, near_mm, &centre, crop_mm);
+            if (centre - view_centre).norm() + crop_mm < near_mm {
+                from_near += 1;
+            }
+            assert_eq!(
+                inside, whole,
+                "the crop moved with the view's centre ({offset:?})"
+            );
+            let (got, _) = refiner.halves(&cloud, &inside, &init, &frame).unwrap();
+            assert_eq!(
+                got, want,
+                "refined halves moved with the view's centre ({offset:?})"
+            );
+            compared += 1;
+        }
+    }
+    assert!(
+        compared >= 15 && from_near >= 5,
+        "{compared} compared, {from_near} cut from the view"
+    );
+}

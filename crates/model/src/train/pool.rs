@@ -13,7 +13,9 @@ use opde_data::ObjectSpec;
 use opde_data::bop::BopDataset;
 use opde_geom::nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use opde_geom::refine::AxisHalves;
-use opde_geom::{Pose, PoseNoise, crop_sphere_indices, perturbed_pose, resample_indices};
+use opde_geom::{
+    Pose, PoseNoise, crop_sphere_indices, crop_sphere_within, perturbed_pose, resample_indices,
+};
 use opde_synth::noise::{NoiseConfig, apply_noise_u16};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -222,7 +224,8 @@ fn image_views(
 /// would decide nothing for them. `near` (the view's points within the crop plus
 /// [`CENTRE_MARGIN_MM`] of the true centre) holds every crop of an initial centre within the
 /// margin, so those crops are cut from it instead of the whole image; a centre farther off is
-/// cut from the whole image, so no crop is bounded by the truth.
+/// cut from the whole image, so no crop is bounded by the truth (`crop_sphere_within`; pinned by
+/// `moving_a_pool_views_centre_by_5_mm_leaves_refined_poses_unchanged`).
 #[allow(clippy::too_many_arguments)]
 fn refined_draws(
     refiner: &AxisRefiner,
@@ -256,15 +259,14 @@ fn refined_draws(
             &pool.pose_noise,
             &mut rng,
         );
-        let centre = frame.centre_in(&init);
-        let inside = if (centre - frame.centre_in(&view.cam_from_obj)).norm() <= CENTRE_MARGIN_MM {
-            near.iter()
-                .copied()
-                .filter(|&i| (cloud.points[i] - centre).norm() <= crop_mm)
-                .collect()
-        } else {
-            crop_sphere_indices(cloud, &centre, crop_mm)
-        };
+        let inside = crop_sphere_within(
+            cloud,
+            near,
+            &frame.centre_in(&view.cam_from_obj),
+            crop_mm + CENTRE_MARGIN_MM,
+            &frame.centre_in(&init),
+            crop_mm,
+        );
         if inside.len() < cfg.min_points {
             continue;
         }
