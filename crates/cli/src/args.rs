@@ -64,10 +64,11 @@ pub enum BenchMode {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchImpl {
-    /// What `opde predict` runs: the plain-Rust forward pass on the CPU; burn's autodiff for a
-    /// training step.
+    /// What `opde predict` and `opde train` run on the CPU: the plain-Rust forward pass, and
+    /// for a training step its hand-written backward pass (then burn's Adam).
     Opde,
-    /// burn's tensor forward pass (the path of a GPU device), inference only.
+    /// burn's tensor forward pass and, for a training step, its autodiff (the path of a GPU
+    /// device).
     Burn,
 }
 

@@ -75,11 +75,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
             })?
         }
         BenchMode::Train => {
-            if a.backend == BenchImpl::Burn {
-                bail!(
-                    "--backend burn is for --mode infer: training always runs on burn's autodiff"
-                );
-            }
             let train = TrainConfig {
                 candidates: a.candidates,
                 ..TrainConfig::default()
@@ -113,19 +108,21 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 log_weights: bins.log_weights,
             };
             let mut trainer = Trainer::new(cfg.clone(), train, keypoints, &device)?;
+            if a.backend == BenchImpl::Burn {
+                trainer = trainer.with_autodiff();
+            }
+            let samples = [sample];
             repeat(&a, || {
+                let masks = [trainer.masks(samples[0].input.candidates, &mut rng)];
                 let start = Instant::now();
-                let loss = trainer.sample_loss(&sample, &mut rng);
-                let value = opde_model::train::trainer::scalar(&loss)?;
-                let forward = start.elapsed();
-                trainer.apply(loss);
+                let step = trainer.learn(&samples, &masks)?;
                 let total = start.elapsed();
-                if !value.is_finite() {
-                    bail!("the loss went non-finite ({value})");
+                if !step.loss.is_finite() {
+                    bail!("the loss went non-finite ({})", step.loss);
                 }
                 Ok(vec![
-                    ("forward", forward),
-                    ("backward_adam", total - forward),
+                    ("gradients", step.gradients),
+                    ("update", step.update),
                     ("total", total),
                 ])
             })?

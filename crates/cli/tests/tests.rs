@@ -1193,3 +1193,45 @@ fn a_refining_model_trains_evaluates_without_reading_masks_and_takes_the_evidenc
     assert!(!o.status.success());
     assert!(stderr(&o).contains("revolution_body"), "{}", stderr(&o));
 }
+
+/// `opde bench` prints the PyTorch reference's layout (one JSON line, a row per repetition with
+/// the stages' times) and refuses settings it cannot run.
+#[test]
+fn bench_times_the_network_in_the_references_layout() {
+    let o = opde(&["bench", "--reps", "2", "--warmup", "0", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("one JSON line");
+    assert_eq!(v["impl"], "opde");
+    assert_eq!(v["config"], "cpu");
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    for stage in ["encoder", "aggregator", "head", "total", "input_nearest"] {
+        let ms = rows[0][stage].as_f64().unwrap_or(-1.0);
+        assert!(ms > 0.0, "{stage}: {}", rows[0]);
+    }
+    for backend in ["opde", "burn"] {
+        let o = opde(&[
+            "bench",
+            "--mode",
+            "train",
+            "--backend",
+            backend,
+            "--reps",
+            "1",
+            "--warmup",
+            "0",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        for stage in ["| gradients |", "| update |", "| total |"] {
+            assert!(stdout(&o).contains(stage), "{backend}: {}", stdout(&o));
+        }
+    }
+    for (args, says) in [
+        (&["bench", "--reps", "0"][..], "--reps"),
+        (&["bench", "--config", "huge"][..], "unknown config"),
+    ] {
+        let o = opde(args);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr(&o).contains(says), "{args:?}: {}", stderr(&o));
+    }
+}

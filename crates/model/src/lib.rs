@@ -25,6 +25,6 @@ pub use device::{Device, device_by_name};
 pub use error::ModelError;
 pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
-pub use network::{CpuNet, DropoutMasks, InputTensors, NetTimes, PoseNet};
+pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
 pub use refinement::{AxisRefiner, BodyProfile};

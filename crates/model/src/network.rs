@@ -14,7 +14,7 @@ use crate::config::{EncoderKind, ModelConfig};
 use crate::input::PreparedInput;
 
 mod cpu;
-pub use cpu::CpuNet;
+pub use cpu::{CpuGrads, CpuNet, LossTerms};
 
 const GROUPS: usize = 32;
 const SLOPE: f64 = 0.2;
@@ -361,21 +361,17 @@ impl InputTensors {
 /// Training-time dropout, drawn by the caller from its own seeded generator (so that a resumed
 /// run draws the same masks): Dropout(p) after each hidden head layer, and keypoint dropout
 /// (a whole keypoint's vector dropped for every candidate of the sample, survivors scaled).
+#[derive(Debug, Clone)]
 pub struct DropoutMasks {
-    /// `[C, head_width]` × 3, entries 0 or 1/(1−p).
-    pub head: [Tensor<2>; 3],
-    /// `[1, K · key_width]`, constant within each keypoint's block.
-    pub keypoints: Tensor<2>,
+    /// # Shapes: `[C, head_width]` × 3, entries 0 or 1/(1−p).
+    pub head: [Vec<f32>; 3],
+    /// # Shapes: `[K · key_width]`, constant within each keypoint's block.
+    pub keypoints: Vec<f32>,
+    pub candidates: usize,
 }
 
 impl DropoutMasks {
-    pub fn sample(
-        rng: &mut impl Rng,
-        candidates: usize,
-        net: &PoseNet,
-        cfg: &ModelConfig,
-        device: &Device,
-    ) -> Self {
+    pub fn sample(rng: &mut impl Rng, candidates: usize, net: &PoseNet, cfg: &ModelConfig) -> Self {
         let mut mask = |len: usize, p: f32| -> Vec<f32> {
             let keep = 1.0 / (1.0 - p);
             (0..len)
@@ -383,20 +379,30 @@ impl DropoutMasks {
                 .collect()
         };
         let hw = cfg.head_width;
-        let head = std::array::from_fn(|_| {
-            let m = mask(candidates * hw, cfg.dropout);
-            Tensor::from_data(TensorData::new(m, [candidates, hw]), device)
-        });
+        let head = std::array::from_fn(|_| mask(candidates * hw, cfg.dropout));
         let per_key = mask(net.keypoints, cfg.keypoint_dropout);
-        let kp: Vec<f32> = per_key
+        let keypoints = per_key
             .iter()
             .flat_map(|&m| std::iter::repeat_n(m, net.key_width))
             .collect();
-        let len = kp.len();
         Self {
             head,
-            keypoints: Tensor::from_data(TensorData::new(kp, [1, len]), device),
+            keypoints,
+            candidates,
         }
+    }
+
+    /// Head layer `i`'s mask as a tensor. # Shapes: `[C, head_width]`.
+    fn head_tensor(&self, i: usize, device: &Device) -> Tensor<2> {
+        let m = &self.head[i];
+        let shape = [self.candidates, m.len() / self.candidates.max(1)];
+        Tensor::from_data(TensorData::new(m.clone(), shape), device)
+    }
+
+    /// # Shapes: `[1, K · key_width]`.
+    fn keypoint_tensor(&self, device: &Device) -> Tensor<2> {
+        let m = &self.keypoints;
+        Tensor::from_data(TensorData::new(m.clone(), [1, m.len()]), device)
     }
 }
 
@@ -506,7 +512,7 @@ impl<E: Encoder> PoseNet<E> {
         let c = ck / self.keypoints;
         let mut h = h.reshape([c, self.keypoints * kw]); // [C, K·kw]
         if let Some(m) = masks {
-            h = h * m.keypoints.clone();
+            h = h * m.keypoint_tensor(&device);
         }
         lap(times.as_deref_mut().map(|t| &mut t.aggregator));
 
@@ -517,7 +523,7 @@ impl<E: Encoder> PoseNet<E> {
         {
             h = gelu(layer.forward(h));
             if let Some(m) = masks {
-                h = h * m.head[i].clone();
+                h = h * m.head_tensor(i, &device);
             }
         }
         let logits = self.head_out.forward(h).reshape([c]); // [C]

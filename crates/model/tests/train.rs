@@ -1,6 +1,8 @@
 //! The learning path: the loss against a hand-computed value, one step lowering it, a tiny
 //! model overfitting fixed samples, and resume equal to an uninterrupted run.
 
+use burn::module::{ModuleVisitor, Param};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use opde_geom::{CandidateGrid, PoseNoise};
@@ -188,8 +190,9 @@ fn a_tiny_model_overfits_eight_fixed_samples() {
             top1(&t)
         );
         for s in &samples {
-            let loss = t.sample_loss(s, &mut rng);
-            t.apply(loss);
+            let masks = t.masks(s.input.candidates, &mut rng);
+            t.learn(std::slice::from_ref(s), &[masks])
+                .expect("a finite step");
             steps += 1;
         }
     }
@@ -470,4 +473,181 @@ fn turned_pool_draws_keep_their_refined_axes() {
             }
         }
     }
+}
+
+/// Collects both gradient sets parameter by parameter (and the parameters only one side has).
+struct CollectGrads<'a> {
+    burn: &'a GradientsParams,
+    ours: &'a GradientsParams,
+    /// (parameter id and shape, burn's values, ours).
+    both: Vec<(String, Vec<f32>, Vec<f32>)>,
+    one_sided: Vec<String>,
+    path: Vec<String>,
+}
+
+impl ModuleVisitor for CollectGrads<'_> {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+
+    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+        let values = |t: Tensor<D>| t.into_data().try_to_vec::<f32>().expect("f32");
+        let name = format!("{} {:?}", self.path.join("."), p.val().dims());
+        match (self.burn.get::<D>(p.id), self.ours.get::<D>(p.id)) {
+            (Some(a), Some(b)) => self.both.push((name, values(a), values(b))),
+            (None, None) => {}
+            (a, b) => {
+                self.one_sided
+                    .push(format!("{name}: burn {} ours {}", a.is_some(), b.is_some()))
+            }
+        }
+    }
+}
+
+fn norm(v: &[f32]) -> f64 {
+    v.iter().map(|&x| (x as f64).powi(2)).sum::<f64>().sqrt()
+}
+
+/// The hand-written CPU backward pass gives burn's autodiff gradients for every parameter (and
+/// the same loss), with the same sample and dropout masks: per parameter, the difference's norm
+/// within 1e-3 of the gradient's (and no entry off by more than 1 % of the largest). Both sum
+/// in f32 in different orders, and the GroupNorm before a max sums gradients that cancel (all
+/// rows but the argmax's): single entries there differ by up to ~0.2 % of the largest. The
+/// output bias's gradient is zero in exact arithmetic (Σ softmax − 1): both must be within
+/// rounding of it. Others are measured against a floor of 1e-3 of the largest gradient.
+fn cpu_gradients_match_burn(cfg: ModelConfig, aux_weight: f32, seed: u64) {
+    let (mut t, sample, mut rng) = trainer_and_sample(&cfg, 2, seed);
+    t.train.aux_weight = aux_weight;
+    let masks = t.masks(sample.input.candidates, &mut rng);
+    let loss = t.loss(&sample, &masks);
+    let burn_loss = scalar(&loss).expect("finite");
+    let burn = GradientsParams::from_grads(loss.backward(), &t.net);
+    let (our_loss, ours) = t.cpu_gradients(&sample, &masks).expect("fits");
+    assert!(
+        (burn_loss - our_loss).abs() <= 1e-4 * burn_loss.abs().max(1.0),
+        "loss: burn {burn_loss}, ours {our_loss}"
+    );
+    let mut got = CollectGrads {
+        burn: &burn,
+        ours: &ours,
+        both: Vec::new(),
+        one_sided: Vec::new(),
+        path: Vec::new(),
+    };
+    t.net.visit(&mut got);
+    assert!(got.one_sided.is_empty(), "{:?}", got.one_sided);
+    assert_eq!(
+        got.both.len(),
+        burn.len(),
+        "every gradient burn has was compared"
+    );
+    let floor = 1e-3 * got.both.iter().map(|(_, a, _)| norm(a)).fold(0.0, f64::max);
+    let floor_max = 1e-3
+        * got
+            .both
+            .iter()
+            .flat_map(|(_, a, _)| a.iter().map(|v| v.abs()))
+            .fold(0.0f32, f32::max);
+    for (name, a, b) in &got.both {
+        if name.starts_with("head_out.bias") {
+            assert!(
+                a[0].abs() < 1e-5 && b[0].abs() < 1e-5,
+                "{name}: {a:?} {b:?}"
+            );
+            continue;
+        }
+        let d: Vec<f32> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        let rel = norm(&d) / norm(a).max(floor);
+        let worst = d.iter().fold(0.0f32, |m, v| m.max(v.abs()))
+            / a.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(floor_max);
+        assert!(
+            rel <= 1e-3 && worst <= 1e-2,
+            "parameter {name}: |burn − ours| = {rel:.2e} of |burn|, largest entry {worst:.2e}"
+        );
+    }
+}
+
+#[test]
+fn cpu_gradients_match_burn_for_the_tiny_config_with_dropout() {
+    let cfg = ModelConfig {
+        dropout: 0.1,
+        keypoint_dropout: 0.1,
+        ..tiny_config()
+    };
+    cpu_gradients_match_burn(cfg, 0.0, 11);
+}
+
+#[test]
+fn cpu_gradients_match_burn_for_the_cpu_config_with_the_dense_loss() {
+    cpu_gradients_match_burn(ModelConfig::cpu(), 0.5, 12);
+}
+
+/// The dynamic graph (the paper's encoder, at the tiny config's size): the neighbour indices
+/// carry no gradient, so both passes differentiate the same graph.
+#[test]
+fn cpu_gradients_match_burn_for_the_dynamic_graph() {
+    let cfg = ModelConfig {
+        encoder: EncoderKind::Dgcnn,
+        ..tiny_config()
+    };
+    cpu_gradients_match_burn(cfg, 0.0, 13);
+}
+
+/// The paper's ablations: the feature term off (the encoder then has no gradient, unless the
+/// dense loss uses it) and the spatial term off.
+#[test]
+fn cpu_gradients_match_burn_for_the_ablations() {
+    for (offsets, features, aux) in [(true, false, 0.0), (true, false, 1.0), (false, true, 0.0)] {
+        let cfg = ModelConfig {
+            use_offsets: offsets,
+            use_features: features,
+            ..tiny_config()
+        };
+        cpu_gradients_match_burn(cfg, aux, 14);
+    }
+}
+
+/// A step by the CPU backward pass moves the weights as a step by burn's autodiff does (the
+/// same gradients into the same Adam).
+#[test]
+fn a_cpu_step_equals_an_autodiff_step() {
+    let cfg = tiny_config();
+    let (mut hand, sample, mut rng) = trainer_and_sample(&cfg, 2, 15);
+    let (auto, _, _) = trainer_and_sample(&cfg, 2, 15);
+    let mut auto = auto.with_autodiff();
+    // The same start (burn's initialiser draws from a process-wide generator that tests running
+    // side by side share).
+    auto.net = hand.net.clone();
+    let masks = hand.masks(sample.input.candidates, &mut rng);
+    let samples = std::slice::from_ref(&sample);
+    for step in 0..3 {
+        let a = hand
+            .learn(samples, std::slice::from_ref(&masks))
+            .expect("finite");
+        let b = auto
+            .learn(samples, std::slice::from_ref(&masks))
+            .expect("finite");
+        assert!(
+            (a.loss - b.loss).abs() <= 1e-4 * a.loss.abs().max(1.0),
+            "step {step}: {a:?} vs {b:?}"
+        );
+    }
+    let x = InputTensors::new(&sample.input, &Device::flex());
+    let l = |t: &Trainer| -> Vec<f32> {
+        t.inference_net()
+            .forward(&x)
+            .into_data()
+            .try_to_vec()
+            .expect("f32")
+    };
+    let (a, b) = (l(&hand), l(&auto));
+    let diff = a
+        .iter()
+        .zip(&b)
+        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+    assert!(diff <= 1e-3, "logits after 3 steps differ by {diff}");
 }

@@ -6,7 +6,8 @@
 //! burn's Flex backend uses), with no tensor allocated per operation. Exact up to the summation
 //! order: logits within 1e-4 of burn's (`tests::network::the_cpu_forward_matches_burn_*`).
 //!
-//! Inference only: training keeps burn's autodiff.
+//! Training on the CPU runs the same passes with what the backward pass needs kept, and that
+//! backward pass by hand ([`backward`]).
 
 use std::time::Instant;
 
@@ -46,6 +47,9 @@ macro_rules! kernel {
         }
     };
 }
+
+mod backward;
+pub use backward::{CpuGrads, LossTerms};
 
 fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
     t.into_data()
@@ -118,25 +122,50 @@ impl Norm {
 
     /// Per-channel `(scale, shift)` from column sums and sums of squares over `rows` rows.
     fn affine(&self, stats: &ColumnStats, rows: usize) -> (Vec<f32>, Vec<f32>) {
+        let m = self.moments(stats, rows);
+        (m.scale, m.shift)
+    }
+
+    /// The groups' statistics from column sums and sums of squares over `rows` rows.
+    fn moments(&self, stats: &ColumnStats, rows: usize) -> Moments {
         let c = stats.sum.len();
         let per = c / self.groups;
         let count = (rows * per) as f64;
-        let mut scale = vec![0.0; c];
-        let mut shift = vec![0.0; c];
+        let mut m = Moments {
+            mean: vec![0.0; self.groups],
+            inv_std: vec![0.0; self.groups],
+            scale: vec![0.0; c],
+            shift: vec![0.0; c],
+        };
         for g in 0..self.groups {
             let cols = g * per..(g + 1) * per;
             let mean = stats.sum[cols.clone()].iter().sum::<f64>() / count;
             let var = (stats.sq[cols.clone()].iter().sum::<f64>() / count - mean * mean).max(0.0);
             let inv_std = 1.0 / (var + self.eps).sqrt();
+            (m.mean[g], m.inv_std[g]) = (mean, inv_std);
             for ch in cols {
-                let gamma = self.gamma.as_ref().map_or(1.0, |v| v[ch] as f64);
+                let gamma = self.gamma_of(ch);
                 let beta = self.beta.as_ref().map_or(0.0, |v| v[ch] as f64);
-                scale[ch] = (gamma * inv_std) as f32;
-                shift[ch] = (beta - mean * gamma * inv_std) as f32;
+                m.scale[ch] = (gamma * inv_std) as f32;
+                m.shift[ch] = (beta - mean * gamma * inv_std) as f32;
             }
         }
-        (scale, shift)
+        m
     }
+
+    fn gamma_of(&self, ch: usize) -> f64 {
+        self.gamma.as_ref().map_or(1.0, |v| v[ch] as f64)
+    }
+}
+
+/// A GroupNorm's statistics over its rows: per group the mean and `1/√(var + ε)`, and the
+/// per-channel affine `scale · x + shift` they make with γ and β.
+#[derive(Debug, Clone)]
+struct Moments {
+    mean: Vec<f64>,
+    inv_std: Vec<f64>,
+    scale: Vec<f32>,
+    shift: Vec<f32>,
 }
 
 /// Column sums and sums of squares, accumulated in f32 over blocks of rows and in f64 across
@@ -237,6 +266,26 @@ impl EdgeConv {
 
     /// # Shapes: x `[N, C]`, graph `[N, k]` → `[N, C_out]` (max over the k neighbours).
     fn forward(&self, x: &[f32], graph: &[u32], k: usize) -> Vec<f32> {
+        let n = x.len() / self.c_in;
+        let (mut e, stats) = self.edges(x, graph, k);
+        let (scale, shift) = self.first.norm.affine(&stats, k * n);
+        let Some((last, middle)) = self.rest.split_last() else {
+            return leaky_affine_max(&e, &scale, &shift, k);
+        };
+        leaky_affine(&mut e, &scale, &shift);
+        for b in middle {
+            e = b.lin.forward(&e, k * n);
+            b.activate(&mut e, b.lin.d_out);
+        }
+        let y = last.lin.forward(&e, k * n);
+        let rows = k * n;
+        let (scale, shift) = last.norm.affine(&ColumnStats::of(&y, last.lin.d_out), rows);
+        leaky_affine_max(&y, &scale, &shift, k)
+    }
+
+    /// The first block's linear map of every edge, `W₁x_j + (W₂ − W₁)x_i`, and its column
+    /// statistics. # Shapes: x `[N, C]`, graph `[N, k]` → neighbour-major `[k · N, C_out]`.
+    fn edges(&self, x: &[f32], graph: &[u32], k: usize) -> (Vec<f32>, ColumnStats) {
         let (n, c_in, c) = (x.len() / self.c_in, self.c_in, self.first.lin.d_out);
         let mut per_j = vec![0.0; n * c];
         let mut per_i = vec![0.0; n * c];
@@ -265,19 +314,7 @@ impl EdgeConv {
                 stats.add(&mut bs, &mut bq);
             }
         }
-        let (scale, shift) = self.first.norm.affine(&stats, k * n);
-        let Some((last, middle)) = self.rest.split_last() else {
-            return leaky_affine_max(&e, &scale, &shift, k);
-        };
-        leaky_affine(&mut e, &scale, &shift);
-        for b in middle {
-            e = b.lin.forward(&e, k * n);
-            b.activate(&mut e, b.lin.d_out);
-        }
-        let y = last.lin.forward(&e, k * n);
-        let rows = k * n;
-        let (scale, shift) = last.norm.affine(&ColumnStats::of(&y, last.lin.d_out), rows);
-        leaky_affine_max(&y, &scale, &shift, k)
+        (e, stats)
     }
 }
 
@@ -300,6 +337,8 @@ pub struct CpuNet {
     h_hat_f: Dense,
     head: [Dense; 3],
     head_out: Dense,
+    /// The training-only dense head.
+    aux: Dense,
     keypoints: usize,
     key_width: usize,
     use_offsets: bool,
@@ -334,6 +373,7 @@ impl CpuNet {
                 Dense::of(&net.head3)?,
             ],
             head_out: Dense::of(&net.head_out)?,
+            aux: Dense::of(&net.aux)?,
             keypoints: net.keypoints,
             key_width: net.key_width,
             use_offsets: net.use_offsets,
@@ -444,8 +484,36 @@ impl CpuNet {
 
 /// `dst[m, n] (+)= lhs[m, k] · rhs[k, n]`, row-major, through `gemm`.
 fn matmul(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usize, add: bool) {
+    product(dst, lhs, rhs, [m, k, n], [false, false], add);
+}
+
+/// `dst[m, n] (+)= lhs[k, m]ᵀ · rhs[k, n]` (a weight's gradient: inputᵀ · output gradient).
+fn matmul_tn(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usize, add: bool) {
+    product(dst, lhs, rhs, [m, k, n], [true, false], add);
+}
+
+/// `dst[m, n] (+)= lhs[m, k] · rhs[n, k]ᵀ` (an input's gradient: output gradient · weightᵀ).
+fn matmul_nt(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usize, add: bool) {
+    product(dst, lhs, rhs, [m, k, n], [false, true], add);
+}
+
+/// The product of row-major operands, either of them read transposed, through `gemm`.
+fn product(
+    dst: &mut [f32],
+    lhs: &[f32],
+    rhs: &[f32],
+    [m, k, n]: [usize; 3],
+    [lhs_t, rhs_t]: [bool; 2],
+    add: bool,
+) {
     assert!(dst.len() == m * n && lhs.len() == m * k && rhs.len() == k * n);
     if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !add {
+            dst.fill(0.0);
+        }
         return;
     }
     let parallelism = if m * n * k >= PARALLEL_WORK && rayon::current_num_threads() > 1 {
@@ -453,8 +521,13 @@ fn matmul(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usiz
     } else {
         gemm::Parallelism::None
     };
-    // SAFETY: the three buffers hold exactly m·n, m·k and k·n elements (asserted above), laid
-    // out row-major with unit column strides, and dst does not alias the inputs (&mut).
+    // (column stride, row stride) of an operand stored row-major as [rows, cols] and read as
+    // its transpose or as it is.
+    let (lhs_cs, lhs_rs) = if lhs_t { (m, 1) } else { (1, k) };
+    let (rhs_cs, rhs_rs) = if rhs_t { (k, 1) } else { (1, n) };
+    // SAFETY: the three buffers hold exactly m·n, m·k and k·n elements (asserted above); the
+    // strides address [m, k] and [k, n] within them (read as stored or transposed) and dst
+    // row-major; dst does not alias the inputs (&mut).
     unsafe {
         gemm::gemm(
             m,
@@ -465,11 +538,11 @@ fn matmul(dst: &mut [f32], lhs: &[f32], rhs: &[f32], m: usize, k: usize, n: usiz
             n as isize,
             add,
             lhs.as_ptr(),
-            1,
-            k as isize,
+            lhs_cs as isize,
+            lhs_rs as isize,
             rhs.as_ptr(),
-            1,
-            n as isize,
+            rhs_cs as isize,
+            rhs_rs as isize,
             1.0,
             1.0,
             false,
@@ -661,6 +734,30 @@ kernel! {
                     let t = a * v + b;
                     let t = if t >= 0.0 { t } else { slope * t };
                     *o = o.max(t);
+                }
+            }
+        }
+    }
+}
+
+kernel! {
+    /// [`leaky_affine_max_into`], also writing which slab each maximum came from (the first
+    /// of equal maxima) into `arg` `[N, C]`: where the backward pass sends the gradient.
+    fn leaky_affine_argmax_into(y: &[f32], scale: &[f32], shift: &[f32], out: &mut [f32], arg: &mut [u32]) {
+        let slope = SLOPE as f32;
+        let c = scale.len();
+        out.fill(f32::NEG_INFINITY);
+        arg.fill(0);
+        for (s, slab) in y.chunks_exact(out.len()).enumerate() {
+            let s = s as u32;
+            for ((row, o), a) in slab.chunks_exact(c).zip(out.chunks_exact_mut(c)).zip(arg.chunks_exact_mut(c)) {
+                for ((((v, sc), sh), o), a) in row.iter().zip(scale).zip(shift).zip(o.iter_mut()).zip(a.iter_mut()) {
+                    let t = sc * v + sh;
+                    let t = if t >= 0.0 { t } else { slope * t };
+                    if t > *o {
+                        *o = t;
+                        *a = s;
+                    }
                 }
             }
         }

@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::input::{Axes, prepare_for};
-use crate::network::{DropoutMasks, InputTensors, PoseNet};
+use crate::network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, PoseNet};
 use crate::train::candidates::{DEFAULT_NEAR, training_bins};
 use crate::train::loss::info_nce_weighted;
 use crate::train::pool::PooledView;
@@ -275,6 +275,20 @@ pub struct Trainer {
     pub model: ModelConfig,
     pub train: TrainConfig,
     pub device: Device,
+    /// On the CPU, steps run [`CpuNet`]'s hand-written backward pass (burn's autodiff
+    /// elsewhere; both feed burn's Adam the same gradients).
+    cpu: bool,
+}
+
+/// What one step took.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Learned {
+    /// The batch's mean loss.
+    pub loss: f32,
+    /// Forward and backward passes (the gradients).
+    pub gradients: std::time::Duration,
+    /// The optimiser's update.
+    pub update: std::time::Duration,
 }
 
 /// Largest batch of one step (memory grows with it; the shipped runs use 1).
@@ -302,6 +316,7 @@ impl Trainer {
         device: &Device,
     ) -> Result<Self, ModelError> {
         train.validate()?;
+        let cpu = *device == Device::flex();
         let device = device.clone().autodiff();
         device.seed(train.seed);
         // burn draws parameter ids at random; a run's ids are its own, numbered in module order,
@@ -314,6 +329,7 @@ impl Trainer {
             model,
             train,
             device,
+            cpu,
         })
     }
 
@@ -357,35 +373,104 @@ impl Trainer {
             return Err(ModelError::Config("the training pool is empty".into()));
         }
         let mut rng = step_rng(self.train.seed, self.step);
-        let mut total: Option<Tensor<1>> = None;
+        let mut samples = Vec::with_capacity(self.train.batch);
+        let mut masks = Vec::with_capacity(self.train.batch);
         for _ in 0..self.train.batch {
             let sample = draw_sample(pool, spec, &self.model, &self.train, &mut rng)?;
-            let loss = self.sample_loss(&sample, &mut rng);
-            total = Some(match total {
-                Some(t) => t + loss,
-                None => loss,
-            });
+            masks.push(self.masks(sample.input.candidates, &mut rng));
+            samples.push(sample);
         }
-        let loss = total.expect("batch ≥ 1") / self.train.batch as f32;
-        let value = scalar(&loss)?;
-        self.apply(loss);
-        Ok(value)
+        Ok(self.learn(&samples, &masks)?.loss)
     }
 
-    /// The loss of one sample (with dropout): InfoNCE with the true candidate first (each logit
-    /// shifted by its log-weight), plus `aux_weight` × the dense loss.
+    /// Steps by burn's autodiff even on the CPU (to compare the two: benchmarks, tests).
+    pub fn with_autodiff(mut self) -> Self {
+        self.cpu = false;
+        self
+    }
+
+    /// Dropout masks for a sample of `candidates` candidates.
+    pub fn masks(&self, candidates: usize, rng: &mut impl Rng) -> DropoutMasks {
+        DropoutMasks::sample(rng, candidates, &self.net, &self.model)
+    }
+
+    /// One optimisation step on these samples and masks (their mean loss): on the CPU by the
+    /// hand-written backward pass, elsewhere by burn's autodiff. A non-finite loss is an error
+    /// and leaves the weights as they were.
+    pub fn learn(
+        &mut self,
+        samples: &[Sample],
+        masks: &[DropoutMasks],
+    ) -> Result<Learned, ModelError> {
+        if samples.is_empty() || samples.len() != masks.len() {
+            return Err(ModelError::Config(format!(
+                "a step needs at least one sample and one set of masks per sample ({} samples, {} masks)",
+                samples.len(),
+                masks.len()
+            )));
+        }
+        let batch = samples.iter().zip(masks);
+        let start = std::time::Instant::now();
+        let scale = 1.0 / samples.len() as f32;
+        let (loss, grads) = if self.cpu {
+            let net = CpuNet::of(&self.net)?;
+            let mut grads = CpuGrads::zeros(&net);
+            let mut total = 0.0f32;
+            for (s, m) in batch {
+                total += net.learn(&s.input, m, &self.terms(s), scale, &mut grads)?;
+            }
+            let loss = finite(total * scale)?;
+            (loss, grads.into_params(&self.net, &Device::flex()))
+        } else {
+            let mut total: Option<Tensor<1>> = None;
+            for (s, m) in batch {
+                let loss = self.loss(s, m);
+                total = Some(match total {
+                    Some(t) => t + loss,
+                    None => loss,
+                });
+            }
+            let loss = total.expect("batch ≥ 1").mul_scalar(scale);
+            let value = scalar(&loss)?;
+            (
+                value,
+                GradientsParams::from_grads(loss.backward(), &self.net),
+            )
+        };
+        let gradients = start.elapsed();
+        self.update(grads);
+        Ok(Learned {
+            loss,
+            gradients,
+            update: start.elapsed() - gradients,
+        })
+    }
+
+    fn terms<'a>(&self, s: &'a Sample) -> LossTerms<'a> {
+        LossTerms {
+            log_weights: &s.log_weights,
+            aux: (self.train.aux_weight != 0.0).then_some((
+                s.aux_targets.as_slice(),
+                s.aux_weights.as_slice(),
+                self.train.aux_weight,
+            )),
+        }
+    }
+
+    /// The loss of one sample on burn's autodiff (drawing its dropout masks from `rng`):
+    /// InfoNCE with the true candidate first (each logit shifted by its log-weight), plus
+    /// `aux_weight` × the dense loss.
     pub fn sample_loss(&self, sample: &Sample, rng: &mut impl Rng) -> Tensor<1> {
+        let masks = self.masks(sample.input.candidates, rng);
+        self.loss(sample, &masks)
+    }
+
+    /// [`Self::sample_loss`] with given masks.
+    pub fn loss(&self, sample: &Sample, masks: &DropoutMasks) -> Tensor<1> {
         let t = InputTensors::new(&sample.input, &self.device);
-        let masks = DropoutMasks::sample(
-            rng,
-            sample.input.candidates,
-            &self.net,
-            &self.model,
-            &self.device,
-        );
         let (logits, aux) = self
             .net
-            .forward_train(&t, &masks, self.train.aux_weight != 0.0);
+            .forward_train(&t, masks, self.train.aux_weight != 0.0);
         let loss = info_nce_weighted(logits, &sample.log_weights);
         let Some(aux) = aux else {
             return loss;
@@ -404,9 +489,27 @@ impl Trainer {
         loss + dense.mul_scalar(self.train.aux_weight)
     }
 
-    /// Back-propagates `loss` and takes one Adam step.
+    /// The gradients of one sample's loss by the hand-written CPU backward pass, as burn's
+    /// `GradientsParams` (what [`Self::learn`] feeds Adam; for comparing with
+    /// `GradientsParams::from_grads(self.loss(..).backward(), &self.net)`).
+    pub fn cpu_gradients(
+        &self,
+        sample: &Sample,
+        masks: &DropoutMasks,
+    ) -> Result<(f32, GradientsParams), ModelError> {
+        let net = CpuNet::of(&self.net)?;
+        let mut grads = CpuGrads::zeros(&net);
+        let loss = net.learn(&sample.input, masks, &self.terms(sample), 1.0, &mut grads)?;
+        Ok((loss, grads.into_params(&self.net, &Device::flex())))
+    }
+
+    /// Back-propagates `loss` (burn's autodiff) and takes one Adam step.
     pub fn apply(&mut self, loss: Tensor<1>) {
-        let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+        self.update(GradientsParams::from_grads(loss.backward(), &self.net));
+    }
+
+    /// One Adam step with these gradients.
+    fn update(&mut self, grads: GradientsParams) {
         let lr = self.train.lr_at(self.step);
         let net = self.net.clone();
         self.net = self.optim.step(lr, net, grads);
@@ -416,6 +519,16 @@ impl Trainer {
     /// The weights for inference (no autodiff).
     pub fn inference_net(&self) -> PoseNet {
         self.net.valid()
+    }
+}
+
+fn finite(loss: f32) -> Result<f32, ModelError> {
+    if loss.is_finite() {
+        Ok(loss)
+    } else {
+        Err(ModelError::Numerics(format!(
+            "the loss is {loss}: lower the learning rate"
+        )))
     }
 }
 
