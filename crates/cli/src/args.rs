@@ -348,6 +348,12 @@ pub struct TrainArgs {
     /// Where the network runs: cpu (or gpu, in a build with the wgpu feature).
     #[arg(long, default_value = "cpu")]
     pub device: String,
+    /// Worker threads for the pool, the steps' matrix products and validation (default: all
+    /// cores). Where the cores are hyper-threads of fewer physical ones, 1 can be faster: on the
+    /// 2-vCPU development machine a cpu-config step at 128 candidates takes 34 ms with 1 and
+    /// 60 ms with 2 (docs/training.md).
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 /// The decision rule, shared by predict and eval.

@@ -231,6 +231,15 @@ fn plot_loss(out: &Path) -> Result<()> {
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
+    if let Some(n) = a.threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| anyhow::anyhow!("cannot set up {n} threads: {e}"))?;
+    }
     let device = device_by_name(&a.device)?;
     let ds = BopDataset::new(&a.data);
     let run_file = a.out.join(RUN_FILE);

@@ -415,6 +415,8 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
             "3",
             "--variants",
             "1",
+            "--threads",
+            "1",
         ])
     };
     let o = tiny_run(r);
@@ -480,6 +482,8 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert!(stdout(&o).contains("at step 6"), "{}", stdout(&o));
     let o = opde(&["train", "--data", d, "--out", r, "--steps", "2"]);
     assert_one_line_error(&o, &["already holds a run", "--resume"]);
+    let o = opde(&["train", "--data", d, "--out", r, "--threads", "0"]);
+    assert_one_line_error(&o, &["--threads must be at least 1"]);
     // A fine-tune from that model with keypoints on the part's cue.
     let cue = root.join("cue.json");
     let o = opde(&[
