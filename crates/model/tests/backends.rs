@@ -7,7 +7,7 @@
 fn wgpu_logits_match_the_cpu_backend() {
     use burn::prelude::*;
     use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
-    use opde_model::{InputTensors, ModelConfig, device_by_name, prepare};
+    use opde_model::{Axes, InputTensors, ModelConfig, device_by_name, prepare};
 
     use crate::fixture::{seen_by, spec_of, stepped_shaft};
 
@@ -26,7 +26,8 @@ fn wgpu_logits_match_the_cpu_backend() {
         UnitQuaternion::from_euler_angles(1.0, 0.4, -0.7),
     );
     let cfg = ModelConfig::cpu();
-    let x = prepare(&seen_by(&mesh, &init, 8000, 1), &spec, &init, &cfg, 1).expect("prepares");
+    let cloud = seen_by(&mesh, &init, 8000, 1);
+    let x = prepare(&cloud, &spec, &init, &cfg, Axes::Initial, 1).expect("prepares");
     cpu.seed(3);
     let net = cfg.init(32, &cpu).expect("valid");
     let on_gpu = net.clone().to_device(&gpu);
