@@ -244,14 +244,17 @@ impl Norm {
     fn backward(&self, t: &NormTape, d: &mut [f32], grad: &mut NormGrad) {
         let c = t.m.scale.len();
         let (groups, per) = (self.groups, c / self.groups);
-        leaky_back(d, &t.pre, &t.m.scale, &t.m.shift);
         // Per-channel mean and 1/σ, for x̂ = (pre − mean)·inv.
         let mean: Vec<f32> = (0..c).map(|ch| t.m.mean[ch / per] as f32).collect();
         let inv: Vec<f32> = (0..c).map(|ch| t.m.inv_std[ch / per] as f32).collect();
         let (mut sum_d, mut sum_dx) = (vec![0.0f64; c], vec![0.0f64; c]);
         let (mut bs, mut bq) = (vec![0.0f32; c], vec![0.0f32; c]);
-        for (dd, pp) in d.chunks(STATS_BLOCK * c).zip(t.pre.chunks(STATS_BLOCK * c)) {
-            grad_sums(dd, pp, &mean, &inv, &mut bs, &mut bq);
+        let affine = [t.m.scale.as_slice(), &t.m.shift, &mean, &inv];
+        for (dd, pp) in d
+            .chunks_mut(STATS_BLOCK * c)
+            .zip(t.pre.chunks(STATS_BLOCK * c))
+        {
+            leaky_grad_sums(dd, pp, affine, &mut bs, &mut bq);
             for ch in 0..c {
                 sum_d[ch] += bs[ch] as f64;
                 sum_dx[ch] += bq[ch] as f64;
@@ -794,29 +797,22 @@ kernel! {
 }
 
 kernel! {
-    /// `d *= LeakyReLU′(scale · pre + shift)` (burn's `0.2·x + 0.8·relu(x)`: 1 above 0, 0.2
-    /// at and below).
-    fn leaky_back(d: &mut [f32], pre: &[f32], scale: &[f32], shift: &[f32]) {
+    /// Through the LeakyReLU, `d *= LeakyReLU′(scale · pre + shift)` (burn's `0.2·x +
+    /// 0.8·relu(x)`: 1 above 0, 0.2 at and below), in place, and adds the column sums of that
+    /// `d` and of `d · (pre − mean) · inv` into `s` and `q`. `affine`: scale, shift, mean, inv
+    /// per channel.
+    fn leaky_grad_sums(d: &mut [f32], pre: &[f32], affine: [&[f32]; 4], s: &mut [f32], q: &mut [f32]) {
         let slope = SLOPE as f32;
-        let c = scale.len();
-        for (dr, pr) in d.chunks_exact_mut(c).zip(pre.chunks_exact(c)) {
-            for (((d, p), a), b) in dr.iter_mut().zip(pr).zip(scale).zip(shift) {
-                if a * p + b <= 0.0 {
-                    *d *= slope;
-                }
-            }
-        }
-    }
-}
-
-kernel! {
-    /// Adds the column sums of `d` and of `d · (pre − mean) · inv` into `s` and `q`.
-    fn grad_sums(d: &[f32], pre: &[f32], mean: &[f32], inv: &[f32], s: &mut [f32], q: &mut [f32]) {
+        let [scale, shift, mean, inv] = affine;
         let c = s.len();
-        for (dr, pr) in d.chunks_exact(c).zip(pre.chunks_exact(c)) {
-            for (((((d, p), m), i), s), q) in dr.iter().zip(pr).zip(mean).zip(inv).zip(s.iter_mut()).zip(q.iter_mut()) {
-                *s += d;
-                *q += d * (p - m) * i;
+        for (dr, pr) in d.chunks_exact_mut(c).zip(pre.chunks_exact(c)) {
+            let per_channel = scale.iter().zip(shift).zip(mean.iter().zip(inv));
+            let sums = s.iter_mut().zip(q.iter_mut());
+            for (((g, p), ((a, b), (m, i))), (s, q)) in dr.iter_mut().zip(pr).zip(per_channel).zip(sums) {
+                let v = if a * p + b <= 0.0 { *g * slope } else { *g };
+                *g = v;
+                *s += v;
+                *q += v * (p - m) * i;
             }
         }
     }
