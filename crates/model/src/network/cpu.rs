@@ -407,12 +407,7 @@ impl CpuNet {
 
     /// The encoder's per-point features. # Shapes: `[N, f]`.
     fn encode(&self, x: &PreparedInput, n: usize) -> Vec<f32> {
-        let points: Vec<f32> = x
-            .points_norm
-            .iter()
-            .zip(&x.normals)
-            .flat_map(|(p, v)| [p.x, p.y, p.z, v.x, v.y, v.z])
-            .collect();
+        let points = point_rows(x);
         let k = self.k;
         let x1 = self.e1.forward(&points, &x.xyz_graph, k);
         let g2 = self.dynamic.then(|| feature_graph(&x1, n, k));
@@ -423,28 +418,28 @@ impl CpuNet {
         let x3 = self
             .e3
             .forward(&x2, g3.as_deref().unwrap_or(&x.xyz_graph), k);
-        let c = x1.len() / n;
-        let mut local = Vec::with_capacity(3 * c * n);
-        for i in 0..n {
-            for part in [&x1, &x2, &x3] {
-                local.extend_from_slice(&part[i * c..][..c]);
-            }
-        }
+        let local = local_rows([&x1, &x2, &x3], n);
         // The global feature: GroupNorm + LeakyReLU, max over the rows, never stored per row.
         let g = self.global.lin.d_out;
         let y = self.global.lin.forward(&local, n);
         let (scale, shift) = self.global.norm.affine(&ColumnStats::of(&y, g), n);
         let global = leaky_affine_max(&y, &scale, &shift, n);
-        // W_l·local + W_g·global: the global half one row, added to every row.
-        let f = self.out.lin.d_out;
+        let mut y = self.out_mapped(&local, &global, n);
+        self.out.activate(&mut y, self.out.lin.d_out);
+        y
+    }
+
+    /// The output block's linear map of `[local, global]` as `W_l·local + W_g·global`: the
+    /// global half one row, added to every row. # Shapes: `[N, 3c]`, `[g]` → `[N, f]`.
+    fn out_mapped(&self, local: &[f32], global: &[f32], n: usize) -> Vec<f32> {
+        let (f, g) = (self.out.lin.d_out, global.len());
         let mut row = vec![0.0; f];
-        matmul(&mut row, &global, &self.out_global, 1, g, f, false);
+        matmul(&mut row, global, &self.out_global, 1, g, f, false);
         let mut y = vec![0.0; n * f];
         for r in y.chunks_exact_mut(f) {
             r.copy_from_slice(&row);
         }
-        matmul(&mut y, &local, &self.out_local, n, 3 * c, f, true);
-        self.out.activate(&mut y, f);
+        matmul(&mut y, local, &self.out_local, n, local.len() / n, f, true);
         y
     }
 
@@ -480,6 +475,28 @@ impl CpuNet {
         }
         self.head_out.forward(&h, c)
     }
+}
+
+/// The encoder's input rows, xyz + normal. # Shapes: `[N, 6]`.
+fn point_rows(x: &PreparedInput) -> Vec<f32> {
+    x.points_norm
+        .iter()
+        .zip(&x.normals)
+        .flat_map(|(p, v)| [p.x, p.y, p.z, v.x, v.y, v.z])
+        .collect()
+}
+
+/// The three edge convolutions' outputs side by side per point.
+/// # Shapes: 3 × `[N, c]` → `[N, 3c]`.
+fn local_rows(parts: [&[f32]; 3], n: usize) -> Vec<f32> {
+    let c = parts[0].len() / n;
+    let mut local = Vec::with_capacity(3 * c * n);
+    for i in 0..n {
+        for part in parts {
+            local.extend_from_slice(&part[i * c..][..c]);
+        }
+    }
+    local
 }
 
 /// `dst[m, n] (+)= lhs[m, k] · rhs[k, n]`, row-major, through `gemm`.

@@ -16,7 +16,8 @@ use burn::tensor::TensorData;
 
 use super::{
     Block, ColumnStats, CpuNet, Dense, EdgeConv, Moments, Norm, STATS_BLOCK, feature_graph,
-    gelu_coefficients, leaky_affine, leaky_affine_argmax_into, matmul, matmul_nt, matmul_tn,
+    gelu_coefficients, leaky_affine, leaky_affine_argmax_into, local_rows, matmul, matmul_nt,
+    matmul_tn, point_rows,
 };
 use crate::ModelError;
 use crate::input::PreparedInput;
@@ -504,12 +505,7 @@ impl CpuNet {
 
     /// [`CpuNet::encode`] with its tape.
     fn encode_train(&self, x: &PreparedInput, n: usize) -> (Vec<f32>, EncoderTape) {
-        let points: Vec<f32> = x
-            .points_norm
-            .iter()
-            .zip(&x.normals)
-            .flat_map(|(p, v)| [p.x, p.y, p.z, v.x, v.y, v.z])
-            .collect();
+        let points = point_rows(x);
         let k = self.k;
         let (x1, t1) = self.e1.forward_train(&points, &x.xyz_graph, k);
         let g2 = self.dynamic.then(|| feature_graph(&x1, n, k));
@@ -520,13 +516,7 @@ impl CpuNet {
         let (x3, t3) = self
             .e3
             .forward_train(&x2, g3.as_deref().unwrap_or(&x.xyz_graph), k);
-        let c = x1.len() / n;
-        let mut local = Vec::with_capacity(3 * c * n);
-        for i in 0..n {
-            for part in [&x1, &x2, &x3] {
-                local.extend_from_slice(&part[i * c..][..c]);
-            }
-        }
+        let local = local_rows([&x1, &x2, &x3], n);
         let g = self.global.lin.d_out;
         let global_pre = self.global.norm.tape(self.global.lin.forward(&local, n), g);
         let mut global = vec![0.0; g];
@@ -539,15 +529,10 @@ impl CpuNet {
             &mut global,
             &mut global_arg,
         );
-        let f = self.out.lin.d_out;
-        let mut row = vec![0.0; f];
-        matmul(&mut row, &global, &self.out_global, 1, g, f, false);
-        let mut y = vec![0.0; n * f];
-        for r in y.chunks_exact_mut(f) {
-            r.copy_from_slice(&row);
-        }
-        matmul(&mut y, &local, &self.out_local, n, 3 * c, f, true);
-        let out = self.out.norm.tape(y, f);
+        let out = self
+            .out
+            .norm
+            .tape(self.out_mapped(&local, &global, n), self.out.lin.d_out);
         let features = out.activated();
         let tape = EncoderTape {
             points,
