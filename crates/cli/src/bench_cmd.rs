@@ -117,9 +117,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
                 let start = Instant::now();
                 let step = trainer.learn(&samples, &masks)?;
                 let total = start.elapsed();
-                if !step.loss.is_finite() {
-                    bail!("the loss went non-finite ({})", step.loss);
-                }
                 Ok(vec![
                     ("gradients", step.gradients),
                     ("update", step.update),

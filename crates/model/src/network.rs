@@ -339,12 +339,7 @@ pub struct InputTensors {
 impl InputTensors {
     pub fn new(x: &PreparedInput, device: &Device) -> Self {
         let n = x.points_norm.len();
-        let pts: Vec<f32> = x
-            .points_norm
-            .iter()
-            .zip(&x.normals)
-            .flat_map(|(p, v)| [p.x, p.y, p.z, v.x, v.y, v.z])
-            .collect();
+        let pts = cpu::point_rows(x);
         let k = x.xyz_graph.len() / n.max(1);
         let graph: Vec<i64> = x.xyz_graph.iter().map(|&i| i as i64).collect();
         let nb: Vec<i64> = x.neighbours.iter().map(|&i| i as i64).collect();

@@ -478,7 +478,7 @@ impl CpuNet {
 }
 
 /// The encoder's input rows, xyz + normal. # Shapes: `[N, 6]`.
-fn point_rows(x: &PreparedInput) -> Vec<f32> {
+pub(super) fn point_rows(x: &PreparedInput) -> Vec<f32> {
     x.points_norm
         .iter()
         .zip(&x.normals)

@@ -413,14 +413,8 @@ impl Trainer {
         let start = std::time::Instant::now();
         let scale = 1.0 / samples.len() as f32;
         let (loss, grads) = if self.cpu {
-            let net = CpuNet::of(&self.net)?;
-            let mut grads = CpuGrads::zeros(&net);
-            let mut total = 0.0f32;
-            for (s, m) in batch {
-                total += net.learn(&s.input, m, &self.terms(s), scale, &mut grads)?;
-            }
-            let loss = finite(total * scale)?;
-            (loss, grads.into_params(&self.net, &Device::flex()))
+            let (total, grads) = self.cpu_batch_gradients(batch, scale)?;
+            (finite(total * scale)?, grads)
         } else {
             let mut total: Option<Tensor<1>> = None;
             for (s, m) in batch {
@@ -497,10 +491,23 @@ impl Trainer {
         sample: &Sample,
         masks: &DropoutMasks,
     ) -> Result<(f32, GradientsParams), ModelError> {
+        self.cpu_batch_gradients(std::iter::once((sample, masks)), 1.0)
+    }
+
+    /// The samples' summed losses and, each scaled by `scale`, their summed gradients by the
+    /// hand-written CPU backward pass.
+    fn cpu_batch_gradients<'a>(
+        &self,
+        batch: impl Iterator<Item = (&'a Sample, &'a DropoutMasks)>,
+        scale: f32,
+    ) -> Result<(f32, GradientsParams), ModelError> {
         let net = CpuNet::of(&self.net)?;
         let mut grads = CpuGrads::zeros(&net);
-        let loss = net.learn(&sample.input, masks, &self.terms(sample), 1.0, &mut grads)?;
-        Ok((loss, grads.into_params(&self.net, &Device::flex())))
+        let mut total = 0.0f32;
+        for (s, m) in batch {
+            total += net.learn(&s.input, m, &self.terms(s), scale, &mut grads)?;
+        }
+        Ok((total, grads.into_params(&self.net, &Device::flex())))
     }
 
     /// Back-propagates `loss` (burn's autodiff) and takes one Adam step.
@@ -522,6 +529,7 @@ impl Trainer {
     }
 }
 
+/// `loss`, or an error where training has diverged.
 fn finite(loss: f32) -> Result<f32, ModelError> {
     if loss.is_finite() {
         Ok(loss)
@@ -539,10 +547,9 @@ pub fn scalar(t: &Tensor<1>) -> Result<f32, ModelError> {
         .into_data()
         .try_to_vec::<f32>()
         .map_err(|e| ModelError::Numerics(format!("{e:?}")))?;
-    match v.first() {
-        Some(x) if x.is_finite() => Ok(*x),
-        other => Err(ModelError::Numerics(format!(
-            "the loss is {other:?}: lower the learning rate"
-        ))),
-    }
+    let value = v
+        .first()
+        .copied()
+        .ok_or_else(|| ModelError::Numerics("the loss tensor is empty".into()))?;
+    finite(value)
 }

@@ -248,7 +248,11 @@ impl Norm {
         // Per-channel mean and 1/σ, for x̂ = (pre − mean)·inv.
         let mean: Vec<f32> = (0..c).map(|ch| t.m.mean[ch / per] as f32).collect();
         let inv: Vec<f32> = (0..c).map(|ch| t.m.inv_std[ch / per] as f32).collect();
-        let (mut sum_d, mut sum_dx) = (vec![0.0f64; c], vec![0.0f64; c]);
+        // Column sums of dy (`sum`) and of dy·x̂ (`sq`), in f32 per block and f64 across.
+        let mut sums = ColumnStats {
+            sum: vec![0.0; c],
+            sq: vec![0.0; c],
+        };
         let (mut bs, mut bq) = (vec![0.0f32; c], vec![0.0f32; c]);
         let affine = [t.m.scale.as_slice(), &t.m.shift, &mean, &inv];
         for (dd, pp) in d
@@ -256,20 +260,16 @@ impl Norm {
             .zip(t.pre.chunks(STATS_BLOCK * c))
         {
             leaky_grad_sums(dd, pp, affine, &mut bs, &mut bq);
-            for ch in 0..c {
-                sum_d[ch] += bs[ch] as f64;
-                sum_dx[ch] += bq[ch] as f64;
-            }
-            bs.fill(0.0);
-            bq.fill(0.0);
+            sums.add(&mut bs, &mut bq);
         }
+        let (sum_d, sum_dx) = (&sums.sum, &sums.sq);
         if let Some(g) = &mut grad.gamma {
-            for (g, s) in g.iter_mut().zip(&sum_dx) {
+            for (g, s) in g.iter_mut().zip(sum_dx) {
                 *g += *s as f32;
             }
         }
         if let Some(b) = &mut grad.beta {
-            for (b, s) in b.iter_mut().zip(&sum_d) {
+            for (b, s) in b.iter_mut().zip(sum_d) {
                 *b += *s as f32;
             }
         }
@@ -458,8 +458,11 @@ impl CpuNet {
             )));
         }
         let encoded = (self.use_features || terms.aux.is_some()).then(|| self.encode_train(x, n));
-        let features = encoded.as_ref().map(|(f, _)| f.as_slice());
-        let (logits, st) = self.score_train(x, features.filter(|_| self.use_features), masks);
+        let scored = encoded
+            .as_ref()
+            .map(|(f, _)| f.as_slice())
+            .filter(|_| self.use_features);
+        let (logits, st) = self.score_train(x, scored, masks);
 
         // InfoNCE: logsumexp(l) − l₀ with l = logits + log-weights; dl = softmax(l) − e₀.
         let l: Vec<f32> = logits
@@ -476,12 +479,11 @@ impl CpuNet {
             .collect();
         dlogits[0] -= scale;
 
-        let scored = features.filter(|_| self.use_features);
         grads.used.offsets |= self.use_offsets;
         grads.used.features |= scored.is_some();
         grads.used.aux |= terms.aux.is_some();
         let mut d_features = self.score_backward(x, scored, masks, &st, &dlogits, grads);
-        if let (Some((f, tape)), Some((target, weight, w_aux))) = (&encoded, terms.aux) {
+        if let (Some((f, _)), Some((target, weight, w_aux))) = (&encoded, terms.aux) {
             // The dense loss Σ w·(aux − target)² / (points on the part).
             let pred = self.aux.forward(f, n);
             let on_part: f32 = weight.iter().step_by(3).sum::<f32>().max(1.0);
@@ -496,8 +498,8 @@ impl CpuNet {
             grads.aux.add(f, &d_pred, &self.aux);
             let df = d_features.get_or_insert_with(|| vec![0.0; f.len()]);
             matmul_nt(df, &d_pred, &self.aux.w, n, 3, self.aux.d_in, true);
-            self.encode_backward(x, tape, df, grads);
-        } else if let (Some((_, tape)), Some(df)) = (&encoded, &d_features) {
+        }
+        if let (Some((_, tape)), Some(df)) = (&encoded, d_features) {
             self.encode_backward(x, tape, df, grads);
         }
         Ok(loss)
@@ -552,19 +554,18 @@ impl CpuNet {
         (features, tape)
     }
 
-    /// The encoder's weights' gradients from that of its features `df` `[N, f]`.
+    /// The encoder's weights' gradients from that of its features `d` `[N, f]`.
     fn encode_backward(
         &self,
         x: &PreparedInput,
         t: &EncoderTape,
-        df: &[f32],
+        mut d: Vec<f32>,
         grads: &mut CpuGrads,
     ) {
         let n = x.points_norm.len();
         let (f, g) = (self.out.lin.d_out, self.global.lin.d_out);
         let local_c = t.local.len() / n;
         // The output block: y = local·W_l + global·W_g (the global row added to every row).
-        let mut d = df.to_vec();
         self.out.norm.backward(&t.out, &mut d, &mut grads.out.norm);
         let mut col = vec![0.0; f];
         add_column_sums(&mut col, &d);
