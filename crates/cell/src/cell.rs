@@ -7,7 +7,7 @@ use std::time::Instant;
 use nalgebra::Point3;
 use opde_data::depth::DepthImage;
 use opde_data::intrinsics::Intrinsics;
-use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
+use opde_geom::{CandidateGrid, Pose, SceneCloud, SymmetryFrame};
 use opde_model::bop_views::case_seed;
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
@@ -105,7 +105,8 @@ pub struct Observation {
     pub cam_from_world: Pose,
     /// The noisy depth, mm (0: no data).
     pub depth_mm: Vec<f32>,
-    pub cloud: PointCloud,
+    /// Indexed once per observation: every detection is cropped from it.
+    pub cloud: SceneCloud,
     pub detections: Vec<Detection>,
 }
 
@@ -403,7 +404,7 @@ impl<'a> Cell<'a> {
             intrinsics: cam.intrinsics,
             cam_from_world: self.cam_from_world,
             depth_mm,
-            cloud,
+            cloud: SceneCloud::new(cloud),
             detections,
         })
     }

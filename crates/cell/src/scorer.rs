@@ -3,7 +3,7 @@
 
 use opde_eval::{Decision, Outcome, Rule, Window};
 use opde_geom::refine::AxisHalves;
-use opde_geom::{Bin, CandidateGrid, PointCloud, Pose, SymmetryFrame};
+use opde_geom::{Bin, CandidateGrid, CropSource, Pose, SymmetryFrame};
 use opde_model::Predictor;
 
 use crate::CellError;
@@ -62,7 +62,7 @@ impl Scorer<'_> {
     /// The belief about the part detected at `cam_from_obj_init` in `cloud`.
     pub fn believe(
         &self,
-        cloud: &PointCloud,
+        cloud: &(impl CropSource + ?Sized),
         cam_from_obj_init: &Pose,
         frame: &SymmetryFrame,
         seed: u64,

@@ -93,7 +93,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
         cam_r_w2c: None,
         cam_t_w2c: None,
     };
-    let cloud = cam.cloud(&depth).map_err(anyhow::Error::msg)?;
+    // Indexed once: every part of the bin is cropped from it.
+    let cloud = opde_geom::SceneCloud::new(cam.cloud(&depth).map_err(anyhow::Error::msg)?);
     outln!(
         "a bin of {} × {} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}, {}",
         a.instances,

@@ -241,7 +241,8 @@ pub fn run(a: PredictArgs) -> Result<()> {
         check_dataset_object(dir, predictor.meta())?;
     }
     let t_load = Instant::now();
-    let cloud = load_scene(&s.scene)?;
+    // Indexed once (part of the load): every pose is cropped from it.
+    let cloud = opde_geom::SceneCloud::new(load_scene(&s.scene)?);
     let load = t_load.elapsed();
     let poses: Vec<InitialPose> = read_poses(&s.poses, s.image)?;
     if let Some(id) = predictor.meta().obj_id

@@ -323,8 +323,10 @@ fn depth_predict(depth: &Path, camera: &Path) -> Outcome {
 fn predict_on(cloud: &PointCloud, poses: &[Pose], model: &Path) -> Outcome {
     let device = opde_model::device_by_name("cpu").map_err(s)?;
     let predictor = Predictor::load(model, &device).map_err(s)?;
+    // Indexed, as `opde predict` crops it.
+    let scene = opde_geom::SceneCloud::new(cloud.clone());
     for (i, pose) in poses.iter().enumerate() {
-        match predictor.predict(cloud, pose, i as u64) {
+        match predictor.predict(&scene, pose, i as u64) {
             Ok(p) => {
                 let mass = [0, 1].map(|r| p.distribution.reflection_mass(r));
                 if !mass.iter().all(|m| m.is_finite()) {

@@ -6,7 +6,7 @@ use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::{GeomError, PointCloud};
+use crate::{CropSource, GeomError, PointCloud};
 
 /// Replaces the points in each cubic voxel of side `voxel_mm` by their mean (normals averaged
 /// and re-normalised). Output order follows the first point of each voxel, so it is deterministic.
@@ -54,7 +54,7 @@ const CROP_BLOCK: usize = 32;
 
 /// Squared distance from `centre`, the one test of every sphere crop here.
 #[inline]
-fn dist2_from(p: &Point3<f32>, centre: &Point3<f32>) -> f32 {
+pub(crate) fn dist2_from(p: &Point3<f32>, centre: &Point3<f32>) -> f32 {
     let (x, y, z) = (p.x - centre.x, p.y - centre.y, p.z - centre.z);
     x * x + y * y + z * z
 }
@@ -90,7 +90,7 @@ pub fn crop_sphere_indices(cloud: &PointCloud, centre: &Point3<f32>, radius_mm: 
 /// inside `near`'s (else it is cut from the whole cloud), so no crop is ever bounded by where
 /// `near` was cut.
 pub fn crop_sphere_within(
-    cloud: &PointCloud,
+    source: &(impl CropSource + ?Sized),
     near: &[usize],
     near_centre: &Point3<f32>,
     near_radius_mm: f32,
@@ -100,12 +100,13 @@ pub fn crop_sphere_within(
     // A thousandth of a millimetre of slack for the rounding at the balls' boundaries.
     if (centre - near_centre).norm() + radius_mm + 1e-3 <= near_radius_mm {
         let r2 = radius_mm * radius_mm;
+        let cloud = source.cloud();
         near.iter()
             .copied()
             .filter(|&i| dist2_from(&cloud.points[i], centre) <= r2)
             .collect()
     } else {
-        crop_sphere_indices(cloud, centre, radius_mm)
+        source.crop_indices(centre, radius_mm)
     }
 }
 

@@ -83,3 +83,82 @@ impl KdIndex {
             .collect()
     }
 }
+
+/// The `k` nearest indexed points of every indexed point (itself first unless it has copies),
+/// and how far each one's `k`-th lies: a graph, and a certificate for nearest-point queries
+/// near a known point.
+pub struct KnnGraph {
+    points: Vec<Point3<f32>>,
+    k: usize,
+    /// # Shapes: `[n · k]`, point-major.
+    rows: Vec<u32>,
+    /// # Shapes: `[n]`: squared distance from each point to its `k`-th nearest.
+    reach2: Vec<f32>,
+}
+
+/// Relative slack on the certificate's squared distances, far above `f32` rounding (~1e-7).
+const CERTIFICATE_SLACK: f32 = 1e-4;
+
+impl KnnGraph {
+    /// The graph of `points` (the set `index` was built from), `k` ≤ the number of points.
+    pub fn new(index: &KdIndex, points: &[Point3<f32>], k: usize) -> Result<Self, GeomError> {
+        if k == 0 || k > points.len() || points.len() != index.len() {
+            return Err(GeomError::TooFew {
+                what: "points for a k-nearest-neighbour graph",
+                asked: k,
+                available: points.len().min(index.len()),
+            });
+        }
+        let mut rows = Vec::with_capacity(points.len() * k);
+        let mut reach2 = Vec::with_capacity(points.len());
+        for p in points {
+            let row = index.nearest_k(p, k);
+            reach2.push(row.last().map_or(0.0, |n| n.dist2));
+            rows.extend(row.iter().map(|n| n.index as u32));
+        }
+        Ok(Self {
+            points: points.to_vec(),
+            k,
+            rows,
+            reach2,
+        })
+    }
+
+    /// # Shapes: `[n · k]`, point-major: the neighbours of point `i` are `[i · k, (i + 1) · k)`.
+    pub fn rows(&self) -> &[u32] {
+        &self.rows
+    }
+
+    pub fn into_rows(self) -> Vec<u32> {
+        self.rows
+    }
+
+    /// The nearest point to `query` (a nearest one at equal distances), found from `start`, an
+    /// indexed point that may lie near the answer (e.g. the answer to a neighbouring query).
+    /// When `query` is less than half as far from `start` as `start`'s `k`-th neighbour, no
+    /// point outside `start`'s row can be nearer than `start` itself (triangle inequality), so
+    /// the row is searched alone; otherwise `index` answers.
+    pub fn nearest_from(&self, index: &KdIndex, query: &Point3<f32>, start: usize) -> Neighbour {
+        let Some(p) = self.points.get(start) else {
+            return index.nearest(query);
+        };
+        let r2 = (query - p).norm_squared();
+        let mut best = Neighbour {
+            index: start,
+            dist2: r2,
+        };
+        if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) >= self.reach2[start] {
+            return index.nearest(query);
+        }
+        for &j in &self.rows[start * self.k..(start + 1) * self.k] {
+            let d = (query - self.points[j as usize]).norm_squared();
+            if d < best.dist2 {
+                best = Neighbour {
+                    index: j as usize,
+                    dist2: d,
+                };
+            }
+        }
+        best
+    }
+}

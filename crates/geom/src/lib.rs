@@ -15,6 +15,7 @@ mod normals;
 mod perturb;
 pub mod pose;
 pub mod refine;
+mod scene;
 mod symmetry;
 
 pub use cloud::{Bounds, PointCloud};
@@ -25,11 +26,12 @@ pub use filter::{
 };
 pub use fps::farthest_point_sampling;
 pub use grid::{Bin, CandidateGrid, MIN_GRID_STEP_DEG};
-pub use knn::{KdIndex, Neighbour};
+pub use knn::{KdIndex, KnnGraph, Neighbour};
 pub use mesh::TriMesh;
 pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals, estimate_normals_at};
 pub use perturb::{PoseNoise, gaussian, perturbed_pose, random_initial_pose};
 pub use pose::Pose;
+pub use scene::{CropSource, SceneCloud};
 pub use symmetry::SymmetryFrame;
 
 pub use nalgebra;

@@ -1,6 +1,7 @@
 use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::{
-    GeomError, PointCloud, crop_sphere, normalise, resample, resample_indices, voxel_downsample,
+    CropSource, GeomError, PointCloud, SceneCloud, crop_sphere, normalise, resample,
+    resample_indices, voxel_downsample,
 };
 use proptest::prelude::*;
 
@@ -47,6 +48,29 @@ proptest! {
             .filter(|&i| (cloud.points[i] - c).norm_squared() <= r * r)
             .collect();
         prop_assert_eq!(opde_geom::crop_sphere_indices(&cloud, &c, r), plain);
+    }
+
+    /// The indexed scene crops what the scan crops, in cloud order, NaN points never: over
+    /// clouds of several block groups (1,024 points each), in random and in row-like order.
+    #[test]
+    fn scene_crops_equal_the_scan(
+        cloud in points(0..3000, 50.0),
+        sorted in any::<bool>(),
+        nan_every in 2usize..400,
+        centre in (-40.0f32..40.0, -40.0f32..40.0, -40.0f32..40.0),
+        r in 0.5f32..60.0,
+    ) {
+        let mut pts = cloud;
+        if sorted {
+            pts.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+        }
+        for p in pts.iter_mut().step_by(nan_every) {
+            p.z = f32::NAN;
+        }
+        let cloud = PointCloud::new(pts);
+        let c = Point3::new(centre.0, centre.1, centre.2);
+        let scene = SceneCloud::new(cloud.clone());
+        prop_assert_eq!(scene.crop_indices(&c, r), opde_geom::crop_sphere_indices(&cloud, &c, r));
     }
 
     /// A crop cut from a pre-cut neighbourhood is the whole cloud's crop, wherever the

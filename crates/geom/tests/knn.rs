@@ -1,5 +1,5 @@
 use opde_geom::nalgebra::Point3;
-use opde_geom::{GeomError, KdIndex};
+use opde_geom::{GeomError, KdIndex, KnnGraph};
 use proptest::prelude::*;
 
 use crate::common::points;
@@ -45,4 +45,46 @@ fn empty_and_nan_clouds_are_rejected() {
         KdIndex::new(&nan),
         Err(GeomError::NoFinitePoints { total: 3 })
     ));
+}
+
+proptest! {
+    /// The graph's nearest point from any start is the index's (the same distance; ties may pick
+    /// another point), whether the certificate holds or the index answers.
+    #[test]
+    fn graph_nearest_from_any_start_equals_the_index(
+        cloud in points(20..400, 50.0),
+        queries in points(1..40, 60.0),
+        k in 3usize..20,
+        start in any::<prop::sample::Index>(),
+    ) {
+        let index = KdIndex::new(&cloud).expect("finite, non-empty");
+        let graph = KnnGraph::new(&index, &cloud, k).expect("k ≤ n");
+        prop_assert_eq!(graph.rows().len(), cloud.len() * k);
+        for q in &queries {
+            let brute = brute_nearest(&cloud, q);
+            // From an arbitrary point, and from the answer's nearest point (where the
+            // certificate usually holds).
+            let near = index.nearest(q).index;
+            for s in [start.index(cloud.len()), near] {
+                let n = graph.nearest_from(&index, q, s);
+                prop_assert!((n.dist2 - brute).abs() <= 1e-3 * brute.max(1.0));
+                prop_assert!(((cloud[n.index] - q).norm_squared() - n.dist2).abs() <= 1e-3 * brute.max(1.0));
+            }
+            // A query next to a point: the certificate's case.
+            let jittered = cloud[near] + (q - cloud[near]) * 1e-3;
+            let n = graph.nearest_from(&index, &jittered, near);
+            prop_assert!((n.dist2 - brute_nearest(&cloud, &jittered)).abs() <= 1e-6);
+        }
+    }
+}
+
+#[test]
+fn a_graph_needs_k_of_its_points() {
+    let cloud = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)];
+    let index = KdIndex::new(&cloud).expect("valid");
+    assert!(matches!(
+        KnnGraph::new(&index, &cloud, 3),
+        Err(GeomError::TooFew { available: 2, .. })
+    ));
+    assert!(KnnGraph::new(&index, &cloud, 0).is_err());
 }

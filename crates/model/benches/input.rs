@@ -6,7 +6,8 @@
 //!
 //! The axis refinement (docs/refinement.md) on a generated Zivid bin of each built-in part on
 //! its exact axis: both halves (view + fits) from the crop, and the `cpu` input stage with and
-//! without it (the crop scans the whole 2.3 M-point cloud in both), and the geometric evidence
+//! without it (the crop scanning the whole 2.3 M-point cloud, or through the scene's index, and
+//! the index's one-off cost per image), and the geometric evidence
 //! of all 720 candidates about the refined halves (docs/evidence.md); and the default pipeline
 //! end to end (crop, refinement, the `cpu` network, the evidence, the distribution).
 //!
@@ -16,7 +17,7 @@
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion};
-use opde_geom::{Bin, CandidateGrid};
+use opde_geom::{Bin, CandidateGrid, SceneCloud};
 use opde_model::{Axes, InputTensors, ModelConfig, prepare, prepare_for};
 use std::hint::black_box;
 
@@ -140,6 +141,7 @@ fn refinement(c: &mut Criterion) {
                 )
             })
         });
+        // The crop scans the whole cloud (the before of the scene index) ...
         g.bench_function(format!("prepare_input_cpu_{part}"), |b| {
             b.iter(|| {
                 black_box(
@@ -147,17 +149,33 @@ fn refinement(c: &mut Criterion) {
                 )
             })
         });
+        // ... or the scene's index, built once per image (its cost, then a crop through it).
+        g.bench_function(format!("scene_index_{part}"), |b| {
+            b.iter_batched(
+                || cloud.clone(),
+                |c| black_box(SceneCloud::new(c)),
+                criterion::BatchSize::LargeInput,
+            )
+        });
+        let scene = SceneCloud::new(cloud.clone());
+        g.bench_function(format!("prepare_input_cpu_scene_{part}"), |b| {
+            b.iter(|| {
+                black_box(
+                    prepare(&scene, &object.spec, &init, &cfg, Axes::Initial, 1).expect("prepares"),
+                )
+            })
+        });
         cfg.refine_axis = true;
         g.bench_function(format!("prepare_input_cpu_refined_{part}"), |b| {
             b.iter(|| {
                 black_box(
-                    prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
+                    prepare(&scene, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
                         .expect("prepares"),
                 )
             })
         });
         // The geometric evidence of all 720 candidates about the refined halves.
-        let x = prepare(&cloud, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
+        let x = prepare(&scene, &object.spec, &init, &cfg, Axes::Refine(&refiner), 1)
             .expect("prepares");
         let grid = CandidateGrid::new(cfg.grid_step_deg).expect("grid");
         let evidence = opde_model::GeometricEvidence::new(
@@ -190,7 +208,7 @@ fn refinement(c: &mut Criterion) {
         let mut predictor = opde_model::Predictor::new(net, meta, &device).expect("a predictor");
         predictor.set_evidence(Some((opde_model::EvidenceTerm::new(true, 0.1), evidence)));
         g.bench_function(format!("pipeline_cpu_{part}"), |b| {
-            b.iter(|| black_box(predictor.predict(&cloud, &init, 1).expect("predicts")))
+            b.iter(|| black_box(predictor.predict(&scene, &init, 1).expect("predicts")))
         });
     }
     g.finish();

@@ -9,7 +9,7 @@ use opde_data::depth::{DepthImage, read_depth_png};
 use opde_data::{DataError, Result};
 use opde_geom::refine::AxisHalves;
 use opde_geom::{
-    Bin, CandidateGrid, PointCloud, Pose, PoseNoise, SymmetryFrame, random_initial_pose,
+    Bin, CandidateGrid, PointCloud, Pose, PoseNoise, SceneCloud, SymmetryFrame, random_initial_pose,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -183,14 +183,14 @@ impl CaseDraw<'_> {
         &self,
         images: &[ImageViews],
         limit: usize,
-        mut f: impl FnMut(&PointCloud, &Case) -> Result<bool, E>,
+        mut f: impl FnMut(&SceneCloud, &Case) -> Result<bool, E>,
     ) -> Result<usize, E> {
         let mut counted = 0;
         for image in images {
             if counted == limit {
                 break;
             }
-            let cloud = image.cloud_of(&image.read_depth()?)?;
+            let cloud = SceneCloud::new(image.cloud_of(&image.read_depth()?)?);
             for view in &image.views {
                 for draw in 0..self.per_instance {
                     if counted == limit {

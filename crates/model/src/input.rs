@@ -1,6 +1,6 @@
 //! The network's input stage, outside autodiff: crop the scene around the initial pose,
 //! resample to exactly N points, normalise, place the keypoints of every candidate pose, and
-//! find each keypoint's nearest crop point (kiddo).
+//! find each keypoint's nearest crop point.
 //!
 //! Frames: `cam` is the camera frame in mm; `norm` is the camera frame centred on the crop
 //! centre (the symmetry-frame origin seen through the initial pose) and divided by the object
@@ -12,7 +12,7 @@ use opde_data::ObjectSpec;
 use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::refine::AxisHalves;
 use opde_geom::{
-    Bin, CandidateGrid, DEFAULT_NORMAL_K, KdIndex, PointCloud, Pose, crop_sphere_indices,
+    Bin, CandidateGrid, CropSource, DEFAULT_NORMAL_K, KdIndex, KnnGraph, PointCloud, Pose,
     estimate_normals_at, resample_indices,
 };
 
@@ -112,11 +112,13 @@ pub enum Axes<'a> {
 }
 
 /// Prepares the input for one initial pose, scoring the whole grid. The cloud is in the camera
-/// frame (mm); its normals are used when it has them, else estimated for the crop points. For a
+/// frame (mm); its normals are used when it has them, else estimated for the crop points. A
+/// [`SceneCloud`](opde_geom::SceneCloud) (built once per scene) crops without scanning every
+/// point; a plain [`PointCloud`] scans. For a
 /// model whose config refines the axis (`axes` not `Initial`) the candidates revolve about each
 /// half's refined axis, and a failed refinement is an error: no decision for this pose.
 pub fn prepare(
-    cloud: &PointCloud,
+    cloud: &(impl CropSource + ?Sized),
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
@@ -131,7 +133,7 @@ pub fn prepare(
 /// Like [`prepare`], but for the candidates `bins` only, in that order (training's sub-sampled
 /// negatives).
 pub fn prepare_for(
-    cloud: &PointCloud,
+    source: &(impl CropSource + ?Sized),
     spec: &ObjectSpec,
     cam_from_obj_init: &Pose,
     cfg: &ModelConfig,
@@ -156,7 +158,8 @@ pub fn prepare_for(
     let centre_cam = spec.frame().centre_in(cam_from_obj_init);
     let crop_mm = cfg.crop_factor * radius_mm;
     let support_mm = crop_mm + NORMAL_MARGIN * radius_mm;
-    let near = crop_sphere_indices(cloud, &centre_cam, support_mm);
+    let cloud = source.cloud();
+    let near = source.crop_indices(&centre_cam, support_mm);
     let inside: Vec<usize> = near
         .iter()
         .copied()
@@ -208,22 +211,20 @@ pub fn prepare_for(
     let to_norm = |p: &Point3<f32>| Point3::from((p - centre_cam) / radius_mm);
     let points_norm: Vec<Point3<f32>> = picked.iter().map(|&i| to_norm(&cloud.points[i])).collect();
     let index = KdIndex::new(&points_norm)?;
-    let xyz_graph = points_norm
-        .iter()
-        .flat_map(|p| {
-            index
-                .nearest_k(p, cfg.k)
-                .into_iter()
-                .map(|n| n.index as u32)
-        })
-        .collect();
+    let graph = KnnGraph::new(&index, &points_norm, cfg.k)?;
     let t1 = Instant::now();
     let keypoints_cam = candidate_keypoints(spec, &grid, bins, &halves);
-    let mut neighbours = Vec::with_capacity(keypoints_cam.len());
+    let keypoints = spec.keypoints_obj.len();
+    let mut neighbours: Vec<u32> = Vec::with_capacity(keypoints_cam.len());
     let mut offsets = Vec::with_capacity(keypoints_cam.len());
-    for k in &keypoints_cam {
+    for (j, k) in keypoints_cam.iter().enumerate() {
         let k_norm = to_norm(k);
-        let n = index.nearest(&k_norm);
+        // The same keypoint of the previous candidate lies a grid step away when the bins run in
+        // grid order: its nearest point is where to look first (the answer is exact either way).
+        let n = match j.checked_sub(keypoints) {
+            Some(prev) => graph.nearest_from(&index, &k_norm, neighbours[prev] as usize),
+            None => index.nearest(&k_norm),
+        };
         neighbours.push(n.index as u32);
         offsets.push((k_norm - points_norm[n.index]) * cfg.offset_scale);
     }
@@ -231,11 +232,11 @@ pub fn prepare_for(
     Ok(PreparedInput {
         points_norm,
         normals: crop_normals,
-        xyz_graph,
+        xyz_graph: graph.into_rows(),
         neighbours,
         offsets,
         candidates: bins.len(),
-        keypoints: spec.keypoints_obj.len(),
+        keypoints,
         halves,
         centre_cam,
         radius_mm,

@@ -8,7 +8,7 @@ use burn::prelude::*;
 use opde_eval::{PoseDistribution, Temperatures};
 use opde_geom::nalgebra::Point3;
 use opde_geom::refine::AxisHalves;
-use opde_geom::{CandidateGrid, PointCloud, Pose, SymmetryFrame};
+use opde_geom::{CandidateGrid, CropSource, Pose, SymmetryFrame};
 
 use crate::checkpoint::{ModelMeta, load_model};
 use crate::input::{Axes, prepare};
@@ -158,7 +158,7 @@ impl Predictor {
     /// crop, so the same inputs give the same output.
     pub fn predict(
         &self,
-        cloud: &PointCloud,
+        cloud: &(impl CropSource + ?Sized),
         cam_from_obj_init: &Pose,
         seed: u64,
     ) -> Result<Prediction, ModelError> {
@@ -168,7 +168,7 @@ impl Predictor {
     /// The network's input for one initial pose: the model's crop, keypoints and offsets.
     pub fn prepare(
         &self,
-        cloud: &PointCloud,
+        cloud: &(impl CropSource + ?Sized),
         cam_from_obj_init: &Pose,
         seed: u64,
     ) -> Result<PreparedInput, ModelError> {

@@ -175,3 +175,57 @@ fn bad_poses_and_clouds_are_typed_errors() {
     ));
     assert!(ModelConfig::by_name("gpu").is_err());
 }
+
+/// Issue 15's input stage is exact: each keypoint's neighbour (found from the previous
+/// candidate's through the xyz graph's certificate, or by the k-d tree) is a nearest crop point,
+/// and a crop through the scene's index is the scan's — on a one-sided view, whose far-side
+/// keypoints lie away from every crop point.
+#[test]
+fn the_keypoint_lookup_and_the_scene_index_are_exact() {
+    let (spec, mesh) = spec_and_mesh();
+    let init = init_pose();
+    let cfg = ModelConfig::cpu();
+    let whole = scene(&mesh, &init, 20_000);
+    let normals = whole.normals.as_ref().expect("sampled with normals");
+    let facing: Vec<usize> = (0..whole.len())
+        .filter(|&i| normals[i].dot(&whole.points[i].coords) < 0.0)
+        .collect();
+    let view = whole.select(&facing);
+    let x = prepare(&view, &spec, &init, &cfg, Axes::Initial, 1).expect("prepares");
+    let keypoints = candidate_keypoints(
+        &spec,
+        &CandidateGrid::default(),
+        &CandidateGrid::default().bins().collect::<Vec<_>>(),
+        &x.halves,
+    );
+    let mut far = 0;
+    for (j, k) in keypoints.iter().enumerate() {
+        let k_norm = Point3::from((k - x.centre_cam) / x.radius_mm);
+        let nearest = x
+            .points_norm
+            .iter()
+            .map(|p| (p - k_norm).norm_squared())
+            .fold(f32::INFINITY, f32::min);
+        let got = (x.points_norm[x.neighbours[j] as usize] - k_norm).norm_squared();
+        assert!(
+            (got - nearest).abs() <= 1e-6 * nearest.max(1e-3),
+            "keypoint {j}: {got} vs nearest {nearest}"
+        );
+        far += usize::from(nearest.sqrt() > 0.3);
+    }
+    assert!(
+        far > 300,
+        "only {far} far keypoints: the view is not one-sided"
+    );
+    let mut indexed = prepare(
+        &opde_geom::SceneCloud::new(view),
+        &spec,
+        &init,
+        &cfg,
+        Axes::Initial,
+        1,
+    )
+    .expect("prepares");
+    indexed.times = x.times;
+    assert_eq!(indexed, x, "the scene index crops what the scan crops");
+}

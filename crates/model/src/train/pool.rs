@@ -14,7 +14,7 @@ use opde_data::bop::BopDataset;
 use opde_geom::nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use opde_geom::refine::AxisHalves;
 use opde_geom::{
-    Pose, PoseNoise, crop_sphere_indices, crop_sphere_within, perturbed_pose, resample_indices,
+    CropSource, Pose, PoseNoise, SceneCloud, crop_sphere_within, perturbed_pose, resample_indices,
 };
 use opde_synth::noise::{NoiseConfig, apply_noise_u16};
 use rand::SeedableRng;
@@ -174,11 +174,12 @@ fn image_views(
                 &mut rng,
             );
         }
-        let cloud = image.cloud_of(&depth)?;
+        // Indexed once: every view of the image is cropped from it.
+        let cloud = SceneCloud::new(image.cloud_of(&depth)?);
         let normals = cloud.normals.as_ref().expect("depth clouds have normals");
         for view in &image.views {
             let centre = frame.centre_in(&view.cam_from_obj);
-            let inside = crop_sphere_indices(&cloud, &centre, radius);
+            let inside = cloud.crop_indices(&centre, radius);
             if inside.len() < cfg.min_points {
                 continue;
             }
@@ -229,7 +230,7 @@ fn image_views(
 #[allow(clippy::too_many_arguments)]
 fn refined_draws(
     refiner: &AxisRefiner,
-    cloud: &opde_geom::PointCloud,
+    cloud: &SceneCloud,
     near: &[usize],
     image: &ImageViews,
     view: &crate::bop_views::GtView,
