@@ -7,6 +7,7 @@ use kiddo::{Eytzinger, KdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
 use crate::GeomError;
+use crate::box_tree::BoxTree;
 
 /// kiddo's immutable layout with 16-point leaves: 23,040 queries into 4,096 points take 4.5 ms
 /// here against 5.4 ms with the default 32 (measured with criterion, see docs/performance.md).
@@ -89,6 +90,8 @@ impl KdIndex {
 /// near a known point.
 pub struct KnnGraph {
     points: Vec<Point3<f32>>,
+    /// The same points, for the searches the certificate does not settle.
+    tree: BoxTree,
     k: usize,
     /// # Shapes: `[n · k]`, point-major.
     rows: Vec<u32>,
@@ -118,6 +121,7 @@ impl KnnGraph {
         }
         Ok(Self {
             points: points.to_vec(),
+            tree: BoxTree::new(points),
             k,
             rows,
             reach2,
@@ -137,19 +141,22 @@ impl KnnGraph {
     /// indexed point that may lie near the answer (e.g. the answer to a neighbouring query).
     /// When `query` is less than half as far from `start` as `start`'s `k`-th neighbour, no
     /// point outside `start`'s row can be nearer than `start` itself (triangle inequality), so
-    /// the row is searched alone; otherwise `index` answers.
-    pub fn nearest_from(&self, index: &KdIndex, query: &Point3<f32>, start: usize) -> Neighbour {
-        let Some(p) = self.points.get(start) else {
-            return index.nearest(query);
-        };
-        let r2 = (query - p).norm_squared();
+    /// the row is searched alone; otherwise a tree search bounded by `start`'s distance from
+    /// the outset (for a query far from every point, such as a keypoint on the hidden side of a
+    /// part, that ball barely reaches past `start`).
+    pub fn nearest_from(&self, query: &Point3<f32>, start: usize) -> Neighbour {
+        let start = start.min(self.points.len() - 1);
+        let r2 = (query - self.points[start]).norm_squared();
+        if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) >= self.reach2[start] {
+            let (index, dist2) = self
+                .tree
+                .nearest_within(&[query.x, query.y, query.z], (start, r2));
+            return Neighbour { index, dist2 };
+        }
         let mut best = Neighbour {
             index: start,
             dist2: r2,
         };
-        if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) >= self.reach2[start] {
-            return index.nearest(query);
-        }
         for &j in &self.rows[start * self.k..(start + 1) * self.k] {
             let d = (query - self.points[j as usize]).norm_squared();
             if d < best.dist2 {

@@ -66,13 +66,13 @@ proptest! {
             // certificate usually holds).
             let near = index.nearest(q).index;
             for s in [start.index(cloud.len()), near] {
-                let n = graph.nearest_from(&index, q, s);
+                let n = graph.nearest_from(q, s);
                 prop_assert!((n.dist2 - brute).abs() <= 1e-3 * brute.max(1.0));
                 prop_assert!(((cloud[n.index] - q).norm_squared() - n.dist2).abs() <= 1e-3 * brute.max(1.0));
             }
             // A query next to a point: the certificate's case.
             let jittered = cloud[near] + (q - cloud[near]) * 1e-3;
-            let n = graph.nearest_from(&index, &jittered, near);
+            let n = graph.nearest_from(&jittered, near);
             prop_assert!((n.dist2 - brute_nearest(&cloud, &jittered)).abs() <= 1e-6);
         }
     }

@@ -222,7 +222,7 @@ pub fn prepare_for(
         // The same keypoint of the previous candidate lies a grid step away when the bins run in
         // grid order: its nearest point is where to look first (the answer is exact either way).
         let n = match j.checked_sub(keypoints) {
-            Some(prev) => graph.nearest_from(&index, &k_norm, neighbours[prev] as usize),
+            Some(prev) => graph.nearest_from(&k_norm, neighbours[prev] as usize),
             None => index.nearest(&k_norm),
         };
         neighbours.push(n.index as u32);

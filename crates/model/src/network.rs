@@ -300,12 +300,57 @@ pub struct PoseNet<E: Encoder = Dgcnn> {
     use_features: bool,
 }
 
+/// burn draws initial weights from one process-wide generator: a seeded initialisation holds
+/// this lock from the seed to its last draw, and every other initialisation here holds it too, so
+/// networks initialised side by side (test threads, a service) cannot interleave their draws.
+static INIT_DRAWS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Touches every parameter, so that its lazy initial value is drawn now.
+struct DrawNow;
+
+impl burn::module::ModuleMapper for DrawNow {
+    fn map_float<const D: usize>(
+        &mut self,
+        param: burn::module::Param<Tensor<D>>,
+    ) -> burn::module::Param<Tensor<D>> {
+        let _ = param.val();
+        param
+    }
+}
+
+fn init_draws() -> std::sync::MutexGuard<'static, ()> {
+    // A panic while holding it leaves no state behind to protect.
+    INIT_DRAWS
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 impl ModelConfig {
     /// Builds a freshly initialised network for `keypoints` keypoints on `device`.
     pub fn init(&self, keypoints: usize, device: &Device) -> Result<PoseNet, ModelError> {
+        let _draws = init_draws();
+        self.init_drawing(keypoints, device)
+    }
+
+    /// Seeds burn's generator with `seed`, then initialises with no other draw in between: the
+    /// same seed gives the same weights whatever other threads initialise meanwhile.
+    pub fn init_seeded(
+        &self,
+        keypoints: usize,
+        device: &Device,
+        seed: u64,
+    ) -> Result<PoseNet, ModelError> {
+        let _draws = init_draws();
+        device.seed(seed);
+        self.init_drawing(keypoints, device)
+    }
+
+    /// The network with every parameter drawn now (burn initialises lazily, on first access:
+    /// a draw after the lock is released could interleave with another thread's).
+    fn init_drawing(&self, keypoints: usize, device: &Device) -> Result<PoseNet, ModelError> {
         self.validate()?;
         let (kw, hw) = (self.key_width, self.head_width);
-        Ok(PoseNet {
+        let net = PoseNet {
             encoder: Dgcnn::new(self, device),
             h_x: LinearConfig::new(3, kw).init(device),
             h_f: LinearConfig::new(self.features, kw).init(device),
@@ -320,7 +365,8 @@ impl ModelConfig {
             key_width: kw,
             use_offsets: self.use_offsets,
             use_features: self.use_features,
-        })
+        };
+        Ok(net.map(&mut DrawNow))
     }
 }
 

@@ -200,6 +200,49 @@ fn a_tiny_model_overfits_eight_fixed_samples() {
     assert!(top1(&t) * 100 > 95 * 8);
 }
 
+/// Regression (CI, twelfth session): `resume_gives_the_weights_of_an_uninterrupted_run` failed
+/// once with weights of the opposite sign — another test thread initialised a network between
+/// `Trainer::new`'s seeding of burn's process-wide generator and its draws.
+#[test]
+fn trainers_built_beside_other_initialisations_get_their_seeds_weights() {
+    let cfg = tiny_config();
+    let spec = spec_of(&stepped_shaft());
+    let views = pool(1);
+    let train = train_config(32, 1e-3);
+    let device = Device::flex();
+    let probe = draw_sample(&views, &spec, &cfg, &train, &mut step_rng(7, 0)).expect("draws");
+    let x = InputTensors::new(&probe.input, &device);
+    let weights = |t: &Trainer| -> Vec<f32> {
+        t.inference_net()
+            .forward(&x)
+            .into_data()
+            .try_to_vec()
+            .expect("f32")
+    };
+    let alone = weights(&Trainer::new(cfg.clone(), train.clone(), 32, &device).expect("valid"));
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let differ = std::thread::scope(|s| {
+        let noise = s.spawn(|| {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                cfg.init(32, &device).expect("valid");
+            }
+        });
+        let differ = (0..100)
+            .filter(|_| {
+                let t = Trainer::new(cfg.clone(), train.clone(), 32, &device).expect("valid");
+                weights(&t) != alone
+            })
+            .count();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        noise.join().expect("no panic");
+        differ
+    });
+    assert_eq!(
+        differ, 0,
+        "of 100 trainers, {differ} got weights that depend on other threads"
+    );
+}
+
 #[test]
 fn resume_gives_the_weights_of_an_uninterrupted_run() {
     let cfg = tiny_config();

@@ -318,10 +318,11 @@ impl Trainer {
         train.validate()?;
         let cpu = *device == Device::flex();
         let device = device.clone().autodiff();
-        device.seed(train.seed);
         // burn draws parameter ids at random; a run's ids are its own, numbered in module order,
         // so the same seed and data give byte-identical checkpoints (ids key the Adam state).
-        let net = model.init(keypoints, &device)?.map(&mut StableIds(0));
+        let net = model
+            .init_seeded(keypoints, &device, train.seed)?
+            .map(&mut StableIds(0));
         Ok(Self {
             net,
             optim: AdamConfig::new().init(),

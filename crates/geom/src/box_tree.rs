@@ -1,0 +1,150 @@
+//! A k-d tree whose nodes keep their points' bounding boxes, searched from a known point: its
+//! distance bounds the search from the outset, so only the boxes that reach into the ball
+//! around the query through that point are opened. For a keypoint on the far side of a part,
+//! away from every crop point, that ball barely reaches past the point it came from, where a
+//! search that starts from the leaf below the query backtracks through much of the tree.
+
+use nalgebra::Point3;
+
+/// Points per leaf at most.
+const LEAF: usize = 8;
+
+/// A search stack deep enough for any tree here: each level pushes at most one node, and median
+/// splits keep the depth at ⌈log₂(n / LEAF)⌉ + 1 < 64 for any `u32` count.
+const STACK: usize = 64;
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    lo: [f32; 3],
+    hi: [f32; 3],
+    /// The node's points are `start..end` in leaf order.
+    start: u32,
+    end: u32,
+    /// The first of the two adjacent children; 0 for a leaf (the root is no one's child).
+    children: u32,
+}
+
+/// Squared distance from `q` to the box of `n` (0 inside).
+#[inline]
+fn box_dist2(q: &[f32; 3], n: &Node) -> f32 {
+    let mut d = 0.0;
+    for ((&q, &lo), &hi) in q.iter().zip(&n.lo).zip(&n.hi) {
+        let e = (lo - q).max(q - hi).max(0.0);
+        d += e * e;
+    }
+    d
+}
+
+#[inline]
+fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    x * x + y * y + z * z
+}
+
+/// The tree over finite points (the caller checks them).
+#[derive(Debug, Clone)]
+pub(crate) struct BoxTree {
+    /// The points in leaf order, and each one's index in the indexed set.
+    points: Vec<[f32; 3]>,
+    ids: Vec<u32>,
+    nodes: Vec<Node>,
+}
+
+impl BoxTree {
+    /// Builds the tree: median splits on the widest axis of each node's box.
+    pub(crate) fn new(points: &[Point3<f32>]) -> Self {
+        let by_id: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        let leaf = |start: usize, end: usize| Node {
+            lo: [0.0; 3],
+            hi: [0.0; 3],
+            start: start as u32,
+            end: end as u32,
+            children: 0,
+        };
+        let mut nodes = vec![leaf(0, points.len())];
+        let mut todo = vec![0usize];
+        while let Some(n) = todo.pop() {
+            let (start, end) = (nodes[n].start as usize, nodes[n].end as usize);
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for &i in &order[start..end] {
+                let p = by_id[i as usize];
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            nodes[n].lo = lo;
+            nodes[n].hi = hi;
+            if end - start <= LEAF {
+                continue;
+            }
+            let axis = (0..3)
+                .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+                .unwrap_or(0);
+            let mid = start + (end - start) / 2;
+            order[start..end].select_nth_unstable_by(mid - start, |&i, &j| {
+                by_id[i as usize][axis].total_cmp(&by_id[j as usize][axis])
+            });
+            let first = nodes.len();
+            nodes[n].children = first as u32;
+            nodes.push(leaf(start, mid));
+            nodes.push(leaf(mid, end));
+            todo.push(first + 1);
+            todo.push(first);
+        }
+        Self {
+            points: order.iter().map(|&i| by_id[i as usize]).collect(),
+            ids: order,
+            nodes,
+        }
+    }
+
+    /// The nearest point to `q` among those no farther than `bound2` (squared, inclusive), as
+    /// `(index, squared distance)`; `start` is returned when none is strictly nearer than it
+    /// (the caller passes a point at `bound2`).
+    pub(crate) fn nearest_within(&self, q: &[f32; 3], start: (usize, f32)) -> (usize, f32) {
+        let mut best = (start.0 as u32, start.1);
+        let mut stack = [(0.0f32, 0u32); STACK];
+        let mut sp = 0;
+        let mut node = 0usize;
+        let mut node_d = box_dist2(q, &self.nodes[0]);
+        loop {
+            if node_d < best.1 {
+                let n = &self.nodes[node];
+                if n.children == 0 {
+                    for i in n.start as usize..n.end as usize {
+                        let d = dist2(q, &self.points[i]);
+                        if d < best.1 {
+                            best = (self.ids[i], d);
+                        }
+                    }
+                } else {
+                    let a = n.children as usize;
+                    let (da, db) = (
+                        box_dist2(q, &self.nodes[a]),
+                        box_dist2(q, &self.nodes[a + 1]),
+                    );
+                    let (near, nd, far, fd) = if da <= db {
+                        (a, da, a + 1, db)
+                    } else {
+                        (a + 1, db, a, da)
+                    };
+                    if fd < best.1 {
+                        stack[sp] = (fd, far as u32);
+                        sp += 1;
+                    }
+                    node = near;
+                    node_d = nd;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            (node_d, node) = (stack[sp].0, stack[sp].1 as usize);
+        }
+        (best.0 as usize, best.1)
+    }
+}
