@@ -6,6 +6,8 @@
 
 use nalgebra::Point3;
 
+use crate::aabb::Aabb;
+
 /// Points per leaf at most.
 const LEAF: usize = 8;
 
@@ -15,24 +17,12 @@ const STACK: usize = 64;
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    lo: [f32; 3],
-    hi: [f32; 3],
+    bounds: Aabb,
     /// The node's points are `start..end` in leaf order.
     start: u32,
     end: u32,
     /// The first of the two adjacent children; 0 for a leaf (the root is no one's child).
     children: u32,
-}
-
-/// Squared distance from `q` to the box of `n` (0 inside).
-#[inline]
-fn box_dist2(q: &[f32; 3], n: &Node) -> f32 {
-    let mut d = 0.0;
-    for ((&q, &lo), &hi) in q.iter().zip(&n.lo).zip(&n.hi) {
-        let e = (lo - q).max(q - hi).max(0.0);
-        d += e * e;
-    }
-    d
 }
 
 #[inline]
@@ -56,8 +46,7 @@ impl BoxTree {
         let by_id: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
         let leaf = |start: usize, end: usize| Node {
-            lo: [0.0; 3],
-            hi: [0.0; 3],
+            bounds: Aabb::EMPTY,
             start: start as u32,
             end: end as u32,
             children: 0,
@@ -66,16 +55,12 @@ impl BoxTree {
         let mut todo = vec![0usize];
         while let Some(n) = todo.pop() {
             let (start, end) = (nodes[n].start as usize, nodes[n].end as usize);
-            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            let mut bounds = Aabb::EMPTY;
             for &i in &order[start..end] {
-                let p = by_id[i as usize];
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
-                }
+                bounds.add(&points[i as usize]);
             }
-            nodes[n].lo = lo;
-            nodes[n].hi = hi;
+            nodes[n].bounds = bounds;
+            let Aabb { lo, hi } = bounds;
             if end - start <= LEAF {
                 continue;
             }
@@ -100,15 +85,15 @@ impl BoxTree {
         }
     }
 
-    /// The nearest point to `q` among those no farther than `bound2` (squared, inclusive), as
-    /// `(index, squared distance)`; `start` is returned when none is strictly nearer than it
-    /// (the caller passes a point at `bound2`).
+    /// The nearest point to `q`, as `(index, squared distance)`, searched only among the points
+    /// strictly nearer than `start` (an index and its squared distance to `q`), which is the
+    /// answer when there is none.
     pub(crate) fn nearest_within(&self, q: &[f32; 3], start: (usize, f32)) -> (usize, f32) {
         let mut best = (start.0 as u32, start.1);
         let mut stack = [(0.0f32, 0u32); STACK];
         let mut sp = 0;
         let mut node = 0usize;
-        let mut node_d = box_dist2(q, &self.nodes[0]);
+        let mut node_d = self.nodes[0].bounds.dist2(q);
         loop {
             if node_d < best.1 {
                 let n = &self.nodes[node];
@@ -122,8 +107,8 @@ impl BoxTree {
                 } else {
                     let a = n.children as usize;
                     let (da, db) = (
-                        box_dist2(q, &self.nodes[a]),
-                        box_dist2(q, &self.nodes[a + 1]),
+                        self.nodes[a].bounds.dist2(q),
+                        self.nodes[a + 1].bounds.dist2(q),
                     );
                     let (near, nd, far, fd) = if da <= db {
                         (a, da, a + 1, db)

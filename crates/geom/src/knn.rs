@@ -90,6 +90,8 @@ impl KdIndex {
 /// near a known point.
 pub struct KnnGraph {
     points: Vec<Point3<f32>>,
+    /// kiddo's index of the points (the graph, and queries from no known point).
+    index: KdIndex,
     /// The same points, for the searches the certificate does not settle.
     tree: BoxTree,
     k: usize,
@@ -103,13 +105,14 @@ pub struct KnnGraph {
 const CERTIFICATE_SLACK: f32 = 1e-4;
 
 impl KnnGraph {
-    /// The graph of `points` (the set `index` was built from), `k` ≤ the number of points.
-    pub fn new(index: &KdIndex, points: &[Point3<f32>], k: usize) -> Result<Self, GeomError> {
-        if k == 0 || k > points.len() || points.len() != index.len() {
+    /// The graph of `points` (finite, non-empty), `k` ≤ the number of points.
+    pub fn new(points: &[Point3<f32>], k: usize) -> Result<Self, GeomError> {
+        let index = KdIndex::new(points)?;
+        if k == 0 || k > points.len() {
             return Err(GeomError::TooFew {
                 what: "points for a k-nearest-neighbour graph",
                 asked: k,
-                available: points.len().min(index.len()),
+                available: points.len(),
             });
         }
         let mut rows = Vec::with_capacity(points.len() * k);
@@ -121,11 +124,17 @@ impl KnnGraph {
         }
         Ok(Self {
             points: points.to_vec(),
+            index,
             tree: BoxTree::new(points),
             k,
             rows,
             reach2,
         })
+    }
+
+    /// The nearest point to `query`, with no known point to start from.
+    pub fn nearest(&self, query: &Point3<f32>) -> Neighbour {
+        self.index.nearest(query)
     }
 
     /// # Shapes: `[n · k]`, point-major: the neighbours of point `i` are `[i · k, (i + 1) · k)`.

@@ -3,6 +3,7 @@
 //!
 //! Units are millimetres, `f32`; frames follow OpenCV (x right, y down, z forward).
 
+mod aabb;
 mod box_tree;
 mod cloud;
 mod error;

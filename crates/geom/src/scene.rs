@@ -7,6 +7,7 @@ use std::ops::Deref;
 use nalgebra::Point3;
 
 use crate::PointCloud;
+use crate::aabb::Aabb;
 use crate::filter::{crop_sphere_indices, dist2_from};
 
 /// Consecutive points per block, and blocks per group: a crop tests each group's box, then the
@@ -33,54 +34,6 @@ impl CropSource for PointCloud {
 
     fn crop_indices(&self, centre: &Point3<f32>, radius_mm: f32) -> Vec<usize> {
         crop_sphere_indices(self, centre, radius_mm)
-    }
-}
-
-/// An axis-aligned box; empty (`lo > hi`) when it holds no finite point.
-#[derive(Debug, Clone, Copy)]
-struct Aabb {
-    lo: [f32; 3],
-    hi: [f32; 3],
-}
-
-impl Aabb {
-    const EMPTY: Self = Self {
-        lo: [f32::INFINITY; 3],
-        hi: [f32::NEG_INFINITY; 3],
-    };
-
-    /// A NaN coordinate leaves its axis as it was; the point's other
-    /// coordinates may widen the box, which only costs a scan (no crop takes a NaN point).
-    fn add(&mut self, p: &Point3<f32>) {
-        for a in 0..3 {
-            // One compare-and-select each (a NaN compares false).
-            if p[a] < self.lo[a] {
-                self.lo[a] = p[a];
-            }
-            if p[a] > self.hi[a] {
-                self.hi[a] = p[a];
-            }
-        }
-    }
-
-    fn join(&mut self, other: &Self) {
-        for a in 0..3 {
-            self.lo[a] = self.lo[a].min(other.lo[a]);
-            self.hi[a] = self.hi[a].max(other.hi[a]);
-        }
-    }
-
-    /// Whether some point of the box lies within `r2` (squared) of `c`; never for an empty box.
-    fn touches(&self, c: &Point3<f32>, r2: f32) -> bool {
-        let mut d = 0.0;
-        for a in 0..3 {
-            if self.lo[a] > self.hi[a] {
-                return false;
-            }
-            let e = (self.lo[a] - c[a]).max(c[a] - self.hi[a]).max(0.0);
-            d += e * e;
-        }
-        d <= r2
     }
 }
 
@@ -146,22 +99,16 @@ impl CropSource for SceneCloud {
 
     fn crop_indices(&self, centre: &Point3<f32>, radius_mm: f32) -> Vec<usize> {
         let r2 = radius_mm * radius_mm;
-        // A NaN centre or radius takes no point: every comparison below is false, as in the scan.
-        let mut out = Vec::new();
+        let c = [centre.x, centre.y, centre.z];
+        let reaches = |b: &Aabb| b.dist2(&c) <= r2;
         let points = &self.cloud.points;
-        for (g, group) in self.groups.iter().enumerate() {
-            if !group.touches(centre, r2) {
-                continue;
-            }
-            let first_block = g * GROUP;
-            let last_block = (first_block + GROUP).min(self.blocks.len());
-            for b in first_block..last_block {
-                if !self.blocks[b].touches(centre, r2) {
-                    continue;
-                }
-                let start = b * BLOCK;
-                let end = (start + BLOCK).min(points.len());
-                out.extend((start..end).filter(|&i| dist2_from(&points[i], centre) <= r2));
+        // A NaN centre or radius takes no point: the points' tests are false, as in the scan.
+        let mut out = Vec::new();
+        for (g, _) in self.groups.iter().enumerate().filter(|(_, g)| reaches(g)) {
+            let blocks = g * GROUP..((g + 1) * GROUP).min(self.blocks.len());
+            for b in blocks.filter(|&b| reaches(&self.blocks[b])) {
+                let rows = b * BLOCK..((b + 1) * BLOCK).min(points.len());
+                out.extend(rows.filter(|&i| dist2_from(&points[i], centre) <= r2));
             }
         }
         out

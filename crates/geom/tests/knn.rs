@@ -58,7 +58,7 @@ proptest! {
         start in any::<prop::sample::Index>(),
     ) {
         let index = KdIndex::new(&cloud).expect("finite, non-empty");
-        let graph = KnnGraph::new(&index, &cloud, k).expect("k ≤ n");
+        let graph = KnnGraph::new(&cloud, k).expect("k ≤ n");
         prop_assert_eq!(graph.rows().len(), cloud.len() * k);
         for q in &queries {
             let brute = brute_nearest(&cloud, q);
@@ -81,10 +81,9 @@ proptest! {
 #[test]
 fn a_graph_needs_k_of_its_points() {
     let cloud = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)];
-    let index = KdIndex::new(&cloud).expect("valid");
     assert!(matches!(
-        KnnGraph::new(&index, &cloud, 3),
+        KnnGraph::new(&cloud, 3),
         Err(GeomError::TooFew { available: 2, .. })
     ));
-    assert!(KnnGraph::new(&index, &cloud, 0).is_err());
+    assert!(KnnGraph::new(&cloud, 0).is_err());
 }

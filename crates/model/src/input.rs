@@ -12,7 +12,7 @@ use opde_data::ObjectSpec;
 use opde_geom::nalgebra::{Point3, Vector3};
 use opde_geom::refine::AxisHalves;
 use opde_geom::{
-    Bin, CandidateGrid, CropSource, DEFAULT_NORMAL_K, KdIndex, KnnGraph, PointCloud, Pose,
+    Bin, CandidateGrid, CropSource, DEFAULT_NORMAL_K, KnnGraph, PointCloud, Pose,
     estimate_normals_at, resample_indices,
 };
 
@@ -210,8 +210,7 @@ pub fn prepare_for(
     };
     let to_norm = |p: &Point3<f32>| Point3::from((p - centre_cam) / radius_mm);
     let points_norm: Vec<Point3<f32>> = picked.iter().map(|&i| to_norm(&cloud.points[i])).collect();
-    let index = KdIndex::new(&points_norm)?;
-    let graph = KnnGraph::new(&index, &points_norm, cfg.k)?;
+    let graph = KnnGraph::new(&points_norm, cfg.k)?;
     let t1 = Instant::now();
     let keypoints_cam = candidate_keypoints(spec, &grid, bins, &halves);
     let keypoints = spec.keypoints_obj.len();
@@ -223,7 +222,7 @@ pub fn prepare_for(
         // grid order: its nearest point is where to look first (the answer is exact either way).
         let n = match j.checked_sub(keypoints) {
             Some(prev) => graph.nearest_from(&k_norm, neighbours[prev] as usize),
-            None => index.nearest(&k_norm),
+            None => graph.nearest(&k_norm),
         };
         neighbours.push(n.index as u32);
         offsets.push((k_norm - points_norm[n.index]) * cfg.offset_scale);

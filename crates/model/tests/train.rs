@@ -200,6 +200,15 @@ fn a_tiny_model_overfits_eight_fixed_samples() {
     assert!(top1(&t) * 100 > 95 * 8);
 }
 
+/// The trainer's network's logits on `x` (burn's forward pass, without autodiff).
+fn logits_of(t: &Trainer, x: &InputTensors) -> Vec<f32> {
+    t.inference_net()
+        .forward(x)
+        .into_data()
+        .try_to_vec()
+        .expect("f32")
+}
+
 /// Regression (CI, twelfth session): `resume_gives_the_weights_of_an_uninterrupted_run` failed
 /// once with weights of the opposite sign — another test thread initialised a network between
 /// `Trainer::new`'s seeding of burn's process-wide generator and its draws.
@@ -212,13 +221,7 @@ fn trainers_built_beside_other_initialisations_get_their_seeds_weights() {
     let device = Device::flex();
     let probe = draw_sample(&views, &spec, &cfg, &train, &mut step_rng(7, 0)).expect("draws");
     let x = InputTensors::new(&probe.input, &device);
-    let weights = |t: &Trainer| -> Vec<f32> {
-        t.inference_net()
-            .forward(&x)
-            .into_data()
-            .try_to_vec()
-            .expect("f32")
-    };
+    let weights = |t: &Trainer| logits_of(t, &x);
     let alone = weights(&Trainer::new(cfg.clone(), train.clone(), 32, &device).expect("valid"));
     let stop = std::sync::atomic::AtomicBool::new(false);
     let differ = std::thread::scope(|s| {
@@ -294,18 +297,7 @@ fn resume_gives_the_weights_of_an_uninterrupted_run() {
     let mut rng = step_rng(99, 0);
     let probe = draw_sample(&views, &spec, &info.model, &info.train, &mut rng).expect("draws");
     let x = InputTensors::new(&probe.input, &device);
-    let a: Vec<f32> = straight
-        .inference_net()
-        .forward(&x)
-        .into_data()
-        .try_to_vec()
-        .expect("f32");
-    let b: Vec<f32> = resumed
-        .inference_net()
-        .forward(&x)
-        .into_data()
-        .try_to_vec()
-        .expect("f32");
+    let (a, b) = (logits_of(&straight, &x), logits_of(&resumed, &x));
     assert_eq!(a, b, "resumed weights differ from the uninterrupted run's");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -680,14 +672,7 @@ fn a_cpu_step_equals_an_autodiff_step() {
         );
     }
     let x = InputTensors::new(&sample.input, &Device::flex());
-    let l = |t: &Trainer| -> Vec<f32> {
-        t.inference_net()
-            .forward(&x)
-            .into_data()
-            .try_to_vec()
-            .expect("f32")
-    };
-    let (a, b) = (l(&hand), l(&auto));
+    let (a, b) = (logits_of(&hand, &x), logits_of(&auto, &x));
     let diff = a
         .iter()
         .zip(&b)
