@@ -1,9 +1,10 @@
 //! Geometry benchmarks: the nearest-neighbour work of one inference (720 candidates × 32
-//! keypoints into a 4,096-point crop) and kNN-30 normal estimation.
+//! keypoints into a 4,096-point crop), the `cpu` config's xyz graph (k 20 over 1,024 points) and
+//! kNN-30 normal estimation.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use opde_geom::nalgebra::Point3;
-use opde_geom::{KdIndex, PointCloud, crop_sphere_indices, estimate_normals};
+use opde_geom::{KdIndex, KnnGraph, PointCloud, crop_sphere_indices, estimate_normals};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -39,6 +40,14 @@ fn nn_queries(c: &mut Criterion) {
             }
             black_box(sum)
         })
+    });
+}
+
+/// The `cpu` config's static DGCNN graph: the 20 nearest of each of the 1,024 sampled points.
+fn knn_graph(c: &mut Criterion) {
+    let points = surface(1024, 5);
+    c.bench_function("knn_graph_k20_1024", |b| {
+        b.iter(|| black_box(KnnGraph::new(&points, 20).expect("valid")))
     });
 }
 
@@ -92,5 +101,5 @@ fn crop(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, nn_queries, normals, crop);
+criterion_group!(benches, nn_queries, knn_graph, normals, crop);
 criterion_main!(benches);

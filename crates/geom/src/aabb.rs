@@ -49,4 +49,19 @@ impl Aabb {
         }
         d
     }
+
+    /// Squared distance between two boxes (0 when they touch or overlap): never more than the
+    /// squared distance between any point of one and any point of the other, rounding
+    /// included, as for [`Self::dist2`].
+    #[inline]
+    pub fn dist2_to(&self, other: &Self) -> f32 {
+        let mut d = 0.0;
+        for a in 0..3 {
+            let e = (other.lo[a] - self.hi[a])
+                .max(self.lo[a] - other.hi[a])
+                .max(0.0);
+            d += e * e;
+        }
+        d
+    }
 }

@@ -132,4 +132,122 @@ impl BoxTree {
         }
         (best.0 as usize, best.1)
     }
+
+    /// Every point within `r2` (squared distance, inclusive) of `q`: its index and coordinates
+    /// appended to `ids` and `points`.
+    pub(crate) fn within(
+        &self,
+        q: &[f32; 3],
+        r2: f32,
+        ids: &mut Vec<u32>,
+        points: &mut Vec<[f32; 3]>,
+    ) {
+        let mut stack = [0u32; STACK];
+        let mut sp = 0;
+        let mut node = 0usize;
+        loop {
+            let n = &self.nodes[node];
+            if n.bounds.dist2(q) <= r2 {
+                if n.children == 0 {
+                    for i in n.start as usize..n.end as usize {
+                        if dist2(q, &self.points[i]) <= r2 {
+                            ids.push(self.ids[i]);
+                            points.push(self.points[i]);
+                        }
+                    }
+                } else {
+                    stack[sp] = n.children + 1;
+                    sp += 1;
+                    node = n.children as usize;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            node = stack[sp] as usize;
+        }
+    }
+
+    /// The `k` nearest points of every point (`k` ≤ their number), nearest first, ties by
+    /// index: `[n · k]` rows in the indexed order, and each point's squared distance to its
+    /// `k`-th. One search per leaf for all its points: a node is opened while its box is
+    /// within the largest `k`-th distance of the leaf's points found so far.
+    pub(crate) fn knn_rows(&self, k: usize) -> (Vec<u32>, Vec<f32>) {
+        let n = self.points.len();
+        // Per point in leaf order: its best `k` so far, as (squared distance, index) sorted.
+        let mut best_d = vec![f32::INFINITY; n * k];
+        let mut best_i = vec![u32::MAX; n * k];
+        let mut stack = [0u32; STACK];
+        for leaf in self.nodes.iter().filter(|n| n.children == 0) {
+            let (s, e) = (leaf.start as usize, leaf.end as usize);
+            let mut bound = f32::INFINITY;
+            let mut sp = 0;
+            let mut node = 0usize;
+            loop {
+                let nd = &self.nodes[node];
+                if nd.bounds.dist2_to(&leaf.bounds) <= bound {
+                    if nd.children == 0 {
+                        let (bs, be) = (nd.start as usize, nd.end as usize);
+                        let mut ds = [0.0f32; LEAF];
+                        for a in s..e {
+                            let pa = self.points[a];
+                            for (d, pb) in ds.iter_mut().zip(&self.points[bs..be]) {
+                                *d = dist2(&pa, pb);
+                            }
+                            let row = a * k..(a + 1) * k;
+                            let (rd, ri) = (&mut best_d[row.clone()], &mut best_i[row]);
+                            for (&d, &id) in ds.iter().zip(&self.ids[bs..be]) {
+                                if d <= rd[k - 1] {
+                                    insert_sorted(rd, ri, d, id);
+                                }
+                            }
+                        }
+                        bound = (s..e).map(|a| best_d[a * k + k - 1]).fold(0.0, f32::max);
+                    } else {
+                        let c = nd.children as usize;
+                        let da = self.nodes[c].bounds.dist2_to(&leaf.bounds);
+                        let db = self.nodes[c + 1].bounds.dist2_to(&leaf.bounds);
+                        let (near, far) = if da <= db { (c, c + 1) } else { (c + 1, c) };
+                        stack[sp] = far as u32;
+                        sp += 1;
+                        node = near;
+                        continue;
+                    }
+                }
+                if sp == 0 {
+                    break;
+                }
+                sp -= 1;
+                node = stack[sp] as usize;
+            }
+        }
+        let mut rows = vec![0u32; n * k];
+        let mut reach2 = vec![0.0f32; n];
+        for (a, &id) in self.ids.iter().enumerate() {
+            let id = id as usize;
+            rows[id * k..(id + 1) * k].copy_from_slice(&best_i[a * k..(a + 1) * k]);
+            reach2[id] = best_d[a * k + k - 1];
+        }
+        (rows, reach2)
+    }
+}
+
+/// Inserts `(d, id)` into the sorted `k` best of one point when it is better than the last,
+/// ordered by distance, then index.
+#[inline]
+fn insert_sorted(rd: &mut [f32], ri: &mut [u32], d: f32, id: u32) {
+    let before = |rd: &[f32], ri: &[u32], j: usize| d < rd[j] || (d == rd[j] && id < ri[j]);
+    let mut j = rd.len() - 1;
+    if !before(rd, ri, j) {
+        return;
+    }
+    while j > 0 && before(rd, ri, j - 1) {
+        rd[j] = rd[j - 1];
+        ri[j] = ri[j - 1];
+        j -= 1;
+    }
+    rd[j] = d;
+    ri[j] = id;
 }

@@ -1,4 +1,5 @@
-//! Nearest-neighbour search over a fixed point set (kiddo's immutable k-d tree).
+//! Nearest-neighbour search over a fixed point set: kiddo's immutable k-d tree for single
+//! queries, and a k-nearest graph whose rows and tracked queries run on the box tree.
 
 use std::num::NonZeroUsize;
 
@@ -13,6 +14,20 @@ use crate::box_tree::BoxTree;
 /// here against 5.4 ms with the default 32 (measured with criterion, see docs/performance.md).
 type Tree = KdTree<f32, u32, Eytzinger, VecOfArenas<f32, u32, 3, LEAF>, 3, LEAF>;
 const LEAF: usize = 16;
+
+/// Refuses an empty set or one with a non-finite coordinate (kiddo silently misplaces NaNs; the
+/// box tree's boxes would hold them nowhere).
+fn check_indexable(points: &[Point3<f32>]) -> Result<(), GeomError> {
+    if points.is_empty() {
+        return Err(GeomError::EmptyCloud);
+    }
+    if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(GeomError::NoFinitePoints {
+            total: points.len(),
+        });
+    }
+    Ok(())
+}
 
 /// A k-d tree over points in mm; items are the points' indices.
 pub struct KdIndex {
@@ -30,14 +45,7 @@ pub struct Neighbour {
 impl KdIndex {
     /// Indexes `points`; they must be finite and non-empty (kiddo silently misplaces NaNs).
     pub fn new(points: &[Point3<f32>]) -> Result<Self, GeomError> {
-        if points.is_empty() {
-            return Err(GeomError::EmptyCloud);
-        }
-        if points.iter().any(|p| !p.iter().all(|v| v.is_finite())) {
-            return Err(GeomError::NoFinitePoints {
-                total: points.len(),
-            });
-        }
+        check_indexable(points)?;
         let coords: Vec<[f32; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let tree = Tree::new_from_slice(&coords).map_err(|_| GeomError::EmptyCloud)?;
         Ok(Self {
@@ -90,9 +98,7 @@ impl KdIndex {
 /// near a known point.
 pub struct KnnGraph {
     points: Vec<Point3<f32>>,
-    /// kiddo's index of the points (the graph, and queries from no known point).
-    index: KdIndex,
-    /// The same points, for the searches the certificate does not settle.
+    /// The same points: the graph's rows, and the searches the certificate does not settle.
     tree: BoxTree,
     k: usize,
     /// # Shapes: `[n · k]`, point-major.
@@ -104,10 +110,29 @@ pub struct KnnGraph {
 /// Relative slack on the certificate's squared distances, far above `f32` rounding (~1e-7).
 const CERTIFICATE_SLACK: f32 = 1e-4;
 
+/// A sequence of nearest-point queries into one graph that move a little each time (one
+/// keypoint of the candidates in grid order), from [`KnnGraph::track`]: the last answer, and a
+/// ball of points kept from the last tree search.
+#[derive(Clone)]
+pub struct NearestTrack<'g> {
+    graph: &'g KnnGraph,
+    last: Option<usize>,
+    /// Every point within `reach` of `anchor` (indices and coordinates).
+    anchor: [f32; 3],
+    reach: f32,
+    ids: Vec<u32>,
+    points: Vec<[f32; 3]>,
+}
+
+/// How far the ball a tree search keeps reaches beyond the answer's distance (the graph's
+/// units; 0.1 of the unit-radius input frame): tuned on the Zivid bin's object-2 scene bench
+/// (0.02, 0.1, 0.15, 0.3 and growths in proportion to the distance tried, docs/performance.md).
+const BALL_MARGIN: f32 = 0.1;
+
 impl KnnGraph {
     /// The graph of `points` (finite, non-empty), `k` ≤ the number of points.
     pub fn new(points: &[Point3<f32>], k: usize) -> Result<Self, GeomError> {
-        let index = KdIndex::new(points)?;
+        check_indexable(points)?;
         if k == 0 || k > points.len() {
             return Err(GeomError::TooFew {
                 what: "points for a k-nearest-neighbour graph",
@@ -115,26 +140,15 @@ impl KnnGraph {
                 available: points.len(),
             });
         }
-        let mut rows = Vec::with_capacity(points.len() * k);
-        let mut reach2 = Vec::with_capacity(points.len());
-        for p in points {
-            let row = index.nearest_k(p, k);
-            reach2.push(row.last().map_or(0.0, |n| n.dist2));
-            rows.extend(row.iter().map(|n| n.index as u32));
-        }
+        let tree = BoxTree::new(points);
+        let (rows, reach2) = tree.knn_rows(k);
         Ok(Self {
             points: points.to_vec(),
-            index,
-            tree: BoxTree::new(points),
+            tree,
             k,
             rows,
             reach2,
         })
-    }
-
-    /// The nearest point to `query`, with no known point to start from.
-    pub fn nearest(&self, query: &Point3<f32>) -> Neighbour {
-        self.index.nearest(query)
     }
 
     /// # Shapes: `[n · k]`, point-major: the neighbours of point `i` are `[i · k, (i + 1) · k)`.
@@ -146,22 +160,8 @@ impl KnnGraph {
         self.rows
     }
 
-    /// The nearest point to `query` (a nearest one at equal distances), found from `start`, an
-    /// indexed point that may lie near the answer (e.g. the answer to a neighbouring query).
-    /// When `query` is less than half as far from `start` as `start`'s `k`-th neighbour, no
-    /// point outside `start`'s row can be nearer than `start` itself (triangle inequality), so
-    /// the row is searched alone; otherwise a tree search bounded by `start`'s distance from
-    /// the outset (for a query far from every point, such as a keypoint on the hidden side of a
-    /// part, that ball barely reaches past `start`).
-    pub fn nearest_from(&self, query: &Point3<f32>, start: usize) -> Neighbour {
-        let start = start.min(self.points.len() - 1);
-        let r2 = (query - self.points[start]).norm_squared();
-        if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) >= self.reach2[start] {
-            let (index, dist2) = self
-                .tree
-                .nearest_within(&[query.x, query.y, query.z], (start, r2));
-            return Neighbour { index, dist2 };
-        }
+    /// The nearest of `start` (at squared distance `r2`) and its row.
+    fn row_nearest(&self, query: &Point3<f32>, start: usize, r2: f32) -> Neighbour {
         let mut best = Neighbour {
             index: start,
             dist2: r2,
@@ -176,5 +176,90 @@ impl KnnGraph {
             }
         }
         best
+    }
+
+    /// A new sequence of nearest-point queries (see [`NearestTrack::nearest`]).
+    pub fn track(&self) -> NearestTrack<'_> {
+        NearestTrack {
+            graph: self,
+            last: None,
+            anchor: [0.0; 3],
+            reach: 0.0,
+            ids: Vec::new(),
+            points: Vec::new(),
+        }
+    }
+}
+
+impl NearestTrack<'_> {
+    /// The nearest point to `query` (a nearest one at equal distances), for one of a sequence
+    /// of queries that move a little each time. From the last answer `s`: when `query` is less
+    /// than half as far from `s` as `s`'s `k`-th neighbour, no point outside `s`'s row can be
+    /// nearer than `s` itself (triangle inequality), so the row settles it. Else the ball the
+    /// last tree search kept: every point outside it lies beyond `reach − δ` from the query (δ
+    /// its distance from the ball's centre), so the ball's nearest point is the answer when it
+    /// lies within that. Else a tree search bounded by `s`'s distance from the outset (for a
+    /// query far from every point, such as a keypoint on the hidden side of a part, that bound
+    /// barely reaches past `s`), which keeps a new ball. The first query of a track starts
+    /// from the graph's point 0.
+    pub fn nearest(&mut self, query: &Point3<f32>) -> Neighbour {
+        let graph = self.graph;
+        let q = [query.x, query.y, query.z];
+        let found = match self.last {
+            None => {
+                let r2 = (query - graph.points[0]).norm_squared();
+                let (index, dist2) = graph.tree.nearest_within(&q, (0, r2));
+                Neighbour { index, dist2 }
+            }
+            Some(start) => {
+                let r2 = (query - graph.points[start]).norm_squared();
+                if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) < graph.reach2[start] {
+                    let n = graph.row_nearest(query, start, r2);
+                    self.last = Some(n.index);
+                    return n;
+                }
+                if let Some(n) = self.ball_nearest(&q) {
+                    self.last = Some(n.index);
+                    return n;
+                }
+                let (index, dist2) = graph.tree.nearest_within(&q, (start, r2));
+                Neighbour { index, dist2 }
+            }
+        };
+        self.last = Some(found.index);
+        self.anchor = q;
+        self.reach = found.dist2.sqrt() + BALL_MARGIN;
+        self.ids.clear();
+        self.points.clear();
+        graph
+            .tree
+            .within(&q, self.reach * self.reach, &mut self.ids, &mut self.points);
+        found
+    }
+
+    /// The nearest point of the ball when it is provably the nearest of all.
+    fn ball_nearest(&self, q: &[f32; 3]) -> Option<Neighbour> {
+        let d = [
+            q[0] - self.anchor[0],
+            q[1] - self.anchor[1],
+            q[2] - self.anchor[2],
+        ];
+        let delta = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let room = self.reach * (1.0 - CERTIFICATE_SLACK) - delta;
+        if room <= 0.0 {
+            return None;
+        }
+        let mut best = (usize::MAX, f32::INFINITY);
+        for (i, p) in self.points.iter().enumerate() {
+            let (x, y, z) = (q[0] - p[0], q[1] - p[1], q[2] - p[2]);
+            let d2 = x * x + y * y + z * z;
+            if d2 < best.1 {
+                best = (i, d2);
+            }
+        }
+        (best.1 <= room * room).then(|| Neighbour {
+            index: self.ids[best.0] as usize,
+            dist2: best.1,
+        })
     }
 }

@@ -28,7 +28,7 @@ pub use filter::{
 };
 pub use fps::farthest_point_sampling;
 pub use grid::{Bin, CandidateGrid, MIN_GRID_STEP_DEG};
-pub use knn::{KdIndex, KnnGraph, Neighbour};
+pub use knn::{KdIndex, KnnGraph, NearestTrack, Neighbour};
 pub use mesh::TriMesh;
 pub use normals::{DEFAULT_NORMAL_K, add_normals, estimate_normals, estimate_normals_at};
 pub use perturb::{PoseNoise, gaussian, perturbed_pose, random_initial_pose};

@@ -216,14 +216,12 @@ pub fn prepare_for(
     let keypoints = spec.keypoints_obj.len();
     let mut neighbours: Vec<u32> = Vec::with_capacity(keypoints_cam.len());
     let mut offsets = Vec::with_capacity(keypoints_cam.len());
+    // The same keypoint of the previous candidate lies a grid step away when the bins run in
+    // grid order: each keypoint's queries are one track (the answer is exact either way).
+    let mut tracks: Vec<_> = (0..keypoints).map(|_| graph.track()).collect();
     for (j, k) in keypoints_cam.iter().enumerate() {
         let k_norm = to_norm(k);
-        // The same keypoint of the previous candidate lies a grid step away when the bins run in
-        // grid order: its nearest point is where to look first (the answer is exact either way).
-        let n = match j.checked_sub(keypoints) {
-            Some(prev) => graph.nearest_from(&k_norm, neighbours[prev] as usize),
-            None => graph.nearest(&k_norm),
-        };
+        let n = tracks[j % keypoints].nearest(&k_norm);
         neighbours.push(n.index as u32);
         offsets.push((k_norm - points_norm[n.index]) * cfg.offset_scale);
     }
