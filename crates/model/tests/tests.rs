@@ -5,6 +5,7 @@ mod certification;
 mod evidence;
 mod fixture;
 mod input;
+mod live_bytes;
 mod network;
 mod refine;
 mod train;

@@ -16,6 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::fixture::{seen_by, spec_of, stepped_shaft};
+use crate::live_bytes::thread_live_bytes;
 
 /// A small but complete configuration of the real network, for fast tests.
 fn tiny_config() -> ModelConfig {
@@ -69,6 +70,28 @@ fn train_config(candidates: usize, lr: f64) -> TrainConfig {
         seed: 4,
         ..TrainConfig::default()
     }
+}
+
+/// Regression: the CPU step (the hand-written backward pass) never ran burn's, which is when
+/// burn sweeps the autodiff graphs of tensors gone; Adam's new parameters each start one, so
+/// every step's replaced parameters stayed registered (a 60-minute run grew past 24 GB of
+/// resident memory and was killed).
+#[test]
+fn regression_cpu_training_leaked_autodiff_graphs() {
+    let cfg = tiny_config();
+    let (mut t, sample, mut rng) = trainer_and_sample(&cfg, 2, 7);
+    let masks = t.masks(sample.input.candidates, &mut rng);
+    let mut steps = |n: usize| {
+        for _ in 0..n {
+            t.learn(std::slice::from_ref(&sample), std::slice::from_ref(&masks))
+                .expect("learns");
+        }
+    };
+    steps(20);
+    let before = thread_live_bytes();
+    steps(200);
+    let kept = thread_live_bytes() - before;
+    assert!(kept < 64 << 10, "200 steps kept {kept} bytes");
 }
 
 #[test]

@@ -522,12 +522,27 @@ impl Trainer {
         let net = self.net.clone();
         self.net = self.optim.step(lr, net, grads);
         self.step += 1;
+        if self.cpu {
+            sweep_autodiff_graphs(&self.device);
+        }
     }
 
     /// The weights for inference (no autodiff).
     pub fn inference_net(&self) -> PoseNet {
         self.net.valid()
     }
+}
+
+/// Frees the autodiff graphs of parameters that no longer exist. Adam hands back every
+/// parameter as a new tensor that requires a gradient, and burn registers each one as the root
+/// of a graph that it only sweeps after a backward pass; the hand-written CPU step never runs
+/// one, so without this the graphs of every step's replaced parameters stayed (about 0.4 MB a
+/// step in resident memory: a 60-minute run grew past 24 GB and was killed). A backward pass
+/// through a one-element tensor triggers burn's sweep of the orphaned graphs (the live
+/// parameters' graphs are kept: their tensors are still referenced).
+fn sweep_autodiff_graphs(device: &Device) {
+    let probe = Tensor::<1>::zeros([1], device).require_grad();
+    drop(probe.sum().backward());
 }
 
 /// `loss`, or an error where training has diverged.
