@@ -25,8 +25,9 @@ struct Node {
     children: u32,
 }
 
+/// Squared distance between two points.
 #[inline]
-fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+pub(crate) fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
     let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     x * x + y * y + z * z
 }

@@ -8,7 +8,7 @@ use kiddo::{Eytzinger, KdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
 use crate::GeomError;
-use crate::box_tree::BoxTree;
+use crate::box_tree::{BoxTree, dist2};
 
 /// kiddo's immutable layout with 16-point leaves: 23,040 queries into 4,096 points take 4.5 ms
 /// here against 5.4 ms with the default 32 (measured with criterion, see docs/performance.md).
@@ -206,53 +206,44 @@ impl NearestTrack<'_> {
         let graph = self.graph;
         let q = [query.x, query.y, query.z];
         let found = match self.last {
-            None => {
-                let r2 = (query - graph.points[0]).norm_squared();
-                let (index, dist2) = graph.tree.nearest_within(&q, (0, r2));
-                Neighbour { index, dist2 }
-            }
+            None => self.search(&q, 0, (query - graph.points[0]).norm_squared()),
             Some(start) => {
                 let r2 = (query - graph.points[start]).norm_squared();
                 if 4.0 * r2 * (1.0 + CERTIFICATE_SLACK) < graph.reach2[start] {
-                    let n = graph.row_nearest(query, start, r2);
-                    self.last = Some(n.index);
-                    return n;
+                    graph.row_nearest(query, start, r2)
+                } else if let Some(n) = self.ball_nearest(&q) {
+                    n
+                } else {
+                    self.search(&q, start, r2)
                 }
-                if let Some(n) = self.ball_nearest(&q) {
-                    self.last = Some(n.index);
-                    return n;
-                }
-                let (index, dist2) = graph.tree.nearest_within(&q, (start, r2));
-                Neighbour { index, dist2 }
             }
         };
         self.last = Some(found.index);
-        self.anchor = q;
-        self.reach = found.dist2.sqrt() + BALL_MARGIN;
+        found
+    }
+
+    /// The tree search bounded by `start` (at squared distance `r2` from `q`), keeping the
+    /// ball of every point within the answer's distance plus [`BALL_MARGIN`] of `q`.
+    fn search(&mut self, q: &[f32; 3], start: usize, r2: f32) -> Neighbour {
+        let tree = &self.graph.tree;
+        let (index, dist2) = tree.nearest_within(q, (start, r2));
+        self.anchor = *q;
+        self.reach = dist2.sqrt() + BALL_MARGIN;
         self.ids.clear();
         self.points.clear();
-        graph
-            .tree
-            .within(&q, self.reach * self.reach, &mut self.ids, &mut self.points);
-        found
+        tree.within(q, self.reach * self.reach, &mut self.ids, &mut self.points);
+        Neighbour { index, dist2 }
     }
 
     /// The nearest point of the ball when it is provably the nearest of all.
     fn ball_nearest(&self, q: &[f32; 3]) -> Option<Neighbour> {
-        let d = [
-            q[0] - self.anchor[0],
-            q[1] - self.anchor[1],
-            q[2] - self.anchor[2],
-        ];
-        let delta = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let room = self.reach * (1.0 - CERTIFICATE_SLACK) - delta;
+        let room = self.reach * (1.0 - CERTIFICATE_SLACK) - dist2(q, &self.anchor).sqrt();
         if room <= 0.0 {
             return None;
         }
         let mut best = (usize::MAX, f32::INFINITY);
         for (i, p) in self.points.iter().enumerate() {
-            let (x, y, z) = (q[0] - p[0], q[1] - p[1], q[2] - p[2]);
-            let d2 = x * x + y * y + z * z;
+            let d2 = dist2(q, p);
             if d2 < best.1 {
                 best = (i, d2);
             }
