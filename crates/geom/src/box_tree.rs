@@ -177,9 +177,8 @@ impl BoxTree {
     /// within the largest `k`-th distance of the leaf's points found so far.
     pub(crate) fn knn_rows(&self, k: usize) -> (Vec<u32>, Vec<f32>) {
         let n = self.points.len();
-        // Per point in leaf order: its best `k` so far, as (squared distance, index) sorted.
-        let mut best_d = vec![f32::INFINITY; n * k];
-        let mut best_i = vec![u32::MAX; n * k];
+        // Per point in leaf order: its best `k` so far as sorted keys (see `row_key`).
+        let mut best = vec![u64::MAX; n * k];
         let mut stack = [0u32; STACK];
         for leaf in self.nodes.iter().filter(|n| n.children == 0) {
             let (s, e) = (leaf.start as usize, leaf.end as usize);
@@ -191,21 +190,26 @@ impl BoxTree {
                 if nd.bounds.dist2_to(&leaf.bounds) <= bound {
                     if nd.children == 0 {
                         let (bs, be) = (nd.start as usize, nd.end as usize);
-                        let mut ds = [0.0f32; LEAF];
+                        let mut keys = [0u64; LEAF];
                         for a in s..e {
                             let pa = self.points[a];
-                            for (d, pb) in ds.iter_mut().zip(&self.points[bs..be]) {
-                                *d = dist2(&pa, pb);
+                            for ((key, pb), &id) in keys
+                                .iter_mut()
+                                .zip(&self.points[bs..be])
+                                .zip(&self.ids[bs..be])
+                            {
+                                *key = row_key(dist2(&pa, pb), id);
                             }
-                            let row = a * k..(a + 1) * k;
-                            let (rd, ri) = (&mut best_d[row.clone()], &mut best_i[row]);
-                            for (&d, &id) in ds.iter().zip(&self.ids[bs..be]) {
-                                if d <= rd[k - 1] {
-                                    insert_sorted(rd, ri, d, id);
+                            let row = &mut best[a * k..(a + 1) * k];
+                            for &key in &keys[..be - bs] {
+                                if key < row[k - 1] {
+                                    insert_sorted(row, key);
                                 }
                             }
                         }
-                        bound = (s..e).map(|a| best_d[a * k + k - 1]).fold(0.0, f32::max);
+                        bound = (s..e)
+                            .map(|a| key_dist2(best[a * k + k - 1]))
+                            .fold(0.0, f32::max);
                     } else {
                         let c = nd.children as usize;
                         let da = self.nodes[c].bounds.dist2_to(&leaf.bounds);
@@ -228,27 +232,42 @@ impl BoxTree {
         let mut reach2 = vec![0.0f32; n];
         for (a, &id) in self.ids.iter().enumerate() {
             let id = id as usize;
-            rows[id * k..(id + 1) * k].copy_from_slice(&best_i[a * k..(a + 1) * k]);
-            reach2[id] = best_d[a * k + k - 1];
+            for (to, &key) in rows[id * k..(id + 1) * k]
+                .iter_mut()
+                .zip(&best[a * k..(a + 1) * k])
+            {
+                *to = key as u32;
+            }
+            reach2[id] = key_dist2(best[a * k + k - 1]);
         }
         (rows, reach2)
     }
 }
 
-/// Inserts `(d, id)` into the sorted `k` best of one point when it is better than the last,
-/// ordered by distance, then index.
+/// A neighbour as one sortable key: its squared distance's bits above its index. A
+/// non-negative `f32`'s bits order as its value does, so the keys order by distance, then
+/// index, in one integer comparison.
 #[inline]
-fn insert_sorted(rd: &mut [f32], ri: &mut [u32], d: f32, id: u32) {
-    let before = |rd: &[f32], ri: &[u32], j: usize| d < rd[j] || (d == rd[j] && id < ri[j]);
-    let mut j = rd.len() - 1;
-    if !before(rd, ri, j) {
-        return;
+fn row_key(d2: f32, id: u32) -> u64 {
+    (u64::from(d2.to_bits()) << 32) | u64::from(id)
+}
+
+/// The squared distance of a key; infinite for the empty slot `u64::MAX`.
+#[inline]
+fn key_dist2(key: u64) -> f32 {
+    if key == u64::MAX {
+        f32::INFINITY
+    } else {
+        f32::from_bits((key >> 32) as u32)
     }
-    while j > 0 && before(rd, ri, j - 1) {
-        rd[j] = rd[j - 1];
-        ri[j] = ri[j - 1];
-        j -= 1;
-    }
-    rd[j] = d;
-    ri[j] = id;
+}
+
+/// Inserts `key` into one point's sorted row when it is less than the last, which drops out:
+/// its place is the number of keys before it, counted without branches.
+#[inline]
+fn insert_sorted(row: &mut [u64], key: u64) {
+    let at = row.iter().map(|&r| usize::from(r < key)).sum::<usize>();
+    let last = row.len() - 1;
+    row.copy_within(at..last, at + 1);
+    row[at] = key;
 }
