@@ -178,7 +178,7 @@ impl BoxTree {
     pub(crate) fn knn_rows(&self, k: usize) -> (Vec<u32>, Vec<f32>) {
         let n = self.points.len();
         // Per point in leaf order: its best `k` so far as sorted keys (see `row_key`).
-        let mut best = vec![u64::MAX; n * k];
+        let mut best = vec![EMPTY_KEY; n * k];
         let mut stack = [0u32; STACK];
         for leaf in self.nodes.iter().filter(|n| n.children == 0) {
             let (s, e) = (leaf.start as usize, leaf.end as usize);
@@ -248,22 +248,22 @@ impl BoxTree {
 /// non-negative `f32`'s bits order as its value does, so the keys order by distance, then
 /// index, in one integer comparison.
 #[inline]
-fn row_key(d2: f32, id: u32) -> u64 {
-    (u64::from(d2.to_bits()) << 32) | u64::from(id)
+const fn row_key(d2: f32, id: u32) -> u64 {
+    ((d2.to_bits() as u64) << 32) | id as u64
 }
 
-/// The squared distance of a key; infinite for the empty slot `u64::MAX`.
+/// A row's empty slot: after every neighbour's key (at infinite distance, the largest index).
+const EMPTY_KEY: u64 = row_key(f32::INFINITY, u32::MAX);
+
+/// The squared distance of a key.
 #[inline]
 fn key_dist2(key: u64) -> f32 {
-    if key == u64::MAX {
-        f32::INFINITY
-    } else {
-        f32::from_bits((key >> 32) as u32)
-    }
+    f32::from_bits((key >> 32) as u32)
 }
 
-/// Inserts `key` into one point's sorted row when it is less than the last, which drops out:
-/// its place is the number of keys before it, counted without branches.
+/// Inserts `key`, which the caller found less than the row's last, into one point's sorted
+/// row; the last drops out. Its place is the number of keys before it, counted without
+/// branches.
 #[inline]
 fn insert_sorted(row: &mut [u64], key: u64) {
     let at = row.iter().map(|&r| usize::from(r < key)).sum::<usize>();
