@@ -509,6 +509,13 @@ pub struct CalibrateArgs {
     /// network alone. Default: what the model does now.
     #[arg(long, value_enum)]
     pub evidence: Option<EvidenceMode>,
+    /// With `--evidence with`: whether the evidence also weighs the two reflection halves.
+    /// `none` (default): the network alone decides the reflection, the evidence the revolution
+    /// within each half. `fit`: the halves' weight is searched too (the smallest within one
+    /// standard error of the lowest −ln p(true reflection)); it can raise the reflection's
+    /// coverage at 99 % but make its most confident decisions less sure (docs/evidence.md).
+    #[arg(long, value_enum, default_value_t = ReflectionEvidence::None)]
+    pub reflection_evidence: ReflectionEvidence,
     /// Precision the certified rules must reach, with confidence 1 − α; 0.995 for the stricter
     /// cells (zero errors then need ≥ 598 decisions, 299 at 0.99).
     #[arg(long, default_value_t = 0.99)]
@@ -683,6 +690,15 @@ pub fn parse_pose_noise(text: &str) -> Result<PoseNoise, String> {
             "{text:?}: expected three non-negative numbers MM,DEG,DEG such as 1,3,0.5 (the paper's)"
         )),
     }
+}
+
+/// Whether `opde calibrate --evidence with` lets the evidence weigh the reflection halves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReflectionEvidence {
+    /// The network alone weighs the halves (reflection weight 0).
+    None,
+    /// The halves' weight is fitted on the fitting split.
+    Fit,
 }
 
 /// How `opde calibrate` sets a model's geometric evidence term.

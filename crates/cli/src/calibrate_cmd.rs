@@ -11,7 +11,7 @@ use opde_data::bop::{BopDataset, SplitDigest};
 use opde_eval::{
     CalibrationCase, Evaluation, Policy, PoseDistribution, RELIABILITY_BINS, ReliabilityPanel,
     ScoredCase, Temperatures, certify_at_least, expected_calibration_error, fit_temperatures,
-    mean_nlls, plot_reliability, scene_bootstrap,
+    mean_nlls, paired_difference, plot_reliability, scene_bootstrap,
 };
 use opde_geom::{Bin, CandidateGrid};
 use opde_model::bop_views::{CaseDraw, split_views};
@@ -20,7 +20,7 @@ use opde_model::{
     ModelError, Predictor, check_object, device_by_name, not_certified_reason,
 };
 
-use crate::args::{CalibrateArgs, EvidenceMode};
+use crate::args::{CalibrateArgs, EvidenceMode, ReflectionEvidence};
 use crate::out::outln;
 
 const HALVES: usize = 2;
@@ -46,7 +46,7 @@ impl HeldOut {
 /// Raw logits under `term`: the network's with the evidence, or the network's alone.
 fn combined(term: Option<&EvidenceTerm>, network: &[f32], evidence: Option<&[f32]>) -> Vec<f32> {
     match (term, evidence) {
-        (Some(t), Some(e)) => t.combine(network, e),
+        (Some(t), Some(e)) => t.combine(network, e, HALVES),
         _ => network.to_vec(),
     }
 }
@@ -104,7 +104,7 @@ pub fn run(a: CalibrateArgs) -> Result<()> {
             );
         }
         let mut cases = held_out_cases(&predictor, &ds, obj_id, &a.split, &a)?;
-        if let Some(term) = fit_evidence_weight(&mut predictor, &mut cases)? {
+        if let Some(term) = fit_evidence_weight(&a, &mut predictor, &mut cases)? {
             meta.evidence = Some(term);
         }
         let (t, calibration) = fit(&a, &spec.name, &predictor, &policies, &cases, fit_digest)?;
@@ -228,48 +228,66 @@ fn set_evidence(
     Ok(Some(mesh))
 }
 
-/// Fits the evidence weight on the fitting split's cases (the one with the lowest mean
-/// −ln p(true bin) once its temperatures are fitted; with the network, 0 is among them, so the
-/// evidence is used only where it helps), prints the search and leaves the predictor and the
-/// cases with it. `None` for a model without evidence.
+/// Fits the evidence weights on the fitting split's cases over [`EVIDENCE_WEIGHTS`], the
+/// temperatures refitted for every value (with the network, 0 is among the weights, so the
+/// evidence is used only where it helps). The weight within a reflection half: by the mean
+/// −ln p(true revolution | true reflection) (the bin's −ln p less the reflection's). The weight
+/// in the two halves' masses: with the network and `--reflection-evidence none`, 0 (the
+/// network decides the reflection); by the evidence alone, the same; with `fit`, the smallest
+/// whose mean −ln p(true reflection) is within one standard error (of the per-case differences)
+/// of the lowest. The evidence's part in the reflection, a sum over hundreds of points, errs
+/// confidently when it errs, which a mean −ln p does not see (docs/evidence.md). Prints the
+/// searches and leaves the predictor and the cases with the result. `None` for a model without
+/// evidence.
 fn fit_evidence_weight(
+    a: &CalibrateArgs,
     predictor: &mut Predictor,
     cases: &mut [HeldOut],
 ) -> Result<Option<EvidenceTerm>> {
     let Some(mut term) = predictor.meta().evidence else {
         return Ok(None);
     };
-    let mut rows = Vec::new();
-    let mut best: Option<(f64, f32)> = None;
-    for &w in &EVIDENCE_WEIGHTS {
-        if w == 0.0 && !term.network {
-            continue;
-        }
-        term.weight = w;
+    let weights: Vec<f32> = EVIDENCE_WEIGHTS
+        .iter()
+        .copied()
+        .filter(|&w| w != 0.0 || term.network)
+        .collect();
+    let score = |term: &EvidenceTerm| -> Result<(Vec<CalibrationCase>, Temperatures, f64, f64)> {
         let plain: Vec<CalibrationCase> = cases
             .iter()
-            .map(|h| CalibrationCase::new(h.logits(Some(&term)), h.case.truth))
+            .map(|h| CalibrationCase::new(h.logits(Some(term)), h.case.truth))
             .collect::<Result<_, _>>()?;
         let t = fit_temperatures(&plain, HALVES)?;
-        let (nll, refl) = mean_nlls(&plain, HALVES, &t);
+        let (bin, reflection) = mean_nlls(&plain, HALVES, &t);
+        Ok((plain, t, bin, reflection))
+    };
+    let mut rows = Vec::new();
+    let mut best: Option<(f64, f32)> = None;
+    for &w in &weights {
+        let (_, t, bin, refl) = score(&EvidenceTerm {
+            weight: w,
+            reflection_weight: None,
+            ..term
+        })?;
         rows.push(format!(
-            "| {w} | {:.3} | {:.3} | {nll:.3} | {refl:.3} |",
-            t.revolution, t.reflection
+            "| {w} | {:.3} | {:.3} | {bin:.3} | {refl:.3} | {:.3} |",
+            t.revolution,
+            t.reflection,
+            bin - refl
         ));
-        if best.is_none_or(|(b, _)| nll < b) {
-            best = Some((nll, w));
+        if best.is_none_or(|(b, _)| bin - refl < b) {
+            best = Some((bin - refl, w));
         }
     }
-    let (_, w) = best.expect("at least one weight");
-    term.weight = w;
-    outln!(
-        "evidence weight ({}), fitted on {} cases:
+    term.weight = best.expect("at least one weight").1;
+    let within = format!(
+        "evidence weights ({}), fitted on {} cases.
 
-| weight | T revolution | T reflection | −ln p(true bin) | −ln p(true reflection) |
-|---|---|---|---|---|
+Within a reflection half (one weight for both, chosen by −ln p(true revolution | reflection)):
+
+| weight | T revolution | T reflection | −ln p(true bin) | −ln p(true reflection) | −ln p(true revolution \\| reflection) |
+|---|---|---|---|---|---|
 {}
-
-chosen: {}
 ",
         if term.network {
             "network + evidence"
@@ -278,8 +296,14 @@ chosen: {}
         },
         cases.len(),
         rows.join("\n"),
-        term.describe()
     );
+    if !term.network || a.reflection_evidence == ReflectionEvidence::None {
+        term.reflection_weight = Some(if term.network { 0.0 } else { term.weight });
+        outln!("{within}\nchosen: {}\n", term.describe());
+    } else {
+        let table = fit_reflection_weight(&mut term, &weights, &score)?;
+        outln!("{within}\n{table}\nchosen: {}\n", term.describe());
+    }
     for h in cases.iter_mut() {
         h.case = CalibrationCase::new(h.logits(Some(&term)), h.case.truth)?;
     }
@@ -288,6 +312,57 @@ chosen: {}
         .expect("the predictor has the evidence");
     predictor.set_evidence(Some((term, evidence)));
     Ok(Some(term))
+}
+
+/// `--reflection-evidence fit`: sets `term`'s reflection weight to the smallest of `weights`
+/// whose mean −ln p(true reflection) (temperatures refitted by `score`) is within one standard
+/// error of the lowest; returns the search as a table.
+fn fit_reflection_weight(
+    term: &mut EvidenceTerm,
+    weights: &[f32],
+    score: &dyn Fn(&EvidenceTerm) -> Result<(Vec<CalibrationCase>, Temperatures, f64, f64)>,
+) -> Result<String> {
+    // Per weight: T reflection, −ln p(true bin), −ln p(true reflection) per case.
+    let mut searched = Vec::new();
+    for &w in weights {
+        let (plain, t, bin, _) = score(&EvidenceTerm {
+            reflection_weight: Some(w),
+            ..*term
+        })?;
+        let per_case: Vec<f64> = plain
+            .iter()
+            .map(|c| mean_nlls(std::slice::from_ref(c), HALVES, &t).1)
+            .collect();
+        searched.push((w, t.reflection, bin, per_case));
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let lowest = searched
+        .iter()
+        .min_by(|a, b| mean(&a.3).total_cmp(&mean(&b.3)))
+        .expect("at least one weight");
+    let mut rows = Vec::new();
+    let mut chosen = None;
+    for (w, t_refl, bin, per_case) in &searched {
+        let (gap, se) = paired_difference(per_case, &lowest.3);
+        if chosen.is_none() && gap <= se {
+            chosen = Some(*w);
+        }
+        rows.push(format!(
+            "| {w} | {t_refl:.3} | {:.3} | {gap:.4} ± {se:.4} | {bin:.3} |",
+            mean(per_case)
+        ));
+    }
+    term.reflection_weight = Some(chosen.expect("the lowest is within its own error"));
+    Ok(format!(
+        "In the reflection halves' masses (weight within a half {}; chosen: the smallest within one standard error of the lowest −ln p(true reflection)):
+
+| reflection weight | T reflection | −ln p(true reflection) | above the lowest (± standard error) | −ln p(true bin) |
+|---|---|---|---|---|
+{}
+",
+        term.weight,
+        rows.join("\n")
+    ))
 }
 
 fn check_args(a: &CalibrateArgs) -> Result<()> {

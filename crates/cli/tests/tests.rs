@@ -1139,6 +1139,36 @@ fn a_refining_model_trains_evaluates_without_reading_masks_and_takes_the_evidenc
         serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
             .expect("JSON");
     assert_eq!(with["evidence"]["network"], true);
+    assert_eq!(
+        with["evidence"]["reflection_weight"], 0.0,
+        "by default the network alone weighs the reflection halves: {}",
+        with["evidence"]
+    );
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        m,
+        "--data",
+        d,
+        "--evidence",
+        "with",
+        "--reflection-evidence",
+        "fit",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("In the reflection halves' masses"),
+        "{}",
+        stdout(&o)
+    );
+    let fitted: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("saved"))
+            .expect("JSON");
+    assert!(
+        fitted["evidence"]["reflection_weight"].is_number(),
+        "{}",
+        fitted["evidence"]
+    );
     assert!(model.join("part.ply").is_file());
     assert!(
         model.join("part-evidence.bin").is_file(),

@@ -123,6 +123,20 @@ pub fn mean_reflection_nll(cases: &[CalibrationCase], halves: usize, t: &Tempera
     mean_nlls(cases, halves, t).1
 }
 
+/// The mean of the paired differences `a[i] − b[i]` and its standard error (`sd / √n`, the
+/// sample standard deviation): how far one setting's per-case losses lie above another's on the
+/// same cases, and how sure that is. `(0, 0)` for fewer than two pairs.
+pub fn paired_difference(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return (0.0, 0.0);
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, (var / n as f64).sqrt())
+}
+
 /// The minimum of a convex function of `β = 1/T` over [`TEMPERATURE_RANGE`], by golden-section
 /// search; returns `T`.
 fn golden_temperature(f: impl Fn(f64) -> f64) -> f32 {

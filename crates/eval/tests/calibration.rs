@@ -1,4 +1,7 @@
-use opde_eval::{CalibrationCase, Temperatures, fit_temperatures, mean_nll, mean_reflection_nll};
+use opde_eval::{
+    CalibrationCase, Temperatures, fit_temperatures, mean_nll, mean_reflection_nll,
+    paired_difference,
+};
 
 /// A small deterministic generator (xorshift64*), so the test needs no RNG crate.
 struct Xorshift(u64);
@@ -97,4 +100,22 @@ fn fit_refuses_no_cases_and_bad_logits() {
     );
     assert!(CalibrationCase::new(vec![0.0, f32::NAN], 0).is_err());
     assert!(CalibrationCase::new(vec![0.0, 1.0], 2).is_err());
+}
+
+/// The paired difference against hand-computed numbers: differences 1, 2, 3, 6 have mean 3 and
+/// sample standard deviation √(14/3), so a standard error of √(14/3) / 2.
+#[test]
+fn paired_difference_is_the_mean_gap_and_its_standard_error() {
+    let b = [0.5, 1.0, -1.0, 2.0];
+    let a = [1.5, 3.0, 2.0, 8.0];
+    let (mean, se) = paired_difference(&a, &b);
+    assert!((mean - 3.0).abs() < 1e-12, "{mean}");
+    assert!((se - (14.0f64 / 3.0).sqrt() / 2.0).abs() < 1e-12, "{se}");
+    // A constant gap is certain; one pair or none says nothing.
+    assert_eq!(
+        paired_difference(&[2.0, 3.0, 4.0], &[1.0, 2.0, 3.0]),
+        (1.0, 0.0)
+    );
+    assert_eq!(paired_difference(&[1.0], &[0.0]), (0.0, 0.0));
+    assert_eq!(paired_difference(&[], &[]), (0.0, 0.0));
 }

@@ -26,8 +26,13 @@ pub struct EvidenceTerm {
     /// Whether the network's logits are part of the score (false: the geometric reference,
     /// the evidence alone).
     pub network: bool,
-    /// The evidence's weight in the raw logits (before the temperatures).
+    /// The evidence's weight in the raw logits (before the temperatures): the revolution within
+    /// each reflection half, and the halves' masses unless `reflection_weight` is set.
     pub weight: f32,
+    /// The evidence's weight in the two reflection halves' masses, fitted apart by the
+    /// reflection's −ln p (absent in models calibrated before it: the same as `weight`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reflection_weight: Option<f32>,
     /// A point's cost stops growing at this distance (mm).
     pub clip_mm: f32,
     /// The scale of a point's squared distance (mm).
@@ -41,6 +46,7 @@ impl EvidenceTerm {
         Self {
             network,
             weight,
+            reflection_weight: None,
             clip_mm: d.clip_mm,
             sigma_mm: d.sigma_mm,
         }
@@ -53,27 +59,70 @@ impl EvidenceTerm {
         }
     }
 
-    /// The raw logits: `network + weight · evidence` (the network's left out when the term
-    /// says so).
-    pub fn combine(&self, network: &[f32], evidence: &[f32]) -> Vec<f32> {
-        evidence
+    /// The evidence's weight in the reflection halves' masses.
+    pub fn reflection_weight(&self) -> f32 {
+        self.reflection_weight.unwrap_or(self.weight)
+    }
+
+    /// The raw logits over a grid of `halves` reflection halves (the network's left out when
+    /// the term says so): within each half `network + weight · evidence`, shifted so that the
+    /// half's log-sum-exp is that of `network + reflection_weight · evidence`. The revolution
+    /// within a half then follows `weight`, the halves' masses `reflection_weight`; with one
+    /// weight this is plainly `network + weight · evidence`.
+    ///
+    /// # Shapes
+    /// `network`, `evidence`, the result: `[halves · B]`, half `r`'s bins at `r·B .. (r+1)·B`.
+    pub fn combine(&self, network: &[f32], evidence: &[f32], halves: usize) -> Vec<f32> {
+        let score = |w: f32, i: usize, e: f32| {
+            let n = if self.network { network[i] } else { 0.0 };
+            n + w * e
+        };
+        let mut out: Vec<f32> = evidence
             .iter()
             .enumerate()
-            .map(|(i, e)| {
-                let n = if self.network { network[i] } else { 0.0 };
-                n + self.weight * e
-            })
-            .collect()
+            .map(|(i, &e)| score(self.weight, i, e))
+            .collect();
+        let w_refl = self.reflection_weight();
+        if w_refl == self.weight || halves == 0 || out.len() % halves != 0 || out.is_empty() {
+            return out;
+        }
+        let per = out.len() / halves;
+        for (r, half) in out.chunks_mut(per).enumerate() {
+            let masses = (r * per..(r + 1) * per).map(|i| score(w_refl, i, evidence[i]) as f64);
+            let shift = log_sum_exp(masses) - log_sum_exp(half.iter().map(|&l| l as f64));
+            if !shift.is_finite() {
+                continue;
+            }
+            for l in half {
+                *l = (*l as f64 + shift) as f32;
+            }
+        }
+        out
     }
 
     /// One line for the output.
     pub fn describe(&self) -> String {
+        let weights = match self.reflection_weight {
+            Some(r) if r != self.weight => {
+                format!("weight {:.4}, in the reflection {r:.4}", self.weight)
+            }
+            _ => format!("weight {:.4}", self.weight),
+        };
         if self.network {
-            format!("network + geometric evidence (weight {:.4})", self.weight)
+            format!("network + geometric evidence ({weights})")
         } else {
-            format!("geometric evidence alone (weight {:.4})", self.weight)
+            format!("geometric evidence alone ({weights})")
         }
     }
+}
+
+/// `ln Σ exp(v)`, stable (−∞ for nothing or all −∞).
+fn log_sum_exp(v: impl Iterator<Item = f64> + Clone) -> f64 {
+    let max = v.clone().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return max;
+    }
+    max + v.map(|x| (x - max).exp()).sum::<f64>().ln()
 }
 
 /// Where a model's cost table came from when it loaded.

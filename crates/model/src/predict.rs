@@ -187,7 +187,7 @@ impl Predictor {
     pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, StageTimes), ModelError> {
         let (network, evidence, times) = self.scores(x)?;
         let logits = match (&self.evidence, evidence) {
-            (Some((term, _)), Some(e)) => term.combine(&network, &e),
+            (Some((term, _)), Some(e)) => term.combine(&network, &e, 2),
             _ => network,
         };
         Ok((logits, times))

@@ -170,3 +170,73 @@ fn a_stored_cost_table_scores_as_a_built_one_and_a_damaged_one_is_rebuilt() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn log_softmax(v: &[f32]) -> Vec<f64> {
+    let max = v.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x)) as f64;
+    let z = max + v.iter().map(|&x| (x as f64 - max).exp()).sum::<f64>().ln();
+    v.iter().map(|&x| x as f64 - z).collect()
+}
+
+fn log_sum_exp(v: &[f32]) -> f64 {
+    let max = v.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x)) as f64;
+    max + v.iter().map(|&x| (x as f64 - max).exp()).sum::<f64>().ln()
+}
+
+proptest::proptest! {
+    /// With a reflection weight of its own, the combined logits revolve within each half as
+    /// `network + weight · evidence` does, and weigh the halves as
+    /// `network + reflection_weight · evidence` does; without one (a model.json from before it)
+    /// they are exactly `network + weight · evidence`.
+    #[test]
+    fn a_reflection_weight_sets_the_halves_masses_and_leaves_the_revolution_within_a_half(
+        network in proptest::collection::vec(-8.0f32..8.0, 2 * 12),
+        evidence in proptest::collection::vec(-60.0f32..0.0, 2 * 12),
+        weight in 0.0f32..0.5,
+        reflection_weight in 0.0f32..0.5,
+    ) {
+        let one = EvidenceTerm::new(true, weight);
+        let plain = one.combine(&network, &evidence, 2);
+        for i in 0..plain.len() {
+            proptest::prop_assert_eq!(plain[i], network[i] + weight * evidence[i]);
+        }
+        let two = EvidenceTerm { reflection_weight: Some(reflection_weight), ..one };
+        let apart = two.combine(&network, &evidence, 2);
+        let masses = EvidenceTerm::new(true, reflection_weight).combine(&network, &evidence, 2);
+        for r in 0..2 {
+            let half = r * 12..(r + 1) * 12;
+            let (a, b) = (log_softmax(&apart[half.clone()]), log_softmax(&plain[half.clone()]));
+            for (x, y) in a.iter().zip(&b) {
+                proptest::prop_assert!((x - y).abs() < 1e-4, "within half {}: {} vs {}", r, x, y);
+            }
+            let (m, want) = (log_sum_exp(&apart[half.clone()]), log_sum_exp(&masses[half]));
+            proptest::prop_assert!((m - want).abs() < 1e-3, "half {}'s mass: {} vs {}", r, m, want);
+        }
+    }
+}
+
+/// A model.json written before the reflection weight reads as one weight for both, and the
+/// field is written only when set.
+#[test]
+fn an_evidence_term_without_a_reflection_weight_reads_as_one_weight() {
+    let old = r#"{"network": true, "weight": 0.01, "clip_mm": 2.0, "sigma_mm": 0.5}"#;
+    let term: EvidenceTerm = serde_json::from_str(old).unwrap();
+    assert_eq!(term.reflection_weight, None);
+    assert_eq!(term.reflection_weight(), 0.01);
+    assert!(
+        !serde_json::to_string(&term)
+            .unwrap()
+            .contains("reflection_weight")
+    );
+    let apart = EvidenceTerm {
+        reflection_weight: Some(0.0),
+        ..term
+    };
+    let back: EvidenceTerm = serde_json::from_str(&serde_json::to_string(&apart).unwrap()).unwrap();
+    assert_eq!(back, apart);
+    assert_eq!(back.reflection_weight(), 0.0);
+    assert!(
+        apart.describe().contains("in the reflection 0.0000"),
+        "{}",
+        apart.describe()
+    );
+}
