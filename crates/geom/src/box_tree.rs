@@ -262,12 +262,15 @@ fn key_dist2(key: u64) -> f32 {
 }
 
 /// Inserts `key`, which the caller found less than the row's last, into one point's sorted
-/// row; the last drops out. Its place is the number of keys before it, counted without
-/// branches.
+/// row; the last drops out. One pass without branches or a call: slot `i` becomes
+/// `min(max(row[i − 1], key), row[i])` (with `row[−1]` the smallest key), which is `row[i]`
+/// before the key's place, the key at it and `row[i − 1]` after it.
 #[inline]
 fn insert_sorted(row: &mut [u64], key: u64) {
-    let at = row.iter().map(|&r| usize::from(r < key)).sum::<usize>();
-    let last = row.len() - 1;
-    row.copy_within(at..last, at + 1);
-    row[at] = key;
+    let mut before = 0;
+    for slot in row {
+        let here = *slot;
+        *slot = before.max(key).min(here);
+        before = here;
+    }
 }
