@@ -228,6 +228,10 @@ fn set_evidence(
     Ok(Some(mesh))
 }
 
+/// Under one evidence term: the fitting split's cases, their fitted temperatures, the mean
+/// −ln p(true bin) and the mean −ln p(true reflection).
+type Fitted = (Vec<CalibrationCase>, Temperatures, f64, f64);
+
 /// Fits the evidence weights on the fitting split's cases over [`EVIDENCE_WEIGHTS`], the
 /// temperatures refitted for every value (with the network, 0 is among the weights, so the
 /// evidence is used only where it helps). The weight within a reflection half: by the mean
@@ -252,7 +256,7 @@ fn fit_evidence_weight(
         .copied()
         .filter(|&w| w != 0.0 || term.network)
         .collect();
-    let score = |term: &EvidenceTerm| -> Result<(Vec<CalibrationCase>, Temperatures, f64, f64)> {
+    let score = |term: &EvidenceTerm| -> Result<Fitted> {
         let plain: Vec<CalibrationCase> = cases
             .iter()
             .map(|h| CalibrationCase::new(h.logits(Some(term)), h.case.truth))
@@ -320,7 +324,7 @@ Within a reflection half (one weight for both, chosen by −ln p(true revolution
 fn fit_reflection_weight(
     term: &mut EvidenceTerm,
     weights: &[f32],
-    score: &dyn Fn(&EvidenceTerm) -> Result<(Vec<CalibrationCase>, Temperatures, f64, f64)>,
+    score: &dyn Fn(&EvidenceTerm) -> Result<Fitted>,
 ) -> Result<String> {
     // Per weight: T reflection, −ln p(true bin), −ln p(true reflection) per case.
     let mut searched = Vec::new();

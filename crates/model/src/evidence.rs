@@ -83,7 +83,11 @@ impl EvidenceTerm {
             .map(|(i, &e)| score(self.weight, i, e))
             .collect();
         let w_refl = self.reflection_weight();
-        if w_refl == self.weight || halves == 0 || out.len() % halves != 0 || out.is_empty() {
+        if w_refl == self.weight
+            || halves == 0
+            || !out.len().is_multiple_of(halves)
+            || out.is_empty()
+        {
             return out;
         }
         let per = out.len() / halves;
