@@ -29,8 +29,9 @@ pub struct EvidenceTerm {
     /// The evidence's weight in the raw logits (before the temperatures): the revolution within
     /// each reflection half, and the halves' masses unless `reflection_weight` is set.
     pub weight: f32,
-    /// The evidence's weight in the two reflection halves' masses, fitted apart by the
-    /// reflection's −ln p (absent in models calibrated before it: the same as `weight`).
+    /// The evidence's weight in the two reflection halves' masses: `opde calibrate` sets 0 (the
+    /// network weighs the halves) unless `--reflection-evidence fit` searches it; absent in
+    /// models calibrated before it, which use `weight` for both.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reflection_weight: Option<f32>,
     /// A point's cost stops growing at this distance (mm).
