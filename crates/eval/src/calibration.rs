@@ -39,8 +39,12 @@ impl Default for Temperatures {
     }
 }
 
-fn log_sum_exp(v: impl Iterator<Item = f64> + Clone) -> f64 {
+/// `ln Σ exp(v)`, stable (−∞ for nothing or all −∞).
+pub fn log_sum_exp(v: impl Iterator<Item = f64> + Clone) -> f64 {
     let max = v.clone().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return max;
+    }
     max + v.map(|x| (x - max).exp()).sum::<f64>().ln()
 }
 

@@ -9,6 +9,7 @@
 use std::path::Path;
 
 use opde_data::ObjectSpec;
+use opde_eval::log_sum_exp;
 use opde_geom::evidence::{EvidenceConfig, PartEvidence};
 use opde_geom::refine::RevolutionBody;
 use opde_geom::{CandidateGrid, TriMesh};
@@ -84,11 +85,8 @@ impl EvidenceTerm {
             .map(|(i, &e)| score(self.weight, i, e))
             .collect();
         let w_refl = self.reflection_weight();
-        if w_refl == self.weight
-            || halves == 0
-            || !out.len().is_multiple_of(halves)
-            || out.is_empty()
-        {
+        // (`is_multiple_of(0)` is false for a non-empty grid; an empty one has no halves)
+        if w_refl == self.weight || out.is_empty() || !out.len().is_multiple_of(halves) {
             return out;
         }
         let per = out.len() / halves;
@@ -119,15 +117,6 @@ impl EvidenceTerm {
             format!("geometric evidence alone ({weights})")
         }
     }
-}
-
-/// `ln Σ exp(v)`, stable (−∞ for nothing or all −∞).
-fn log_sum_exp(v: impl Iterator<Item = f64> + Clone) -> f64 {
-    let max = v.clone().fold(f64::NEG_INFINITY, f64::max);
-    if max == f64::NEG_INFINITY {
-        return max;
-    }
-    max + v.map(|x| (x - max).exp()).sum::<f64>().ln()
 }
 
 /// Where a model's cost table came from when it loaded.
