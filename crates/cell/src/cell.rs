@@ -6,7 +6,6 @@ use std::time::Instant;
 
 use nalgebra::Point3;
 use opde_data::depth::DepthImage;
-use opde_data::intrinsics::Intrinsics;
 use opde_geom::{CandidateGrid, Pose, SceneCloud, SymmetryFrame};
 use opde_model::bop_views::case_seed;
 use opde_synth::bin::BinConfig;
@@ -23,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::check_range;
 use crate::gripper::{DepthView, GraspGeometry, Gripper, Insertability};
+use crate::observation::{Detection, Observation, StepResult};
 use crate::picture::{Panel, panel};
 use crate::scorer::{Belief, Scorer};
 use crate::strategy::{Action, ActionKind, Strategy};
@@ -85,63 +85,6 @@ impl CellConfig {
         self.bin.validate()?;
         Ok(())
     }
-}
-
-/// One part the estimator found.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Detection {
-    /// The estimator's initial pose.
-    pub cam_from_obj_init: Pose,
-    /// Pixels of the part in view (its detection mask).
-    pub visible_px: usize,
-}
-
-/// What the strategy may look at: the depth the camera took, its cloud, the camera's pose in the
-/// cell (calibrated), and the estimator's detections. No truth.
-pub struct Observation {
-    pub width: u32,
-    pub height: u32,
-    pub intrinsics: Intrinsics,
-    pub cam_from_world: Pose,
-    /// The noisy depth, mm (0: no data).
-    pub depth_mm: Vec<f32>,
-    /// Indexed once per observation: every detection is cropped from it.
-    pub cloud: SceneCloud,
-    pub detections: Vec<Detection>,
-}
-
-impl Observation {
-    pub fn view(&self) -> DepthView<'_> {
-        DepthView {
-            width: self.width,
-            height: self.height,
-            intrinsics: self.intrinsics,
-            cam_from_world: self.cam_from_world,
-            depth_mm: &self.depth_mm,
-            ignore: None,
-        }
-    }
-}
-
-/// How a step ended.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "result", rename_all = "kebab-case")]
-pub enum StepResult {
-    Inserted {
-        correct: bool,
-    },
-    /// The in-hand check caught a wrong insertion; the part was dropped back.
-    Caught,
-    /// Re-placed; whether the part truly is insertable now.
-    Aligned {
-        insertable_now: bool,
-    },
-    Flipped,
-    /// The grasp did not hold: `occluded` (something above the part) or `missed` (the believed
-    /// grasp point is off the part).
-    Failed {
-        why: String,
-    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -14,18 +14,20 @@ mod cell;
 mod error;
 mod estimator;
 mod gripper;
+mod observation;
 mod picture;
 mod scorer;
 mod strategy;
 mod summary;
 
 pub use cell::{
-    Cell, CellConfig, Detection, Episode, Executed, Observation, StepRecord, StepResult, Stop,
-    insertion_correct, run_episode, settle_pile,
+    Cell, CellConfig, Episode, Executed, StepRecord, Stop, insertion_correct, run_episode,
+    settle_pile,
 };
 pub use error::CellError;
 pub use estimator::Estimator;
 pub use gripper::{DepthView, GraspGeometry, Gripper, Insertability};
+pub use observation::{Detection, Observation, StepResult};
 pub use picture::{Panel, write_strip};
 pub use scorer::{Belief, Scorer};
 pub use strategy::{Action, ActionKind, Strategy};

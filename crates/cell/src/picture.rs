@@ -10,7 +10,7 @@ use opde_synth::render::Coverage;
 use plotters::prelude::*;
 
 use crate::CellError;
-use crate::cell::{Observation, StepResult};
+use crate::observation::{Observation, StepResult};
 use crate::strategy::{Action, ActionKind};
 
 /// A panel's width in pixels (the bin's view is shrunk by a whole factor to about this).

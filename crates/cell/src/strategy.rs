@@ -10,8 +10,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::cell::Observation;
 use crate::gripper::{GraspGeometry, Gripper, Insertability};
+use crate::observation::Observation;
 use crate::scorer::Belief;
 
 /// Height a flipped part is dropped from above the surface under it, mm.

@@ -10,15 +10,14 @@ use opde_cell::{
     CellConfig, Episode, Estimator, Gripper, Insertability, Panel, Scorer, Summary,
     binomial_two_sided, run_episode, write_strip,
 };
-use opde_model::{check_object, device_by_name};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
 
 use crate::args::CellArgs;
-use crate::builtin::shipped_model;
 use crate::out::outln;
+use opde_api::object::shipped_model;
 
 /// Columns of a strip.
 const STRIP_COLUMNS: usize = 5;
@@ -107,9 +106,10 @@ impl Settings {
 pub fn run(a: CellArgs) -> Result<()> {
     let started = Instant::now();
     let s = Settings::from_args(&a)?;
-    let predictor = crate::model_load::load_predictor(&s.model, &device_by_name("cpu")?)
+    let model = crate::predict_cmd::load_model(&s.model, "cpu")
         .with_context(|| format!("the cell needs a model of the part: {}", s.model.display()))?;
-    check_object(predictor.meta(), &s.object.spec)?;
+    model.check_object(&s.object.spec)?;
+    let predictor = model.predictor();
     let rule = predictor
         .meta()
         .rules(&[s.task.as_str()], a.window_deg, a.tau)?
@@ -163,7 +163,7 @@ pub fn run(a: CellArgs) -> Result<()> {
     for &strategy in &s.strategies {
         let scorer = match strategy {
             "distribution" => Scorer::Distribution {
-                predictor: &predictor,
+                predictor,
                 rule: rule.clone(),
             },
             _ => Scorer::AsEstimated {

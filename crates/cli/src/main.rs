@@ -2,13 +2,11 @@
 
 mod args;
 mod bench_cmd;
-mod builtin;
 mod calibrate_cmd;
 mod cell_cmd;
 mod demo_cmd;
 mod eval_cmd;
 mod info_cmd;
-mod model_load;
 mod object_cmd;
 mod onboard_cmd;
 mod out;

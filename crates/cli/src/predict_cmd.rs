@@ -1,24 +1,18 @@
 //! `opde predict`: one distribution and decision per initial pose, as a table, JSON and plots.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use opde_data::bop::{BopDataset, BopScene, depth_path};
-use opde_data::depth::read_depth_png;
+use opde_api::report::PoseReport;
+use opde_api::{Model, PredictReport, RuleChoice, Scene};
 use opde_data::intrinsics::{check_depth_scale, read_intrinsics};
-use opde_data::{DepthOptions, InitialPose, read_cloud, read_poses};
-use opde_eval::{Outcome, Policy, Rule, plot_distribution};
-use opde_geom::PointCloud;
-use opde_geom::pose::pose_to_matrix;
-use opde_model::{ModelMeta, StageTimes, check_object, device_by_name};
-use serde::Serialize;
+use opde_data::{DepthOptions, read_poses};
+use opde_eval::{Outcome, plot_distribution};
+use opde_model::device_by_name;
 
 use crate::args::{PolicyArgs, PredictArgs};
 use crate::out::outln;
-
-/// Clouds spanning less than this (mm) are almost surely in metres.
-const METRES_SUSPECT_BELOW_MM: f32 = 5.0;
 
 /// Validated settings.
 struct Settings {
@@ -26,7 +20,7 @@ struct Settings {
     scene: SceneSource,
     poses: PathBuf,
     image: Option<u32>,
-    policy: PolicyArgs,
+    rule: RuleChoice,
     plot: Option<PathBuf>,
     json: bool,
     timings: bool,
@@ -39,23 +33,20 @@ enum SceneSource {
     Bop { dir: PathBuf, image: u32 },
 }
 
-/// Checks the rule's name, τ and window before any file is read.
-pub fn check_policy(a: &PolicyArgs) -> Result<()> {
-    let policy = Policy::from_name(
-        &a.policy,
-        a.tau.unwrap_or(opde_eval::DEFAULT_TAU),
-        a.window_deg,
-    )?;
-    policy.validate(opde_geom::CandidateGrid::default().revolutions())?;
-    Ok(())
+/// The rule options as the library names a rule.
+pub fn rule_choice(a: &PolicyArgs) -> RuleChoice {
+    RuleChoice {
+        policy: a.policy.clone(),
+        window_deg: a.window_deg,
+        tau: a.tau,
+    }
 }
 
-/// The rules named (the options' own first) as the model decides them: its certified
-/// thresholds, or `--tau`.
-pub fn rules_of(a: &PolicyArgs, meta: &ModelMeta, also: &[&str]) -> Result<Vec<Rule>> {
-    let mut labels = vec![a.policy.as_str()];
-    labels.extend(also.iter().filter(|l| **l != a.policy));
-    Ok(meta.rules(&labels, a.window_deg, a.tau)?)
+/// Checks the rule's name, τ and window before any file is read (against the 1° grid; the
+/// model's own grid is checked once it is loaded).
+pub fn check_policy(a: &PolicyArgs) -> Result<()> {
+    rule_choice(a).check(&opde_geom::CandidateGrid::default())?;
+    Ok(())
 }
 
 impl Settings {
@@ -82,7 +73,7 @@ impl Settings {
         };
         check_policy(&a.policy)?;
         Ok(Self {
-            policy: a.policy,
+            rule: rule_choice(&a.policy),
             model: a.model,
             scene,
             poses: a.poses,
@@ -96,110 +87,32 @@ impl Settings {
     }
 }
 
-/// Reads the scene cloud (camera frame, mm) and checks its units.
-fn load_scene(source: &SceneSource) -> Result<PointCloud> {
-    let cloud = match source {
+/// Loads a model folder for a command, with a note on stderr where its evidence table is
+/// rebuilt at every load.
+pub fn load_model(dir: &Path, device: &str) -> Result<Model> {
+    let model = Model::load(dir, &device_by_name(device)?)?;
+    if let Some(note) = model.table_note() {
+        eprintln!("note: {note}");
+    }
+    Ok(model)
+}
+
+/// Reads the scene cloud (camera frame, mm), checked for units.
+fn load_scene(source: &SceneSource) -> Result<Scene> {
+    match source {
         SceneSource::Cloud { path, depth } => {
-            let loaded = read_cloud(path, depth)?;
-            if loaded.bad_normals > 0 {
+            let scene = Scene::read(path, depth)?;
+            if scene.bad_normals > 0 {
                 eprintln!(
                     "warning: {}: {} normals are zero or not finite; all normals are re-estimated from the points",
                     path.display(),
-                    loaded.bad_normals
+                    scene.bad_normals
                 );
             }
-            loaded.cloud
+            Ok(scene)
         }
-        SceneSource::Bop { dir, image } => {
-            let scene = BopScene::read(dir, false)?;
-            let camera = scene.camera(dir, *image)?;
-            let depth_file = depth_path(dir, *image);
-            camera
-                .cloud(&read_depth_png(&depth_file)?)
-                .map_err(|m| anyhow::anyhow!("{}: {m}", depth_file.display()))?
-        }
-    };
-    let diagonal = cloud.bounds().map_or(0.0, |b| b.diagonal());
-    if diagonal == 0.0 {
-        bail!(
-            "all {} scene points lie at one place: there is no shape to judge (a stuck sensor or a damaged file?)",
-            cloud.len()
-        );
+        SceneSource::Bop { dir, image } => Ok(Scene::read_bop(dir, *image)?),
     }
-    if diagonal < METRES_SUSPECT_BELOW_MM {
-        bail!(
-            "the scene spans only {diagonal:.4} units: opde expects millimetres; if the cloud is in metres, scale it by 1000"
-        );
-    }
-    Ok(cloud)
-}
-
-#[derive(Serialize)]
-struct PoseReport {
-    pose: usize,
-    cam_from_obj_init: [[f32; 4]; 4],
-    #[serde(skip_serializing_if = "Option::is_none")]
-    result: Option<PoseResult>,
-    /// Why there is no distribution for this pose.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    no_decision: Option<String>,
-}
-
-#[derive(Serialize)]
-struct PoseResult {
-    points_in_crop: usize,
-    reflection_mass: [f32; 2],
-    best_window: opde_eval::Window,
-    best_window_deg: f32,
-    outcome: Outcome,
-    action: opde_eval::Action,
-    /// The most likely candidate as a full pose.
-    cam_from_obj_most_likely: [[f32; 4]; 4],
-    times_ms: Option<Timings>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    plot: Option<PathBuf>,
-    /// Index `r · 360 + a`: reflection r, revolution a degrees.
-    probs: Vec<f32>,
-}
-
-#[derive(Serialize, Clone, Copy)]
-struct Timings {
-    crop_normals: f64,
-    axis_refinement: f64,
-    encoder: f64,
-    nearest_neighbours: f64,
-    aggregator: f64,
-    head: f64,
-    geometric_evidence: f64,
-}
-
-fn ms(d: Duration) -> f64 {
-    d.as_secs_f64() * 1e3
-}
-
-impl From<StageTimes> for Timings {
-    fn from(t: StageTimes) -> Self {
-        Self {
-            crop_normals: ms(t.crop_normals),
-            axis_refinement: ms(t.refine),
-            encoder: ms(t.encoder),
-            nearest_neighbours: ms(t.nearest),
-            aggregator: ms(t.aggregator),
-            head: ms(t.head),
-            geometric_evidence: ms(t.evidence),
-        }
-    }
-}
-
-#[derive(Serialize)]
-struct Report {
-    model: PathBuf,
-    object: String,
-    calibration: String,
-    scoring: String,
-    rule: Rule,
-    load_ms: Option<f64>,
-    poses: Vec<PoseReport>,
 }
 
 /// `out.png` → `out-003.png` when there are several poses.
@@ -212,114 +125,44 @@ pub fn numbered(path: &Path, i: usize, many: bool) -> PathBuf {
     path.with_file_name(format!("{stem}-{i:03}.{ext}"))
 }
 
-/// A BOP scene of a dataset with opde's object specs (`models/opde_objects.json` two folders
-/// up, as `opde synth` writes it) must hold the model's part: the model's obj_id there, or the
-/// dataset's only object. A plain BOP dataset without the file is not checked.
-fn check_dataset_object(scene_dir: &Path, meta: &ModelMeta) -> Result<()> {
-    let Some(root) = scene_dir.parent().and_then(Path::parent) else {
-        return Ok(());
-    };
-    let ds = BopDataset::new(root);
-    if !ds.objects_path().exists() {
-        return Ok(());
-    }
-    let (obj_id, spec) = ds.object(meta.obj_id)?;
-    check_object(meta, &spec).with_context(|| {
-        format!(
-            "{}: object {obj_id} of this dataset is not the model's part",
-            scene_dir.display()
-        )
-    })?;
-    Ok(())
-}
-
 pub fn run(a: PredictArgs) -> Result<()> {
     let s = Settings::from_args(a)?;
-    let device = device_by_name(&s.device)?;
-    let predictor = crate::model_load::load_predictor(&s.model, &device)?;
+    let model = load_model(&s.model, &s.device)?;
     if let SceneSource::Bop { dir, .. } = &s.scene {
-        check_dataset_object(dir, predictor.meta())?;
+        model.check_bop_scene(dir)?;
     }
     let t_load = Instant::now();
     // Indexed once (part of the load): every pose is cropped from it.
-    let cloud = opde_geom::SceneCloud::new(load_scene(&s.scene)?);
+    let scene = load_scene(&s.scene)?;
     let load = t_load.elapsed();
-    let poses: Vec<InitialPose> = read_poses(&s.poses, s.image)?;
-    if let Some(id) = predictor.meta().obj_id
-        && let Some(other) = poses.iter().filter_map(|p| p.obj_id).find(|&o| o != id)
-    {
-        bail!(
-            "{}: a pose is for obj_id {other} but the model {} is for obj_id {id}: keep only this part's poses or use its model",
-            s.poses.display(),
-            s.model.display()
-        );
-    }
-    let rule = rules_of(&s.policy, predictor.meta(), &[])?.remove(0);
+    let poses = read_poses(&s.poses, s.image)?;
+    model
+        .check_poses(&poses)
+        .with_context(|| s.poses.display().to_string())?;
+    let rule = model.rule(&s.rule)?;
     let label = rule.label();
-    let many = poses.len() > 1;
-    let mut reports = Vec::with_capacity(poses.len());
-    for (i, p) in poses.iter().enumerate() {
-        let init = p.cam_from_obj;
-        let mut report = PoseReport {
-            pose: i,
-            cam_from_obj_init: pose_to_matrix(&init),
-            result: None,
-            no_decision: None,
-        };
-        match predictor.predict(&cloud, &init, s.seed) {
-            Ok(pred) => {
-                let d = &pred.distribution;
-                let outcome = rule.decide(d)?;
-                let plot = match &s.plot {
-                    Some(path) => {
-                        let path = numbered(path, i, many);
-                        plot_distribution(&path, d, &outcome, &label)?;
-                        Some(path)
-                    }
-                    None => None,
-                };
-                let window_deg = rule
-                    .policy
-                    .window_deg()
-                    .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
-                report.result = Some(PoseResult {
-                    points_in_crop: pred.points_in_crop,
-                    reflection_mass: [d.reflection_mass(0), d.reflection_mass(1)],
-                    best_window: d.best_window(window_deg),
-                    best_window_deg: window_deg,
-                    action: outcome.action(),
-                    outcome,
-                    cam_from_obj_most_likely: pose_to_matrix(
-                        &pred.most_likely_pose(&predictor.meta().object.frame()),
-                    ),
-                    times_ms: s.timings.then(|| pred.times.into()),
-                    plot,
-                    probs: d.probs().to_vec(),
-                });
+    let inits: Vec<_> = poses.iter().map(|p| p.cam_from_obj).collect();
+    let results = model.predict(&scene, &inits, &rule, s.seed)?;
+    let mut report = PredictReport::new(&model, rule, &results, Some(load), s.timings);
+    if let Some(path) = &s.plot {
+        let many = results.len() > 1;
+        for (i, (r, p)) in results.iter().zip(&mut report.poses).enumerate() {
+            if let (Ok(scored), Some(json)) = (&r.scored, &mut p.result) {
+                let path = numbered(path, i, many);
+                plot_distribution(&path, scored.distribution(), &scored.outcome, &label)?;
+                json.plot = Some(path);
             }
-            // A pose the model cannot judge gets "no decision" with the reason, not a crash.
-            Err(e) => report.no_decision = Some(e.to_string()),
         }
-        reports.push(report);
     }
-    let report = Report {
-        model: s.model.clone(),
-        object: predictor.meta().object.name.clone(),
-        calibration: predictor.meta().calibration_note(),
-        scoring: crate::eval_cmd::scoring_line(predictor.meta()),
-        rule,
-        load_ms: s.timings.then(|| ms(load)),
-        poses: reports,
-    };
     if s.json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_table(&report, predictor.grid());
+        print_table(&report, model.grid());
     }
     Ok(())
 }
 
-fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
+fn print_table(r: &PredictReport, grid: &opde_geom::CandidateGrid) {
     outln!(
         "model {} ({}; {})\n{}\nrule {}",
         r.model.display(),
@@ -336,55 +179,58 @@ fn print_table(r: &Report, grid: &opde_geom::CandidateGrid) {
         "best window"
     );
     for p in &r.poses {
-        match (&p.result, &p.no_decision) {
-            (Some(res), _) => {
-                let [m0, m1] = res.reflection_mass;
-                let (refl, mass) = if m1 > m0 { (1, m1) } else { (0, m0) };
-                let w = &res.best_window;
-                let centre = w.centre_deg(grid);
-                let decision = match &res.outcome {
-                    Outcome::Certain(_) => "act".to_string(),
-                    Outcome::Uncertain { reason, .. } => format!("re-orient ({reason})"),
-                };
-                outln!(
-                    "{:>4}  {:>7}  {:>18}  {:>24}  {decision}",
-                    p.pose,
-                    res.points_in_crop,
-                    format!("{refl} ({:.1} %)", mass * 100.0),
-                    format!(
-                        "r{} {centre:.0}°±{:.1}° {:.1} %",
-                        w.reflection,
-                        res.best_window_deg / 2.0,
-                        w.mass * 100.0
-                    ),
-                );
-                if let Some(plot) = &res.plot {
-                    outln!("      plot: {}", plot.display());
-                }
-                if let Some(t) = &res.times_ms {
-                    outln!(
-                        "      ms: crop + normals {:.1}, axis refinement {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}, geometric evidence {:.1}",
-                        t.crop_normals,
-                        t.axis_refinement,
-                        t.encoder,
-                        t.nearest_neighbours,
-                        t.aggregator,
-                        t.head,
-                        t.geometric_evidence
-                    );
-                }
-            }
-            (None, reason) => outln!(
-                "{:>4}  {:>7}  {:>18}  {:>24}  no decision: {}",
-                p.pose,
-                "-",
-                "-",
-                "-",
-                reason.as_deref().unwrap_or("")
-            ),
-        }
+        print_pose(p, grid);
     }
     if let Some(load) = r.load_ms {
         outln!("load (read the scene): {load:.1} ms");
+    }
+}
+
+fn print_pose(p: &PoseReport, grid: &opde_geom::CandidateGrid) {
+    let Some(res) = &p.result else {
+        outln!(
+            "{:>4}  {:>7}  {:>18}  {:>24}  no decision: {}",
+            p.pose,
+            "-",
+            "-",
+            "-",
+            p.no_decision.as_deref().unwrap_or("")
+        );
+        return;
+    };
+    let [m0, m1] = res.reflection_mass;
+    let (refl, mass) = if m1 > m0 { (1, m1) } else { (0, m0) };
+    let w = &res.best_window;
+    let centre = w.centre_deg(grid);
+    let decision = match &res.outcome {
+        Outcome::Certain(_) => "act".to_string(),
+        Outcome::Uncertain { reason, .. } => format!("re-orient ({reason})"),
+    };
+    outln!(
+        "{:>4}  {:>7}  {:>18}  {:>24}  {decision}",
+        p.pose,
+        res.points_in_crop,
+        format!("{refl} ({:.1} %)", mass * 100.0),
+        format!(
+            "r{} {centre:.0}°±{:.1}° {:.1} %",
+            w.reflection,
+            res.best_window_deg / 2.0,
+            w.mass * 100.0
+        ),
+    );
+    if let Some(plot) = &res.plot {
+        outln!("      plot: {}", plot.display());
+    }
+    if let Some(t) = &res.times_ms {
+        outln!(
+            "      ms: crop + normals {:.1}, axis refinement {:.1}, encoder {:.1}, nearest neighbours {:.1}, aggregator {:.1}, head {:.1}, geometric evidence {:.1}",
+            t.crop_normals,
+            t.axis_refinement,
+            t.encoder,
+            t.nearest_neighbours,
+            t.aggregator,
+            t.head,
+            t.geometric_evidence
+        );
     }
 }

@@ -1,11 +1,13 @@
 //! `opde synth`: generate a synthetic BOP dataset with a progress bar and a closing summary.
 
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
+use opde_synth::dataset::Summary;
 use opde_synth::noise::NoiseConfig;
 use opde_synth::{SynthConfig, generate};
 
@@ -83,6 +85,12 @@ pub fn run(a: SynthArgs) -> Result<()> {
             .build_global()
             .ok();
     }
+    generate_with_bar(&cfg, &a.out)?;
+    Ok(())
+}
+
+/// [`generate`] with a progress bar, then the closing summary (also onboard's data stages).
+pub fn generate_with_bar(cfg: &SynthConfig, out: &Path) -> Result<Summary> {
     let bar = ProgressBar::new(cfg.total_scenes() as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -92,13 +100,13 @@ pub fn run(a: SynthArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let instances = AtomicUsize::new(0);
-    let summary = generate(&cfg, &a.out, &|r| {
+    let summary = generate(cfg, out, &|r| {
         let n = instances.fetch_add(r.instances, Ordering::Relaxed) + r.instances;
         bar.set_message(format!("{n} instances"));
         bar.inc(1);
     });
     bar.finish_and_clear();
-    let s = summary.with_context(|| format!("opde synth into {}", a.out.display()))?;
+    let s = summary.with_context(|| format!("opde synth into {}", out.display()))?;
     for w in &s.warnings {
         eprintln!("warning: {w}");
     }
@@ -114,7 +122,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
             .map(|(n, name)| format!(", {n} {name}"))
             .collect::<String>(),
         cfg.object,
-        a.out.display(),
+        out.display(),
         s.instances,
         s.visible_half
     );
@@ -135,8 +143,7 @@ pub fn run(a: SynthArgs) -> Result<()> {
     );
     outln!(
         "preview: {}",
-        opde_synth::writer::preview_path(&opde_synth::dataset::scene_dir(&a.out, &cfg, 0))
-            .display()
+        opde_synth::writer::preview_path(&opde_synth::dataset::scene_dir(out, cfg, 0)).display()
     );
-    Ok(())
+    Ok(s)
 }

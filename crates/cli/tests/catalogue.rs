@@ -789,6 +789,25 @@ fn catalogue() -> Vec<Case> {
             Refused,
             &["NaN or infinite"],
         ),
+        // `opde info` named no vertex: it described a "NaN mm²" surface.
+        case(
+            "info_stl_nan_vertex",
+            vec![(
+                "part.stl",
+                String::from_utf8(prism_stl(1.0, true))
+                    .expect("text")
+                    .replacen("vertex 10 0 -7", "vertex NaN 0 -7", 1)
+                    .into_bytes(),
+            )],
+            &["info", "{dir}/part.stl"],
+            Refused,
+            &[
+                "part.stl",
+                "vertex",
+                "NaN or infinite",
+                "the mesh is damaged",
+            ],
+        ),
         case(
             "obj_face_past_vertices",
             vec![("part.obj", text("v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 9\n"))],
@@ -923,6 +942,15 @@ fn catalogue() -> Vec<Case> {
             "intrinsics_for_another_size",
             intrinsics("600", "4", ", \"image_size\": [1944, 1200]"),
             &["the image is 8×6 but the intrinsics are for 1944×1200"],
+        ),
+        // A depth PNG half the size its intrinsics are for said "the pose is far from the cloud".
+        depth_case(
+            "intrinsics_for_a_twice_larger_image",
+            intrinsics("600", "8", ""),
+            &[
+                "principal point (8, 3) lies at the edge of the 8×6 image",
+                "another image size",
+            ],
         ),
         depth_case(
             "intrinsics_principal_point_outside",

@@ -121,7 +121,7 @@ fn depth_image_cloud(path: &Path, image: &DepthImage, opts: &DepthOptions) -> Re
     check_depth_scale(scale).map_err(|m| DataError::invalid(path, m))?;
     camera
         .intrinsics
-        .check_for_image(image.width, image.height)
+        .check_for_depth_image(image.width, image.height)
         .map_err(|m| DataError::invalid(path, m))?;
     Ok(depth_to_cloud(image, &camera.intrinsics, scale).to_cloud())
 }

@@ -94,7 +94,7 @@ impl DataError {
         Self::new(path, DataErrorKind::Geometry(e))
     }
 
-    pub(crate) fn invalid(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
+    pub fn invalid(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
         Self::new(path, DataErrorKind::Invalid(message.into()))
     }
 }

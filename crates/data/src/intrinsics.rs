@@ -78,7 +78,31 @@ impl Intrinsics {
         }
         Ok(())
     }
+
+    /// [`Intrinsics::check_for_image`] for the image a cloud is made from: the principal point
+    /// must also lie near the centre, as every camera's does, not at an edge.
+    pub fn check_for_depth_image(&self, width: u32, height: u32) -> Result<(), String> {
+        self.check_for_image(width, height)?;
+        // A camera's principal point lies near its image's centre; one at the image's edge
+        // means the image is a fraction of the size the intrinsics are for (a half-size PNG
+        // puts (cx, cy) at its bottom-right corner).
+        let (w, h) = (width as f32, height as f32);
+        let edge = |c: f32, size: f32| c < EDGE_SHARE * size || c > (1.0 - EDGE_SHARE) * size;
+        if edge(self.cx, w) || edge(self.cy, h) {
+            return Err(format!(
+                "the principal point ({}, {}) lies at the edge of the {width}×{height} image, not near its centre: the intrinsics are for another image size (about {:.0}×{:.0})",
+                self.cx,
+                self.cy,
+                2.0 * self.cx,
+                2.0 * self.cy
+            ));
+        }
+        Ok(())
+    }
 }
+
+/// A principal point closer than this share of the image size to an edge is refused.
+const EDGE_SHARE: f32 = 0.1;
 
 /// A row-major 3×3 camera matrix opde's pinhole model can use: `[fx 0 cx; 0 fy cy; 0 0 1]` with
 /// finite entries and positive focal lengths.

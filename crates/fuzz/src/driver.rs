@@ -13,8 +13,8 @@ use anyhow::{Context, Result, bail};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::corpus::seeds;
 use crate::mutate::mutate;
-use crate::seeds::seeds;
 use crate::targets::Target;
 
 /// How one execution ended.

@@ -6,6 +6,7 @@
 //! and a timeout. A panic, an abort, a memory-limit kill or a timeout is a finding; each is kept
 //! with what the process printed. `opde-fuzz replay DIR` runs a folder of kept inputs again.
 
+mod corpus;
 mod driver;
 mod mutate;
 mod seeds;
@@ -104,7 +105,7 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         }),
-        Command::Seeds { dir } => seeds::write_all(&dir).map(|n| {
+        Command::Seeds { dir } => corpus::write_all(&dir).map(|n| {
             println!("{n} seed files in {}", dir.display());
             ExitCode::SUCCESS
         }),

@@ -3,16 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
 use opde_data::bop::{BopScene, GtInstance, SceneCamera};
 use opde_data::depth::{DepthImage, encode_depth_png};
-use opde_data::npy::encode_npy;
-use opde_data::pcd::{PcdEncoding, encode_pcd};
-use opde_data::ply::{PlyEncoding, encode_ply};
 use opde_geom::nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::{PointCloud, Pose, TriMesh};
-
-use crate::targets::Target;
 
 /// The shipped model the inference targets load (object-2, the cpu config).
 pub fn model_dir() -> PathBuf {
@@ -157,7 +151,7 @@ pub fn intrinsics_json() -> String {
     )
 }
 
-fn scene() -> BopScene {
+pub(crate) fn scene() -> BopScene {
     let camera = SceneCamera {
         cam_k: CAM_K,
         depth_scale: 0.1,
@@ -176,7 +170,7 @@ fn scene() -> BopScene {
     s
 }
 
-fn scene_json(file: &str) -> String {
+pub(crate) fn scene_json(file: &str) -> String {
     let dir = std::env::temp_dir().join(format!("opde-fuzz-scene-{}", std::process::id()));
     scene().write(&dir).expect("the temp folder is writable");
     let text = std::fs::read_to_string(dir.join(file)).expect("just written");
@@ -193,7 +187,7 @@ pub fn scene_gt_json() -> String {
 }
 
 /// A binary_compressed PCD of the cloud: column-major, LZF with literal runs only.
-fn pcd_compressed(cloud: &PointCloud) -> Vec<u8> {
+pub(crate) fn pcd_compressed(cloud: &PointCloud) -> Vec<u8> {
     let mut raw = Vec::new();
     for c in 0..3 {
         for p in &cloud.points {
@@ -216,7 +210,7 @@ fn pcd_compressed(cloud: &PointCloud) -> Vec<u8> {
     out
 }
 
-fn ascii_stl(mesh: &TriMesh) -> Vec<u8> {
+pub(crate) fn ascii_stl(mesh: &TriMesh) -> Vec<u8> {
     let mut s = String::from("solid seed\n");
     for t in 0..mesh.triangles.len() {
         s.push_str(" facet normal 0 0 0\n  outer loop\n");
@@ -229,7 +223,7 @@ fn ascii_stl(mesh: &TriMesh) -> Vec<u8> {
     s.into_bytes()
 }
 
-fn obj_text(mesh: &TriMesh) -> Vec<u8> {
+pub(crate) fn obj_text(mesh: &TriMesh) -> Vec<u8> {
     let mut s = String::from("# seed\n");
     for p in &mesh.vertices {
         s.push_str(&format!("v {} {} {}\n", p.x, p.y, p.z));
@@ -240,7 +234,7 @@ fn obj_text(mesh: &TriMesh) -> Vec<u8> {
     s.into_bytes()
 }
 
-fn f64_npy_fortran_be(cloud: &PointCloud) -> Vec<u8> {
+pub(crate) fn f64_npy_fortran_be(cloud: &PointCloud) -> Vec<u8> {
     let n = cloud.len();
     let mut header = format!("{{'descr': '>f8', 'fortran_order': True, 'shape': ({n}, 3), }}");
     let total = 6 + 4 + header.len() + 1;
@@ -258,7 +252,7 @@ fn f64_npy_fortran_be(cloud: &PointCloud) -> Vec<u8> {
     out
 }
 
-fn poses_files() -> Vec<(&'static str, Vec<u8>)> {
+pub(crate) fn poses_files() -> Vec<(&'static str, Vec<u8>)> {
     let p = seed_pose();
     let (r, t) = opde_geom::pose::pose_to_rt(&p);
     let m = opde_geom::pose::pose_to_matrix(&p);
@@ -276,93 +270,4 @@ fn poses_files() -> Vec<(&'static str, Vec<u8>)> {
             format!("{{\"0\": [{{\"cam_R_m2c\": {r:?}, \"cam_t_m2c\": {t:?}}}]}}").into_bytes(),
         ),
     ]
-}
-
-/// The seed files of one target, by name.
-pub fn seeds(target: Target) -> Result<Vec<(String, Vec<u8>)>> {
-    let cloud = seed_cloud();
-    let bare = PointCloud::new(cloud.points.clone());
-    let mesh = seed_mesh();
-    let named = |v: Vec<(&str, Vec<u8>)>| v.into_iter().map(|(n, b)| (n.to_string(), b)).collect();
-    Ok(match target {
-        Target::Ply => named(vec![
-            ("ascii.ply", encode_ply(&cloud, &[], PlyEncoding::Ascii)),
-            ("le.ply", encode_ply(&cloud, &[], PlyEncoding::BinaryLittleEndian)),
-            ("be.ply", encode_ply(&bare, &[], PlyEncoding::BinaryBigEndian)),
-            (
-                "mesh.ply",
-                encode_ply(&PointCloud::new(mesh.vertices.clone()), &mesh.triangles, PlyEncoding::BinaryLittleEndian),
-            ),
-            (
-                "mesh_ascii.ply",
-                encode_ply(&PointCloud::new(mesh.vertices.clone()), &mesh.triangles, PlyEncoding::Ascii),
-            ),
-        ]),
-        Target::Pcd => named(vec![
-            ("ascii.pcd", encode_pcd(&cloud, PcdEncoding::Ascii)),
-            ("binary.pcd", encode_pcd(&cloud, PcdEncoding::Binary)),
-            ("compressed.pcd", pcd_compressed(&cloud)),
-        ]),
-        Target::Npy => named(vec![
-            ("xyz.npy", encode_npy(&bare)),
-            ("xyzn.npy", encode_npy(&cloud)),
-            ("f8_fortran_be.npy", f64_npy_fortran_be(&cloud)),
-        ]),
-        Target::Stl => {
-            let dir = std::env::temp_dir().join(format!("opde-fuzz-stl-{}", std::process::id()));
-            std::fs::create_dir_all(&dir)?;
-            let path = dir.join("seed.stl");
-            opde_data::stl::write_stl(&path, &mesh)?;
-            let binary = std::fs::read(&path)?;
-            let _ = std::fs::remove_dir_all(&dir);
-            named(vec![("binary.stl", binary), ("ascii.stl", ascii_stl(&mesh))])
-        }
-        Target::Obj => named(vec![("seed.obj", obj_text(&mesh))]),
-        Target::Depth => named(vec![("depth.png", depth_png())]),
-        Target::Intrinsics => named(vec![
-            ("cam_k.json", intrinsics_json().into_bytes()),
-            (
-                "camera_mat.json",
-                format!(
-                    "{{\"camera_mat\": [[600, 0, 48], [0, 600, 36], [0, 0, 1]], \"image_size\": [{}, {}], \"depth_scale\": 0.1}}",
-                    DEPTH_SIZE.0, DEPTH_SIZE.1
-                )
-                .into_bytes(),
-            ),
-            ("scene_camera.json", scene_camera_json().into_bytes()),
-        ]),
-        Target::Poses => named(poses_files()),
-        Target::SceneCamera => named(vec![("scene_camera.json", scene_camera_json().into_bytes())]),
-        Target::SceneGt => named(vec![("scene_gt.json", scene_gt_json().into_bytes())]),
-        Target::ModelJson | Target::Safetensors | Target::ObjectSpec => {
-            let dir = model_dir();
-            let file = match target {
-                Target::Safetensors => "model.safetensors",
-                _ => "model.json",
-            };
-            let bytes = std::fs::read(dir.join(file))
-                .with_context(|| format!("the seed model {} (set OPDE_FUZZ_MODEL)", dir.display()))?;
-            if target == Target::ObjectSpec {
-                let meta: serde_json::Value = serde_json::from_slice(&bytes)?;
-                let spec = serde_json::to_vec_pretty(&meta["object"])?;
-                named(vec![("object.json", spec)])
-            } else {
-                vec![(file.to_string(), bytes)]
-            }
-        }
-    })
-}
-
-/// Writes every target's seeds into `dir/TARGET/`; returns how many files.
-pub fn write_all(dir: &Path) -> Result<usize> {
-    let mut n = 0;
-    for t in Target::ALL {
-        let sub = dir.join(t.name());
-        std::fs::create_dir_all(&sub)?;
-        for (name, bytes) in seeds(t)? {
-            std::fs::write(sub.join(name), bytes)?;
-            n += 1;
-        }
-    }
-    Ok(n)
 }

@@ -3,11 +3,9 @@
 //! rule that could not be certified deciding nothing, `--tau` overriding both.
 
 use opde_data::bop::SplitDigest;
-use opde_eval::{Bootstrap, Certificate, DEFAULT_TAU, EvalError, Policy, Rule, Threshold};
+use opde_eval::{Bootstrap, Certificate};
 use opde_geom::PoseNoise;
 use serde::{Deserialize, Serialize};
-
-use crate::checkpoint::ModelMeta;
 
 /// Where held-out data came from: its digest, or (models calibrated before digests) a folder
 /// name as text.
@@ -129,82 +127,4 @@ pub fn not_certified_reason(r: &CertifiedRule, cases_per_scene: Option<f64>) -> 
         why.push_str("; it decided nothing at τ = the target either");
     }
     why
-}
-
-impl ModelMeta {
-    /// The rules a command decides with, one per label (`reflection`, `pose`, `N-fold`, …) with
-    /// the window `window_deg` for windowed rules:
-    ///
-    /// - `tau` given: every rule at that τ (the user's choice; the header says it overrides);
-    /// - else a model with a certification: the certified threshold, or nothing decided where
-    ///   the rule was not certified (or was certified under other temperatures or another window);
-    /// - else (an uncertified model): τ = 0.99, and the header says it is not certified.
-    ///
-    /// Each rule is checked against the grid (τ, window, fold) as given.
-    pub fn rules(
-        &self,
-        labels: &[&str],
-        window_deg: f32,
-        tau: Option<f32>,
-    ) -> Result<Vec<Rule>, EvalError> {
-        labels
-            .iter()
-            .map(|label| {
-                let policy = Policy::from_name(label, tau.unwrap_or(DEFAULT_TAU), window_deg)?;
-                policy.validate(opde_geom::CandidateGrid::default().revolutions())?;
-                Ok(self.rule_for(policy, tau.is_some()))
-            })
-            .collect()
-    }
-
-    fn rule_for(&self, policy: Policy, tau_given: bool) -> Rule {
-        let Some(cert) = &self.certification else {
-            return Rule::given(policy);
-        };
-        if tau_given {
-            return Rule {
-                policy,
-                threshold: Threshold::Given {
-                    certified_elsewhere: true,
-                },
-            };
-        }
-        let not = |why: String| Rule {
-            policy: policy.with_tau(1.0),
-            threshold: Threshold::NotCertified { why },
-        };
-        let t = self.temperatures();
-        if t.revolution != cert.revolution_temperature
-            || t.reflection != cert.reflection_temperature
-        {
-            return not("certified under other temperatures: rerun opde calibrate".into());
-        }
-        let label = policy.label();
-        let Some(r) = cert.rule(&label, policy.window_deg()) else {
-            let certified: Vec<String> = cert
-                .rules
-                .iter()
-                .map(|r| match r.window_deg {
-                    Some(w) if r.rule != "reflection" => format!("{} (w {w}°)", r.rule),
-                    _ => r.rule.clone(),
-                })
-                .collect();
-            return not(format!(
-                "calibrate certified {}; rerun it with --rules {label} and this window",
-                certified.join(", ")
-            ));
-        };
-        match r.certificate.threshold {
-            Some(threshold) => Rule {
-                policy: policy.with_tau(threshold),
-                threshold: Threshold::Certified {
-                    target: r.certificate.target,
-                    alpha: r.certificate.alpha,
-                    decisions: r.certificate.decisions,
-                    errors: r.certificate.errors,
-                },
-            },
-            None => not(not_certified_reason(r, None)),
-        }
-    }
 }

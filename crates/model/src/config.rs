@@ -177,4 +177,9 @@ impl ModelConfig {
         opde_geom::CandidateGrid::new(self.grid_step_deg)?;
         Ok(())
     }
+
+    /// The candidate grid the model scores (its `grid_step_deg`).
+    pub fn grid(&self) -> Result<opde_geom::CandidateGrid, ModelError> {
+        Ok(opde_geom::CandidateGrid::new(self.grid_step_deg)?)
+    }
 }

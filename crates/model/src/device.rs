@@ -11,7 +11,7 @@ pub fn device_by_name(name: &str) -> Result<Device, ModelError> {
     match name {
         "cpu" => Ok(Device::flex()),
         "gpu" => gpu(),
-        other => Err(ModelError::Config(format!(
+        other => Err(ModelError::Device(format!(
             "unknown device {other:?}: expected cpu or gpu"
         ))),
     }
@@ -31,7 +31,7 @@ fn gpu() -> Result<Device, ModelError> {
     if works {
         Ok(device)
     } else {
-        Err(ModelError::Config(
+        Err(ModelError::Device(
             "--device gpu: no usable GPU adapter (wgpu found no Vulkan, Metal or DX12 device; on Linux install a Vulkan driver, e.g. Debian's mesa-vulkan-drivers); use --device cpu".into(),
         ))
     }
@@ -39,7 +39,7 @@ fn gpu() -> Result<Device, ModelError> {
 
 #[cfg(not(feature = "wgpu"))]
 fn gpu() -> Result<Device, ModelError> {
-    Err(ModelError::Config(
+    Err(ModelError::Device(
         "--device gpu needs opde built with the wgpu feature (cargo install … --features wgpu); use --device cpu".into(),
     ))
 }

@@ -25,8 +25,20 @@ pub enum ModelError {
     RefinementFailed(#[from] opde_geom::refine::RefineError),
     #[error("the network produced unusable scores: {0} (damaged weights?)")]
     Numerics(String),
+    /// The model config's values (from model.json, run.json or the settings) are out of range
+    /// or unknown.
     #[error("invalid model config: {0}")]
     Config(String),
+    /// An input that does not fit the model it is given to (the sizes are named): a caller's
+    /// mistake, not a bad file.
+    #[error("the input does not fit the model: {0}")]
+    InputMismatch(String),
+    /// The device asked for cannot be had.
+    #[error("{0}")]
+    Device(String),
+    /// A model folder whose files disagree with each other (the message says which).
+    #[error("the model folder is damaged: {0}")]
+    DamagedModel(String),
     #[error("invalid training settings: {0}")]
     Training(String),
     /// A dataset file could not be used (the message names it).

@@ -183,13 +183,13 @@ impl GeometricEvidence {
     ) -> Result<Self, ModelError> {
         let path = dir.join(PART_FILE);
         let mesh = opde_data::read_mesh_unchecked(&path).map_err(|e| {
-            ModelError::Config(format!(
+            ModelError::DamagedModel(format!(
                 "the model scores with geometric evidence but its part mesh cannot be read ({e}): restore {} or recalibrate with --evidence none",
                 path.display()
             ))
         })?;
         if opde_data::object_spec::mesh_sha256(&mesh) != spec.mesh.sha256 {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::DamagedModel(format!(
                 "{} is not the mesh of {:?} (its sha256 differs from the model's spec): restore the folder's own part.ply, or recalibrate with --evidence with on the part's data",
                 path.display(),
                 spec.name
@@ -226,10 +226,10 @@ impl GeometricEvidence {
         }
         opde_data::ply::write_ply_mesh(&dir.join(PART_FILE), mesh)?;
         evidence_store::write(dir, &self.key, self.part.cue_table()).map_err(|e| {
-            ModelError::Config(format!(
-                "cannot write {}: {e}",
-                dir.join(evidence_store::TABLE_FILE).display()
-            ))
+            ModelError::Checkpoint {
+                path: dir.join(evidence_store::TABLE_FILE).display().to_string(),
+                message: format!("cannot write: {e}"),
+            }
         })
     }
 

@@ -148,7 +148,7 @@ pub fn prepare_for(
         } else {
             ("does not refine", "refined axes")
         };
-        return Err(ModelError::Config(format!(
+        return Err(ModelError::InputMismatch(format!(
             "the model config {does} the axis but the input stage was given {given}"
         )));
     }

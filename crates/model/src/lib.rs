@@ -7,6 +7,7 @@ pub mod bop_views;
 mod certification;
 pub mod checkpoint;
 mod config;
+mod decision_rules;
 mod device;
 mod error;
 mod evidence;

@@ -125,7 +125,7 @@ impl Predictor {
             (false, _) => None,
             (true, Some(body)) => Some(AxisRefiner::from_profile(body)?),
             (true, None) => {
-                return Err(ModelError::Config(
+                return Err(ModelError::DamagedModel(
                     "the model refines the axis but its model.json holds no revolution_body: the folder is damaged or was edited by hand; re-save it with `opde train`".into(),
                 ));
             }
@@ -234,7 +234,7 @@ impl Predictor {
             return Ok(None);
         };
         if x.candidates != self.grid.len() {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::InputMismatch(format!(
                 "the geometric evidence scores the whole grid ({} candidates), the input holds {}",
                 self.grid.len(),
                 x.candidates
@@ -260,7 +260,7 @@ impl Predictor {
         let logits = logits
             .into_data()
             .try_to_vec::<f32>()
-            .map_err(|e| ModelError::Config(format!("logits are not f32: {e:?}")))?;
+            .map_err(|e| ModelError::Numerics(format!("logits are not f32: {e:?}")))?;
         Ok((logits, net_times))
     }
 

@@ -149,11 +149,11 @@ fn refined_candidates_revolve_about_the_part_and_label_it() {
             Axes::Refine(&refiner),
             1
         ),
-        Err(ModelError::Config(_))
+        Err(ModelError::InputMismatch(_))
     ));
     assert!(matches!(
         prepare(&cloud, &object.spec, &init, &cfg, Axes::Initial, 1),
-        Err(ModelError::Config(_))
+        Err(ModelError::InputMismatch(_))
     ));
 }
 

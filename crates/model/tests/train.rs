@@ -622,8 +622,11 @@ fn cpu_gradients_match_burn(cfg: ModelConfig, aux_weight: f32, seed: u64) {
         let rel = norm(&d) / norm(a).max(floor);
         let worst = d.iter().fold(0.0f32, |m, v| m.max(v.abs()))
             / a.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(floor_max);
+        // Both sides sum f32 products over thousands of rows, in orders that depend on the
+        // machine (gemm blocks by the cache sizes it detects): the ablation's global layer came
+        // to 1.03e-3 on an AMD EPYC (2 vCPU) where an earlier machine stayed under 1e-3.
         assert!(
-            rel <= 1e-3 && worst <= 1e-2,
+            rel <= 2e-3 && worst <= 1e-2,
             "parameter {name}: |burn − ours| = {rel:.2e} of |burn|, largest entry {worst:.2e}"
         );
     }

@@ -44,7 +44,7 @@ impl SceneCamera {
     pub fn cloud(&self, depth: &DepthImage) -> std::result::Result<PointCloud, String> {
         self.check()?;
         self.intrinsics()
-            .check_for_image(depth.width, depth.height)?;
+            .check_for_depth_image(depth.width, depth.height)?;
         Ok(depth_to_cloud(depth, &self.intrinsics(), self.depth_scale).to_cloud())
     }
 }

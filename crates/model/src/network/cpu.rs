@@ -55,7 +55,7 @@ fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, ModelError> {
     t.into_data()
         .convert::<f32>()
         .try_to_vec::<f32>()
-        .map_err(|e| ModelError::Config(format!("weights are not f32: {e:?}")))
+        .map_err(|e| ModelError::DamagedModel(format!("weights are not f32: {e:?}")))
 }
 
 /// A bias-optional linear layer, `[d_in, d_out]` row-major.
@@ -387,7 +387,7 @@ impl CpuNet {
         let k = x.xyz_graph.len().checked_div(n).unwrap_or(0);
         let ck = x.neighbours.len();
         if n == 0 || k == 0 || k != self.k || ck != x.candidates * self.keypoints {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::InputMismatch(format!(
                 "the prepared input ({n} points, {k} neighbours, {ck} keypoint rows for {} candidates) does not fit the network (k {}, {} keypoints)",
                 x.candidates, self.k, self.keypoints
             )));

@@ -124,7 +124,7 @@ pub fn build_pool(
         refiner,
     } = subject;
     if cfg.refine_axis != refiner.is_some() {
-        return Err(ModelError::Config(
+        return Err(ModelError::InputMismatch(
             "the training pool needs the part's body exactly when the model refines the axis"
                 .into(),
         ));

@@ -160,16 +160,22 @@ pub fn save_checkpoint(
 }
 
 /// Rebuilds the trainer from a checkpoint folder written by [`save_checkpoint`].
-pub fn load_checkpoint(
-    dir: &Path,
-    info: &RunInfo,
-    device: &Device,
-) -> Result<(Trainer, RunState), ModelError> {
+/// The progress a checkpoint folder (`last/`) records, its wall time included.
+pub fn read_state(dir: &Path) -> Result<RunState, ModelError> {
     let mut state: RunState = read_json(&dir.join(STATE_FILE))?;
     if dir.join(TIMING_FILE).exists() {
         let t: Timing = read_json(&dir.join(TIMING_FILE))?;
         state.elapsed_s = t.elapsed_s;
     }
+    Ok(state)
+}
+
+pub fn load_checkpoint(
+    dir: &Path,
+    info: &RunInfo,
+    device: &Device,
+) -> Result<(Trainer, RunState), ModelError> {
+    let state = read_state(dir)?;
     let mut trainer = Trainer::new(
         info.model.clone(),
         info.train.clone(),
@@ -202,6 +208,8 @@ pub fn load_checkpoint(
 /// each from one seeded random initial pose, prepared once for the whole grid.
 pub struct ValidationSet {
     pub cases: Vec<(PreparedInput, Bin)>,
+    /// The model's grid, which the cases' true bins index.
+    pub grid: CandidateGrid,
 }
 
 impl ValidationSet {
@@ -236,7 +244,7 @@ impl ValidationSet {
             }
             Ok(true)
         })?;
-        Ok(Self { cases })
+        Ok(Self { cases, grid })
     }
 
     /// The mean InfoNCE loss over the whole grid and the coverage/precision table.
@@ -247,7 +255,7 @@ impl ValidationSet {
         tau: f32,
         device: &Device,
     ) -> Result<(f64, Evaluation), ModelError> {
-        let grid = CandidateGrid::default();
+        let grid = self.grid;
         let mut eval = Evaluation::new(
             object,
             vec![

@@ -254,7 +254,7 @@ pub fn draw_sample(
             Err(e) => return Err(e),
         }
     }
-    Err(ModelError::Config(
+    Err(ModelError::Training(
         "16 draws in a row found too few points in the crop: the training views are too sparse"
             .into(),
     ))
@@ -350,7 +350,7 @@ impl Trainer {
             ..c.clone()
         };
         if network(&meta.config) != network(&self.model) {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::Training(format!(
                 "{} was made with another model config than this run's ({:?} vs {:?}; compare its model.json with the run's flags)",
                 dir.display(),
                 meta.config.name,
@@ -371,7 +371,7 @@ impl Trainer {
     /// One optimisation step on `batch` fresh samples; returns the mean loss.
     pub fn step(&mut self, pool: &[PooledView], spec: &ObjectSpec) -> Result<f32, ModelError> {
         if pool.is_empty() {
-            return Err(ModelError::Config("the training pool is empty".into()));
+            return Err(ModelError::Training("the training pool is empty".into()));
         }
         let mut rng = step_rng(self.train.seed, self.step);
         let mut samples = Vec::with_capacity(self.train.batch);
@@ -404,7 +404,7 @@ impl Trainer {
         masks: &[DropoutMasks],
     ) -> Result<Learned, ModelError> {
         if samples.is_empty() || samples.len() != masks.len() {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::InputMismatch(format!(
                 "a step needs at least one sample and one set of masks per sample ({} samples, {} masks)",
                 samples.len(),
                 masks.len()

@@ -452,7 +452,7 @@ impl CpuNet {
                 .aux
                 .is_none_or(|(t, w, _)| t.len() == 3 * n && w.len() == 3 * n);
         if !fits {
-            return Err(ModelError::Config(format!(
+            return Err(ModelError::InputMismatch(format!(
                 "a training sample ({n} points, {c} candidates, {} log-weights) does not fit the network or its masks",
                 terms.log_weights.len()
             )));

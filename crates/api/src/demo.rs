@@ -1,0 +1,163 @@
+//! The demo: a fresh simulated bin of object-2 seen by the simulated Zivid, initial poses as a
+//! pose estimator errs (the truth with a random reflection and revolution plus the paper's
+//! noise), the model's distribution and decision for every visible part, judged against the
+//! truth.
+
+use opde_data::bop::SceneCamera;
+use opde_data::depth::DepthImage;
+use opde_eval::{Evaluation, Outcome, PoseDistribution, Rule};
+use opde_geom::{PoseNoise, SceneCloud, random_initial_pose};
+use opde_model::bop_views::case_seed;
+use opde_synth::bin::BinConfig;
+use opde_synth::camera::CameraConfig;
+use opde_synth::dataset::{DEPTH_SCALE, MAX_PARTS_PER_SCENE};
+use opde_synth::noise::NoiseConfig;
+use opde_synth::object::SynthObject;
+use opde_synth::scene::{SceneRecipe, make_scene};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{ApiError, Result};
+use crate::model::{Model, RuleChoice};
+
+/// The demo's part.
+pub const PART: &str = "builtin:object-2";
+
+/// A demo's settings; the defaults are `opde demo`'s.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoSettings {
+    pub seed: u64,
+    pub instances: usize,
+    pub min_visib: f32,
+    pub rule: RuleChoice,
+}
+
+impl Default for DemoSettings {
+    fn default() -> Self {
+        Self {
+            seed: 2026,
+            instances: 20,
+            min_visib: 0.5,
+            rule: RuleChoice::default(),
+        }
+    }
+}
+
+/// One part of the bin.
+pub struct DemoPart {
+    /// 1-based, as the scene image's instance ids.
+    pub id: usize,
+    pub visib: f32,
+    /// `None`: hidden, or too few points for a distribution.
+    pub judged: Option<Judged>,
+}
+
+/// A judged part: its distribution, both rules' outcomes and whether they were right.
+pub struct Judged {
+    pub distribution: PoseDistribution,
+    pub reflection_mass: f32,
+    pub outcome: Outcome,
+    pub reflection_outcome: Outcome,
+    pub correct: Option<bool>,
+    pub reflection_correct: Option<bool>,
+}
+
+/// What the demo saw and decided.
+pub struct DemoRun {
+    pub camera: CameraConfig,
+    pub points: usize,
+    /// The task's rule, then the reflection rule.
+    pub rules: Vec<Rule>,
+    pub parts: Vec<DemoPart>,
+    /// Coverage and precision of the task's rule and the reflection rule.
+    pub eval: Evaluation,
+    /// The noisy depth image and the instance id of every pixel (0 for none).
+    pub depth: Vec<u16>,
+    pub ids: Vec<u16>,
+}
+
+/// Runs the demo with `model` (a model of object-2).
+pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
+    if !(1..=MAX_PARTS_PER_SCENE).contains(&s.instances) {
+        return Err(ApiError::Settings(format!(
+            "--instances must be within 1..={MAX_PARTS_PER_SCENE}, got {}",
+            s.instances
+        )));
+    }
+    let object = SynthObject::load(PART, 1)?;
+    model.check_object(&object.spec)?;
+    let rules = model.rules(&s.rule, &["reflection"])?;
+    let (policy, reflection) = (rules[0].clone(), rules[rules.len() - 1].clone());
+    let camera = CameraConfig::zivid();
+    let (noise, bin) = (NoiseConfig::default(), BinConfig::default());
+    let recipe = SceneRecipe {
+        object: &object,
+        distractor: None,
+        instances: (s.instances, s.instances),
+        distractors: (0, 0),
+        bin: &bin,
+        camera: &camera,
+        noise: &noise,
+        depth_scale: DEPTH_SCALE,
+    };
+    let scene = make_scene(&recipe, 0, &mut ChaCha8Rng::seed_from_u64(s.seed))?;
+    let depth = DepthImage {
+        width: camera.width,
+        height: camera.height,
+        data: scene.depth.clone(),
+    };
+    let cam = SceneCamera {
+        cam_k: camera.intrinsics.cam_k(),
+        depth_scale: DEPTH_SCALE,
+        cam_r_w2c: None,
+        cam_t_w2c: None,
+    };
+    // Indexed once: every part of the bin is cropped from it.
+    let cloud = SceneCloud::new(cam.cloud(&depth).map_err(ApiError::Settings)?);
+    let frame = object.spec.frame();
+    let grid = *model.grid();
+    let predictor = model.predictor();
+    let mut eval =
+        Evaluation::with_rules(&object.spec.name, vec![policy.clone(), reflection.clone()]);
+    let mut parts = Vec::new();
+    for (i, inst) in scene.instances.iter().enumerate() {
+        let visib = inst.visib_fract();
+        let mut part = DemoPart {
+            id: i + 1,
+            visib,
+            judged: None,
+        };
+        if visib >= s.min_visib {
+            let seed = case_seed(s.seed, 0, 0, i, 0);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let gt = inst.cam_from_obj;
+            let init = random_initial_pose(&gt, &frame, &PoseNoise::default(), &mut rng);
+            // Too few points for a distribution counts as "not judged", like a hidden part.
+            if let Ok(pred) = predictor.predict(&cloud, &init, seed) {
+                let truth = pred.halves.ground_truth_bin(&grid, &gt, &frame);
+                let d = pred.distribution;
+                eval.add(&d, truth)?;
+                let outcome = policy.decide(&d)?;
+                let reflection_outcome = reflection.decide(&d)?;
+                part.judged = Some(Judged {
+                    reflection_mass: d.reflection_mass(0).max(d.reflection_mass(1)),
+                    correct: outcome.is_correct(truth, grid.revolutions()),
+                    reflection_correct: reflection_outcome.is_correct(truth, grid.revolutions()),
+                    outcome,
+                    reflection_outcome,
+                    distribution: d,
+                });
+            }
+        }
+        parts.push(part);
+    }
+    Ok(DemoRun {
+        camera,
+        points: cloud.len(),
+        rules,
+        parts,
+        eval,
+        depth: scene.depth,
+        ids: scene.clean.ids,
+    })
+}

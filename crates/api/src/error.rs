@@ -1,0 +1,56 @@
+//! The API's error: which input was wrong, typed so a caller can match on it.
+
+use opde_data::DataError;
+use opde_eval::EvalError;
+use opde_geom::GeomError;
+use opde_model::ModelError;
+use thiserror::Error;
+
+use crate::scene::SceneError;
+
+#[derive(Debug, Error)]
+pub enum ApiError {
+    /// The scene cannot be judged (units, a degenerate cloud).
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// A file could not be read or holds bad data (the message names it).
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+    #[error(transparent)]
+    Geometry(#[from] GeomError),
+    #[error(transparent)]
+    Synth(#[from] opde_synth::SynthError),
+    #[error(transparent)]
+    Plot(#[from] opde_eval::PlotError),
+    /// A setting out of its range, or settings that do not fit together (the message names the
+    /// setting and what it accepts).
+    #[error("{0}")]
+    Settings(String),
+    /// A poses input for another part than the model's.
+    #[error(
+        "a pose is for obj_id {given} but the model is for obj_id {model}: keep only this part's poses or use its model"
+    )]
+    WrongPart { given: u32, model: u32 },
+    /// Writing an output failed.
+    #[error("{path}: cannot write: {message}")]
+    Write { path: String, message: String },
+}
+
+impl ApiError {
+    pub(crate) fn settings(message: impl Into<String>) -> Self {
+        Self::Settings(message.into())
+    }
+
+    pub(crate) fn write(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        Self::Write {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+}
+
+pub type Result<T, E = ApiError> = std::result::Result<T, E>;

@@ -1,0 +1,530 @@
+//! A user's part from its mesh to a calibrated, certified, evaluated model, stage by stage:
+//! object → synth → train → calibrate → test data → eval. Each stage is the library call the
+//! opde command of the same name makes, with typed settings handed on; `DIR/onboard.json`
+//! records the settings and the finished stages, so the same settings continue where a run
+//! stopped.
+//!
+//! ```no_run
+//! use opde_api::{Onboard, OnboardSettings, Stage};
+//! # fn main() -> Result<(), opde_api::ApiError> {
+//! let o = Onboard::open("my-part".as_ref(), OnboardSettings::new("part.stl"))?;
+//! for stage in Stage::ALL {
+//!     println!("{}: {} (opde {})", stage.name(), o.describe(stage), o.command_line(stage));
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! `opde onboard` runs each stage with the settings these methods build (`object_settings`,
+//! `synth_config`, `train_settings`, `calibrate_settings`, `test_synth_config`,
+//! `eval_settings`) and records it with `finish`.
+
+use std::path::{Path, PathBuf};
+
+use opde_data::ObjectSpec;
+use opde_model::{ModelMeta, not_certified_reason};
+use opde_synth::SynthConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::calibrate::CalibrateSettings;
+use crate::error::{ApiError, Result};
+use crate::evaluate::{EvalReport, EvalSettings};
+use crate::object::ObjectSettings;
+use crate::train::{TrainSettings, TrainSummary, trained};
+
+pub const STATE_FILE: &str = "onboard.json";
+/// Seconds per training step of the `cpu` config at 128 candidates on this 2-vCPU machine (5.9
+/// steps/s measured in an onboarding run), to plan the cosine decay over the budget.
+pub const SECONDS_PER_STEP: f64 = 0.17;
+/// Seed offset of the fresh test scenes.
+pub const TEST_SEED_OFFSET: u64 = 1000;
+/// Onboarding's training: a learning rate with a warm-up and a cosine decay over the budget,
+/// fewer candidates per step than `opde train`'s default (faster steps on a CPU).
+pub const LEARNING_RATE: f64 = 1e-3;
+pub const WARMUP_STEPS: u64 = 200;
+pub const CANDIDATES: usize = 128;
+/// A training session's deadline is checked between steps: this much short of the budget still
+/// counts as done.
+const BUDGET_SLACK_S: f64 = 30.0;
+
+/// The settings a folder is onboarded with (a rerun must give the same).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct OnboardSettings {
+    pub mesh: String,
+    pub minutes: f64,
+    pub scenes: u32,
+    pub val_scenes: u32,
+    pub cal_scenes: u32,
+    pub test_scenes: u32,
+    pub rules: Vec<String>,
+    pub target: f64,
+    pub axis: String,
+    pub cue_keypoints: usize,
+    pub scale: f32,
+    pub seed: u64,
+}
+
+impl OnboardSettings {
+    /// `opde onboard`'s defaults for `mesh`.
+    pub fn new(mesh: &str) -> Self {
+        Self {
+            mesh: mesh.to_string(),
+            minutes: 30.0,
+            scenes: 200,
+            val_scenes: 30,
+            cal_scenes: 150,
+            test_scenes: 100,
+            rules: vec!["reflection".into(), "pose".into()],
+            target: 0.99,
+            axis: "auto".into(),
+            cue_keypoints: 0,
+            scale: 1.0,
+            seed: 1,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(self.minutes.is_finite() && (0.1..=10_000.0).contains(&self.minutes)) {
+            return Err(ApiError::Settings(format!(
+                "--minutes must be within 0.1..=10000, got {}",
+                self.minutes
+            )));
+        }
+        if self.scenes == 0 || self.val_scenes == 0 || self.cal_scenes == 0 || self.test_scenes == 0
+        {
+            return Err(ApiError::settings(
+                "--scenes, --val-scenes, --cal-scenes and --test-scenes must each be at least 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The stages, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    Object,
+    Synth,
+    Train,
+    Calibrate,
+    TestData,
+    Eval,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 6] = [
+        Stage::Object,
+        Stage::Synth,
+        Stage::Train,
+        Stage::Calibrate,
+        Stage::TestData,
+        Stage::Eval,
+    ];
+
+    /// The name `onboard.json` records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Object => "object",
+            Stage::Synth => "synth",
+            Stage::Train => "train",
+            Stage::Calibrate => "calibrate",
+            Stage::TestData => "test-data",
+            Stage::Eval => "eval",
+        }
+    }
+}
+
+/// What `onboard.json` holds.
+#[derive(Debug, Serialize, Deserialize, PartialEq)]
+struct State {
+    settings: OnboardSettings,
+    done: Vec<String>,
+}
+
+/// An onboarding folder.
+pub struct Onboard {
+    pub dir: PathBuf,
+    pub settings: OnboardSettings,
+    state: State,
+}
+
+impl Onboard {
+    /// Opens `dir` for `settings`: a new or empty folder, or one onboarded with the same
+    /// settings (which then continues).
+    pub fn open(dir: &Path, settings: OnboardSettings) -> Result<Self> {
+        settings.validate()?;
+        std::fs::create_dir_all(dir).map_err(|e| ApiError::write(dir, e))?;
+        let path = dir.join(STATE_FILE);
+        let state = match read_state(&path)? {
+            Some(s) if s.settings != settings => {
+                return Err(ApiError::Settings(format!(
+                    "{} was onboarded with other settings ({}): rerun with those to continue, or use another --out",
+                    dir.display(),
+                    serde_json::to_string(&s.settings).unwrap_or_default()
+                )));
+            }
+            Some(s) => s,
+            None => {
+                let busy = std::fs::read_dir(dir)
+                    .map_err(|e| ApiError::write(dir, e))?
+                    .next()
+                    .is_some();
+                if busy {
+                    return Err(ApiError::Settings(format!(
+                        "{} is not empty and holds no {STATE_FILE}: pick an empty or new folder",
+                        dir.display()
+                    )));
+                }
+                State {
+                    settings: settings.clone(),
+                    done: Vec::new(),
+                }
+            }
+        };
+        let onboard = Self {
+            dir: dir.to_path_buf(),
+            settings,
+            state,
+        };
+        onboard.save()?;
+        Ok(onboard)
+    }
+
+    fn save(&self) -> Result<()> {
+        let path = self.dir.join(STATE_FILE);
+        let text =
+            serde_json::to_string_pretty(&self.state).map_err(|e| ApiError::write(&path, e))?;
+        std::fs::write(&path, text + "\n").map_err(|e| ApiError::write(&path, e))
+    }
+
+    pub fn is_done(&self, stage: Stage) -> bool {
+        self.state.done.iter().any(|d| d == stage.name())
+    }
+
+    /// Records `stage` as finished.
+    pub fn finish(&mut self, stage: Stage) -> Result<()> {
+        if !self.is_done(stage) {
+            self.state.done.push(stage.name().to_string());
+        }
+        self.save()
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// The object stage's settings.
+    pub fn object_settings(&self) -> ObjectSettings {
+        ObjectSettings {
+            axis: self.settings.axis.clone(),
+            cue_keypoints: self.settings.cue_keypoints,
+            scale: self.settings.scale,
+            ..ObjectSettings::new(&self.settings.mesh)
+        }
+    }
+
+    /// Writes the object stage's spec where the next stages read it.
+    pub fn save_object(&self, spec: &ObjectSpec) -> Result<()> {
+        Ok(spec.write(&self.path("object.json"))?)
+    }
+
+    fn object_ref(&self) -> String {
+        self.path("object.json").display().to_string()
+    }
+
+    /// The training data: train, val and cal scenes (removes an unfinished one).
+    pub fn synth_config(&self) -> Result<(SynthConfig, PathBuf)> {
+        let s = &self.settings;
+        let mut cfg = SynthConfig::new(&self.object_ref());
+        cfg.scenes = s.scenes;
+        cfg.test_fraction = 0.0;
+        cfg.val_scenes = s.val_scenes;
+        cfg.cal_scenes = s.cal_scenes;
+        cfg.seed = s.seed;
+        let out = self.path("data");
+        remove(&out)?;
+        Ok((cfg, out))
+    }
+
+    /// The fresh test scenes (removes an unfinished set).
+    pub fn test_synth_config(&self) -> Result<(SynthConfig, PathBuf)> {
+        let s = &self.settings;
+        let mut cfg = SynthConfig::new(&self.object_ref());
+        cfg.scenes = s.test_scenes;
+        cfg.test_fraction = 1.0;
+        cfg.seed = s.seed + TEST_SEED_OFFSET;
+        let out = self.path("test-data");
+        remove(&out)?;
+        Ok((cfg, out))
+    }
+
+    /// The training for what is left of the budget (a new run, or the interrupted one resumed).
+    pub fn train_settings(&self, git_revision: &str) -> Result<TrainSettings> {
+        let s = &self.settings;
+        let run = self.path("run");
+        let mut t = TrainSettings::new(&self.path("data"), &run);
+        t.seed = s.seed;
+        t.lr = LEARNING_RATE;
+        t.warmup = WARMUP_STEPS;
+        t.decay_steps = (s.minutes * 60.0 / SECONDS_PER_STEP).round() as u64;
+        t.candidates = CANDIDATES;
+        t.git_revision = git_revision.to_string();
+        if run.join("last").exists() {
+            let left = (s.minutes * 60.0 - trained(&run)?.1) / 60.0;
+            t.resume = true;
+            t.minutes = Some(left.max(0.01));
+        } else {
+            t.minutes = Some(s.minutes);
+        }
+        Ok(t)
+    }
+
+    /// Refuses a training that stopped short of its budget (an interruption: rerun to go on).
+    pub fn check_trained(&self, summary: &TrainSummary) -> Result<()> {
+        if summary.elapsed_s < self.settings.minutes * 60.0 - BUDGET_SLACK_S {
+            return Err(ApiError::Settings(format!(
+                "training stopped after {:.1} of {} minutes: rerun the same opde onboard command to continue",
+                summary.elapsed_s / 60.0,
+                self.settings.minutes
+            )));
+        }
+        Ok(())
+    }
+
+    /// The model to calibrate: the run's best checkpoint copied to `DIR/model`; and how.
+    pub fn calibrate_settings(&self) -> Result<(PathBuf, CalibrateSettings)> {
+        let model = self.path("model");
+        remove(&model)?;
+        copy_dir(&self.path("run").join("best"), &model)?;
+        let s = &self.settings;
+        let mut c = CalibrateSettings::new(&self.path("data"));
+        c.rules = s.rules.clone();
+        c.target = s.target;
+        c.seed = s.seed;
+        Ok((model, c))
+    }
+
+    /// The evaluation on the fresh test scenes, every rule the part was certified for.
+    pub fn eval_settings(&self) -> EvalSettings {
+        let mut e = EvalSettings::new(&self.path("test-data"));
+        e.dump_wrong = Some(self.path("wrong"));
+        e.also = self
+            .settings
+            .rules
+            .iter()
+            .filter(|r| *r != "reflection" && *r != "pose")
+            .cloned()
+            .collect();
+        e
+    }
+
+    /// What each stage does, in words.
+    pub fn describe(&self, stage: Stage) -> String {
+        let s = &self.settings;
+        match stage {
+            Stage::Object => "find the symmetry axis, radius and keypoints".into(),
+            Stage::Synth => format!(
+                "{} train, {} val and {} cal scenes",
+                s.scenes, s.val_scenes, s.cal_scenes
+            ),
+            Stage::Train => format!("{} minutes of training", s.minutes),
+            Stage::Calibrate => format!(
+                "temperatures on val, thresholds certified on cal ({}, precision ≥ {} %)",
+                s.rules.join(","),
+                s.target * 100.0
+            ),
+            Stage::TestData => format!(
+                "{} fresh test scenes (seed {})",
+                s.test_scenes,
+                s.seed + TEST_SEED_OFFSET
+            ),
+            Stage::Eval => {
+                "coverage and precision on the fresh test scenes, at the certified thresholds"
+                    .into()
+            }
+        }
+    }
+
+    /// The opde command line a person types to run `stage` alone (for the log and the report).
+    pub fn command_line(&self, stage: Stage) -> String {
+        let s = &self.settings;
+        let d = |p: &str| self.path(p).display().to_string();
+        match stage {
+            Stage::Object => format!(
+                "object {} --out {} --axis {} --cue-keypoints {} --scale {}",
+                s.mesh,
+                d("object.json"),
+                s.axis,
+                s.cue_keypoints,
+                s.scale
+            ),
+            Stage::Synth => format!(
+                "synth --object {} --scenes {} --test-fraction 0 --val-scenes {} --cal-scenes {} --seed {} --out {}",
+                d("object.json"),
+                s.scenes,
+                s.val_scenes,
+                s.cal_scenes,
+                s.seed,
+                d("data")
+            ),
+            Stage::Train => {
+                let budget = match self.train_settings("") {
+                    Ok(t) if t.resume => {
+                        format!("--resume --minutes {:.3}", t.minutes.unwrap_or(0.0))
+                    }
+                    _ => format!("--minutes {}", s.minutes),
+                };
+                format!(
+                    "train --data {} --out {} --seed {} --lr {LEARNING_RATE:e} --warmup {WARMUP_STEPS} --decay-steps {} --candidates {CANDIDATES} {budget}",
+                    d("data"),
+                    d("run"),
+                    s.seed,
+                    (s.minutes * 60.0 / SECONDS_PER_STEP).round() as u64
+                )
+            }
+            Stage::Calibrate => format!(
+                "calibrate --model {} --data {} --rules {} --target {} --seed {}",
+                d("model"),
+                d("data"),
+                s.rules.join(","),
+                s.target,
+                s.seed
+            ),
+            Stage::TestData => format!(
+                "synth --object {} --scenes {} --test-fraction 1 --seed {} --out {}",
+                d("object.json"),
+                s.test_scenes,
+                s.seed + TEST_SEED_OFFSET,
+                d("test-data")
+            ),
+            Stage::Eval => {
+                let also: String = self
+                    .eval_settings()
+                    .also
+                    .iter()
+                    .map(|r| format!(" --also {r}"))
+                    .collect();
+                format!(
+                    "eval --model {} --data {} --report {} --dump-wrong {}{also}",
+                    d("model"),
+                    d("test-data"),
+                    d("test-report.md"),
+                    d("wrong")
+                )
+            }
+        }
+    }
+
+    /// `report.md`: what was made, the certificates, the test table (from the eval stage's
+    /// report) and where the plots are.
+    pub fn write_report(&self, meta: &ModelMeta, test: &EvalReport) -> Result<PathBuf> {
+        let s = &self.settings;
+        let o = &meta.object;
+        let (steps, seconds) = trained(&self.path("run"))?;
+        let mut r = format!(
+            "# opde onboard: {}\n\nmesh `{}` (sha256 {}…), axis {:?}, radius {:.2} mm, revolution residual {:.2} mm, flip residual {:.2} mm, {} keypoints ({} on the cue)\n\n",
+            o.name,
+            s.mesh,
+            &o.mesh.sha256[..12],
+            o.axis_source,
+            o.radius_mm,
+            o.residuals.revolution_max_mm,
+            o.residuals.reflection_max_mm,
+            o.keypoints_obj.len(),
+            o.cue_keypoints
+        );
+        r.push_str(&format!(
+            "data: {} train, {} val, {} cal scenes (seed {}); {} fresh test scenes (seed {})\n\ntraining: {:.1} min, {steps} steps, `cpu` config, lr {LEARNING_RATE:e} with {WARMUP_STEPS} warm-up steps and cosine decay, {CANDIDATES} candidates\n\n",
+            s.scenes,
+            s.val_scenes,
+            s.cal_scenes,
+            s.seed,
+            s.test_scenes,
+            s.seed + TEST_SEED_OFFSET,
+            seconds / 60.0,
+        ));
+        r.push_str(&format!("{}\n\n", meta.calibration_note()));
+        if let Some(c) = &meta.certification {
+            r.push_str(&format!(
+                "## Certified thresholds (on {}; precision ≥ {:.1} % with {:.0} % confidence)\n\n| rule | τ | decisions | wrong | bound | scene bootstrap 5 % |\n|---|---|---|---|---|---|\n",
+                c.data.describe(),
+                c.target * 100.0,
+                (1.0 - c.alpha) * 100.0
+            ));
+            for rule in &c.rules {
+                let cert = &rule.certificate;
+                r.push_str(&match cert.threshold {
+                    Some(t) => format!(
+                        "| {} | {t:.4} | {} | {} | {:.2} % | {} |\n",
+                        rule.rule,
+                        cert.decisions,
+                        cert.errors,
+                        100.0 * cert.precision_lower_bound,
+                        rule.bootstrap
+                            .map_or("–".into(), |b| format!("{:.2} %", 100.0 * b.bound_p05))
+                    ),
+                    None => format!(
+                        "| {} | not certified: decides nothing | – | – | – | {} |\n",
+                        rule.rule,
+                        not_certified_reason(rule, None)
+                    ),
+                });
+            }
+            r.push('\n');
+        }
+        r.push_str("## On the fresh test scenes\n\n");
+        r.push_str(&test.report_body(&self.path("model"), &self.eval_settings()));
+        r.push_str(&format!(
+            "\n## Plots\n\n- `model/reliability.png`: reliability before and after the temperatures, on cal\n- `run/loss.png`: the training and validation loss\n- `wrong/`: {} wrong certain decisions on test (Fig. 1 plot, crop, case each)\n",
+            test.dumped
+        ));
+        let path = self.path("report.md");
+        std::fs::write(&path, r).map_err(|e| ApiError::write(&path, e))?;
+        Ok(path)
+    }
+}
+
+fn read_state(path: &Path) -> Result<Option<State>> {
+    match std::fs::read(path) {
+        Ok(bytes) => Ok(Some(serde_json::from_slice(&bytes).map_err(|e| {
+            ApiError::Settings(format!(
+                "{}: not an opde onboard state file: {e}",
+                path.display()
+            ))
+        })?)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(ApiError::Settings(format!(
+            "{}: cannot read: {e}",
+            path.display()
+        ))),
+    }
+}
+
+fn remove(path: &Path) -> Result<()> {
+    if path.exists() {
+        std::fs::remove_dir_all(path).map_err(|e| {
+            ApiError::Settings(format!(
+                "{}: cannot remove the unfinished folder: {e}",
+                path.display()
+            ))
+        })?;
+    }
+    Ok(())
+}
+
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).map_err(|e| ApiError::write(to, e))?;
+    let entries = std::fs::read_dir(from).map_err(|e| {
+        ApiError::Settings(format!(
+            "{}: the training left no best model (did it validate once?): {e}",
+            from.display()
+        ))
+    })?;
+    for entry in entries {
+        let path = entry.map_err(|e| ApiError::write(to, e))?.path();
+        if path.is_file() {
+            let target = to.join(path.file_name().expect("a file name"));
+            std::fs::copy(&path, &target).map_err(|e| ApiError::write(&target, e))?;
+        }
+    }
+    Ok(())
+}

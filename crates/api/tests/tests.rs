@@ -1,0 +1,4 @@
+//! opde-api's tests: one module per concern.
+
+mod grid;
+mod scene;
