@@ -89,6 +89,8 @@ fn opde_binary() -> Option<PathBuf> {
 }
 
 fn batch(c: &mut Criterion) {
+    // What an embedding program does first (as the binary and the Python module do).
+    opde_model::keep_freed_memory();
     let dir = std::env::temp_dir().join("opde-bench-batch");
     write_bin(&dir);
     let png = dir.join("depth.png");

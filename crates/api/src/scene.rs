@@ -88,16 +88,17 @@ impl Scene {
     /// non-finite coordinate are dropped (and counted in [`Scene::dropped`]); normals that are
     /// zero or not finite make all normals re-estimated (counted in [`Scene::bad_normals`]).
     pub fn from_points(points: &[[f32; 3]], normals: Option<&[[f32; 3]]>) -> Result<Self> {
+        Self::from_vecs(
+            points.iter().map(|p| Point3::from(*p)).collect(),
+            normals.map(|n| n.iter().map(|v| Vector3::from(*v)).collect()),
+        )
+    }
+
+    /// [`Scene::from_points`] taking the vectors (no copy).
+    pub fn from_vecs(points: Vec<Point3<f32>>, normals: Option<Vec<Vector3<f32>>>) -> Result<Self> {
         if points.is_empty() {
             return Err(SceneError::Empty.into());
         }
-        if !points.iter().any(|p| p.iter().all(|c| c.is_finite())) {
-            return Err(SceneError::NoFinitePoints {
-                total: points.len(),
-            }
-            .into());
-        }
-        let pts: Vec<Point3<f32>> = points.iter().map(|p| Point3::from(*p)).collect();
         let raw = match normals {
             Some(n) if n.len() != points.len() => {
                 return Err(SceneError::NormalCount {
@@ -106,19 +107,18 @@ impl Scene {
                 }
                 .into());
             }
-            Some(n) => {
-                PointCloud::with_normals(pts, n.iter().map(|v| Vector3::from(*v)).collect())?
-            }
-            None => PointCloud::new(pts),
+            Some(n) => PointCloud::with_normals(points, n)?,
+            None => PointCloud::new(points),
         };
-        let loaded = opde_data::LoadedCloud::from_raw(Path::new("<points>"), raw, None).map_err(
-            |e| match e.kind {
-                opde_data::DataErrorKind::Geometry(opde_geom::GeomError::NoFinitePoints {
-                    ..
-                }) => SceneError::Empty.into(),
-                _ => crate::ApiError::from(e),
-            },
-        )?;
+        let loaded =
+            opde_data::LoadedCloud::from_raw(Path::new("<points>"), raw, None).map_err(|e| {
+                match e.kind {
+                    opde_data::DataErrorKind::Geometry(opde_geom::GeomError::NoFinitePoints {
+                        total,
+                    }) => SceneError::NoFinitePoints { total }.into(),
+                    _ => crate::ApiError::from(e),
+                }
+            })?;
         Self::from_loaded(loaded)
     }
 

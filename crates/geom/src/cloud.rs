@@ -97,16 +97,19 @@ impl PointCloud {
         if total == 0 {
             return Err(GeomError::EmptyCloud);
         }
-        let keep: Vec<usize> = (0..total)
-            .filter(|&i| {
-                let p_ok = self.points[i].iter().all(|v| v.is_finite());
-                let n_ok = self
-                    .normals
-                    .as_ref()
-                    .is_none_or(|n| n[i].iter().all(|v| v.is_finite()));
-                p_ok && n_ok
-            })
-            .collect();
+        let finite = |i: usize| {
+            let p_ok = self.points[i].iter().all(|v| v.is_finite());
+            let n_ok = self
+                .normals
+                .as_ref()
+                .is_none_or(|n| n[i].iter().all(|v| v.is_finite()));
+            p_ok && n_ok
+        };
+        // Most clouds are all finite: no index list for them.
+        if (0..total).all(finite) {
+            return Ok((self, 0));
+        }
+        let keep: Vec<usize> = (0..total).filter(|&i| finite(i)).collect();
         if keep.is_empty() {
             return Err(GeomError::NoFinitePoints { total });
         }
