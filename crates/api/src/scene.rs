@@ -110,15 +110,14 @@ impl Scene {
             Some(n) => PointCloud::with_normals(points, n)?,
             None => PointCloud::new(points),
         };
-        let loaded =
-            opde_data::LoadedCloud::from_raw(Path::new("<points>"), raw, None).map_err(|e| {
-                match e.kind {
-                    opde_data::DataErrorKind::Geometry(opde_geom::GeomError::NoFinitePoints {
-                        total,
-                    }) => SceneError::NoFinitePoints { total }.into(),
-                    _ => crate::ApiError::from(e),
-                }
-            })?;
+        let loaded = opde_data::LoadedCloud::from_raw(Path::new("<points>"), raw, None).map_err(
+            |e| match e.kind {
+                opde_data::DataErrorKind::Geometry(opde_geom::GeomError::NoFinitePoints {
+                    total,
+                }) => SceneError::NoFinitePoints { total }.into(),
+                _ => crate::ApiError::from(e),
+            },
+        )?;
         Self::from_loaded(loaded)
     }
 
