@@ -319,6 +319,46 @@ impl Model {
             .collect())
     }
 
+    /// Coverage and precision on a BOP split (`opde eval`): seeded initial poses with the
+    /// given noise (σ mm, tilt °, twist °), every rule at its certified threshold (or `tau`).
+    /// Returns `{"cases", "rows": [{task, tau, decisions, wrong, coverage_pct, precision_pct,
+    /// precision_interval_pct}, …], "markdown"}`.
+    #[pyo3(signature = (data, split="test", limit=None, seed=1, pose_noise=(1.0, 3.0, 0.5), tau=None, also=vec![]))]
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        data: PathBuf,
+        split: &str,
+        limit: Option<usize>,
+        seed: u64,
+        pose_noise: (f32, f32, f32),
+        tau: Option<f32>,
+        also: Vec<String>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let mut s = opde_api::EvalSettings::new(&data);
+        s.split = split.to_string();
+        s.limit = limit;
+        s.seed = seed;
+        s.pose_noise = opde_geom::PoseNoise {
+            translation_mm: pose_noise.0,
+            tilt_deg: pose_noise.1,
+            twist_deg: pose_noise.2,
+        };
+        s.rule.tau = tau;
+        s.also = also;
+        let model = self.inner.clone();
+        let report = py
+            .detach(|| opde_api::evaluate(&model, &s, &|_, _| {}))
+            .map_err(err)?;
+        let doc = serde_json::json!({
+            "cases": report.cases,
+            "rows": report.eval.rows(),
+            "markdown": report.eval.markdown(),
+        });
+        py.import("json")?.call_method1("loads", (doc.to_string(),))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "opde.Model({:?}, part {:?})",
@@ -503,6 +543,46 @@ fn read_cloud<'py>(
     Ok((points.into_pyarray(py), normals.map(|a| a.into_pyarray(py))))
 }
 
+/// Fits a model folder's temperatures on `split` and certifies each rule on `cal_split`
+/// (`opde calibrate`), writing both into its model.json unless `dry_run`. Returns `{"written",
+/// "certification"}` (the certificate table as Markdown, or None without a cal split).
+#[pyfunction]
+#[pyo3(signature = (model, data, rules=vec!["reflection".to_string(), "pose".to_string()], target=0.99, split="val", cal_split="cal", limit=None, seed=1, dry_run=false))]
+#[allow(clippy::too_many_arguments)]
+fn calibrate<'py>(
+    py: Python<'py>,
+    model: PathBuf,
+    data: PathBuf,
+    rules: Vec<String>,
+    target: f64,
+    split: &str,
+    cal_split: &str,
+    limit: Option<usize>,
+    seed: u64,
+    dry_run: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut s = opde_api::CalibrateSettings::new(&data);
+    s.rules = rules;
+    s.target = target;
+    s.split = split.to_string();
+    s.cal_split = cal_split.to_string();
+    s.limit = limit;
+    s.seed = seed;
+    s.dry_run = dry_run;
+    let run = py
+        .detach(|| {
+            let m = ApiModel::load_cpu(&model)?;
+            opde_api::calibrate(m, &s, &|_, _, _| {})
+        })
+        .map_err(err)?;
+    let doc = serde_json::json!({
+        "written": run.written,
+        "certification": run.certification.as_ref().map(|t| t.markdown()),
+        "warnings": run.warnings,
+    });
+    py.import("json")?.call_method1("loads", (doc.to_string(),))
+}
+
 #[pymodule]
 fn _opde(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // The network's temporaries (5–30 MB each) otherwise cost an mmap and page faults per
@@ -515,6 +595,7 @@ fn _opde(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scene>()?;
     m.add_class::<Result>()?;
     m.add_function(wrap_pyfunction!(read_cloud, m)?)?;
+    m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add("OpdeError", m.py().get_type::<OpdeError>())?;
     Ok(())
 }

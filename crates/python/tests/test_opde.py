@@ -172,3 +172,23 @@ def test_read_cloud_reads_the_real_zivid_image_and_pcd_scene():
     assert 300.0 < float(np.median(points[:, 2])) < 2000.0, "a bin about a metre away, in mm"
     points, _ = opde.read_cloud(_shared("keymatchnet-scene/point_cloud.pcd"))
     assert points.shape[0] > 1000 and np.isfinite(points).all()
+
+
+def test_evaluate_and_calibrate_entry_points(model_dir, tmp_path):
+    import shutil
+
+    run_opde(
+        "synth", "--object", "builtin:object-2", "--scenes", "2", "--test-fraction", "0.5",
+        "--val-scenes", "1", "--cal-scenes", "1", "--camera", "small", "--instances", "6",
+        "--seed", "8", "--out", str(tmp_path / "data"),
+    )
+    m = opde.Model(model_dir)
+    report = m.evaluate(tmp_path / "data", limit=5)
+    assert report["cases"] == 5 and [r["task"] for r in report["rows"]] == ["reflection", "pose"]
+    assert "| reflection |" in report["markdown"] or "reflection" in report["markdown"]
+    copy = tmp_path / "model"
+    shutil.copytree(model_dir, copy)
+    run = opde.calibrate(copy, tmp_path / "data", limit=8, dry_run=True)
+    assert run["written"] is False and "certification on cal" in run["certification"]
+    with pytest.raises(opde.OpdeError, match="refusing to certify"):
+        opde.calibrate(copy, tmp_path / "data", cal_split="test", dry_run=True)

@@ -12,6 +12,6 @@ Millimetres and the OpenCV camera frame everywhere. Every refusal is an ``opde.O
 ``ValueError`` carrying opde's one-line message.
 """
 
-from ._opde import Model, OpdeError, Result, Scene, read_cloud
+from ._opde import Model, OpdeError, Result, Scene, calibrate, read_cloud
 
-__all__ = ["Model", "OpdeError", "Result", "Scene", "read_cloud"]
+__all__ = ["Model", "OpdeError", "Result", "Scene", "calibrate", "read_cloud"]

@@ -90,6 +90,17 @@ class Model:
     ) -> list[Result]:
         """Every initial pose (K, 4, 4) against one scene; never raises for a pose opde cannot
         judge (its result has no_decision set)."""
+    def evaluate(
+        self,
+        data: _Path,
+        split: str = "test",
+        limit: Optional[int] = None,
+        seed: int = 1,
+        pose_noise: Tuple[float, float, float] = (1.0, 3.0, 0.5),
+        tau: Optional[float] = None,
+        also: Sequence[str] = (),
+    ) -> dict[str, Any]:
+        """Coverage and precision on a BOP split: {"cases", "rows", "markdown"}."""
 
 def read_cloud(
     path: _Path,
@@ -97,3 +108,17 @@ def read_cloud(
     depth_scale: Optional[float] = None,
 ) -> Tuple[npt.NDArray[np.float32], Optional[npt.NDArray[np.float32]]]:
     """(points, normals) of any cloud opde reads: PLY, PCD, NPY, or a depth PNG with intrinsics."""
+
+def calibrate(
+    model: _Path,
+    data: _Path,
+    rules: Sequence[str] = ("reflection", "pose"),
+    target: float = 0.99,
+    split: str = "val",
+    cal_split: str = "cal",
+    limit: Optional[int] = None,
+    seed: int = 1,
+    dry_run: bool = False,
+) -> dict[str, Any]:
+    """Temperatures on split, thresholds certified on cal_split, written into model.json unless
+    dry_run: {"written", "certification", "warnings"}."""
