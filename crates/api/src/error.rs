@@ -35,6 +35,9 @@ pub enum ApiError {
         "a pose is for obj_id {given} but the model is for obj_id {model}: keep only this part's poses or use its model"
     )]
     WrongPart { given: u32, model: u32 },
+    /// The caller cancelled the work (a service's client disconnected).
+    #[error("cancelled: the client went away")]
+    Cancelled,
     /// Writing an output failed.
     #[error("{path}: cannot write: {message}")]
     Write { path: String, message: String },

@@ -24,6 +24,7 @@
 
 pub mod bench;
 pub mod calibrate;
+pub mod cell;
 pub mod demo;
 mod error;
 pub mod evaluate;

@@ -229,6 +229,27 @@ impl Model {
             .map(|p| self.predict_one(scene, p, rule, seed))
             .collect()
     }
+
+    /// [`Model::predict`] that stops early, with [`ApiError::Cancelled`], once `cancel` is set
+    /// (a service's client went away): poses not yet started are skipped.
+    pub fn predict_cancellable(
+        &self,
+        scene: &Scene,
+        poses: &[Pose],
+        rule: &Rule,
+        seed: u64,
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Result<Vec<PoseResult>> {
+        poses
+            .par_iter()
+            .map(|p| {
+                if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+                    return Err(ApiError::Cancelled);
+                }
+                self.predict_one(scene, p, rule, seed)
+            })
+            .collect()
+    }
 }
 
 /// Why a pose got no distribution.

@@ -145,6 +145,12 @@ impl Scene {
         Self::from_loaded(read_cloud(path, depth)?)
     }
 
+    /// A cloud held in memory (`ply`, `pcd`, `npy`, or a depth `png` with `depth`'s camera);
+    /// `name` names it in errors.
+    pub fn parse(name: &Path, format: &str, bytes: &[u8], depth: &DepthOptions) -> Result<Self> {
+        Self::from_loaded(opde_data::parse_cloud(name, format, bytes, depth)?)
+    }
+
     /// One image of a BOP scene folder (its `scene_camera.json` entry and depth PNG).
     pub fn read_bop(dir: &Path, image: u32) -> Result<Self> {
         let scene = BopScene::read(dir, false)?;

@@ -48,6 +48,10 @@ pub enum Command {
     /// part, align a certain one, flip when nothing is certain) against the previous system
     /// that inserts the estimator's pose as it is, over many seeded bins; the paper's table.
     Cell(CellArgs),
+    /// A resident HTTP/JSON service: models loaded once, POST /v1/predict answers what
+    /// `opde predict --json` prints; a bounded worker pool and queue (503 beyond), limits, an
+    /// optional bearer token, /metrics, /healthz; SIGTERM finishes the requests in flight.
+    Serve(ServeArgs),
     /// The network's speed on this machine: per repetition and stage (encoder, aggregator,
     /// head; the input stage; or a training step), in the layout of the PyTorch reference so
     /// that the two can be compared side by side.
@@ -710,4 +714,39 @@ pub enum EvidenceMode {
     With,
     /// The evidence alone: the geometric reference.
     Only,
+}
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// A model folder to serve (repeat for several); requests name it by its folder's name.
+    #[arg(long = "model", required = true)]
+    pub models: Vec<PathBuf>,
+    /// Address to listen on; loopback unless you name another.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// A file whose one line is the token every endpoint but /healthz requires as
+    /// `Authorization: Bearer TOKEN`.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// Requests computed at once (each uses every core for its poses).
+    #[arg(long, default_value_t = 1)]
+    pub workers: usize,
+    /// Requests admitted to wait for a worker; beyond workers + queue, 503 with Retry-After.
+    #[arg(long, default_value_t = 4)]
+    pub queue: usize,
+    /// Largest request body, MiB.
+    #[arg(long, default_value_t = 64)]
+    pub max_body_mib: usize,
+    /// Most points a request's cloud may hold.
+    #[arg(long, default_value_t = 5_000_000)]
+    pub max_points: usize,
+    /// Most initial poses per request.
+    #[arg(long, default_value_t = 1000)]
+    pub max_poses: usize,
+    /// Seconds from admission to the answer before 504.
+    #[arg(long, default_value_t = 60.0)]
+    pub deadline_s: f64,
+    /// Seconds a client may take to send its request's header, and again its body.
+    #[arg(long, default_value_t = 10.0)]
+    pub read_timeout_s: f64,
 }

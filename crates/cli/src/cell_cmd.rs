@@ -1,111 +1,43 @@
 //! `opde cell`: the bin-picking cell simulated (opde-cell) for a part and its model, both
 //! strategies over the same seeded bins, the paper's bin-picking table, a strip per strategy.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use opde_cell::{
-    CellConfig, Episode, Estimator, Gripper, Insertability, Panel, Scorer, Summary,
-    binomial_two_sided, run_episode, write_strip,
-};
-use opde_synth::bin::BinConfig;
-use opde_synth::camera::CameraConfig;
-use opde_synth::noise::NoiseConfig;
-use opde_synth::object::SynthObject;
+use opde_api::cell::{CellPlan, CellRequest};
+use opde_cell::{Episode, Panel, Scorer, Summary, binomial_two_sided, run_episode, write_strip};
 
 use crate::args::CellArgs;
 use crate::out::outln;
-use opde_api::object::shipped_model;
 
 /// Columns of a strip.
 const STRIP_COLUMNS: usize = 5;
 
-/// The validated settings of one `opde cell` run.
-struct Settings {
-    object: SynthObject,
-    model: PathBuf,
-    task: String,
-    strategies: Vec<&'static str>,
-    config: CellConfig,
-    seeds: std::ops::Range<u64>,
-    pictures: u64,
-}
-
-impl Settings {
-    fn from_args(a: &CellArgs) -> Result<Self> {
-        let object = SynthObject::load(&a.part, 1)?;
-        let name = object.spec.name.clone();
-        let builtin = a.part.starts_with(opde_synth::parts::BUILTIN_PREFIX);
-        let model = match (&a.model, builtin) {
-            (Some(m), _) => m.clone(),
-            (None, true) => shipped_model(&name),
-            (None, false) => bail!("--model is needed for a part that is not built in"),
-        };
-        let task = a.task.clone().unwrap_or_else(|| {
-            if name == "object-2" {
-                "pose"
-            } else {
-                "reflection"
-            }
-            .into()
-        });
-        if task != "reflection" && task != "pose" {
-            bail!("--task must be reflection or pose, got {task:?}");
-        }
-        let strategies = match a.strategy.as_str() {
-            "both" => vec!["distribution", "baseline"],
-            "distribution" => vec!["distribution"],
-            "baseline" => vec!["baseline"],
-            s => bail!("--strategy must be both, distribution or baseline, got {s:?}"),
-        };
-        if a.seeds == 0 || a.seeds > 10_000 {
-            bail!("--seeds must be within 1..=10000, got {}", a.seeds);
-        }
-        let mut estimator = Estimator::coin_flip();
-        if let Some(w) = a.wrong_reflection {
-            estimator.wrong_reflection = w;
-            estimator.revolution_right = 1.0 - w;
-        }
-        if let Some(r) = a.revolution_right {
-            estimator.revolution_right = r;
-        }
-        estimator.revolution_sigma_deg = a.revolution_sigma;
-        let [lo, hi] = object.spec.axis_extent_mm;
-        let insertability = match &a.insertable {
-            Some(s) => Insertability::parse(s).map_err(|m| anyhow::anyhow!("--insertable: {m}"))?,
-            None => Insertability::for_shape(hi - lo, object.spec.axis_radius_mm),
-        };
-        let config = CellConfig {
-            parts: a.parts,
-            insertions: a.insertions,
-            grasp_budget: a.grasp_budget.unwrap_or(4 * a.insertions),
-            min_visib: a.min_visib,
-            estimator,
-            gripper: Gripper::default(),
-            insertability,
-            in_hand_check: a.in_hand_check,
-            camera: CameraConfig::zivid(),
-            noise: NoiseConfig::default(),
-            bin: BinConfig::default(),
-        };
-        config.validate()?;
-        Ok(Self {
-            object,
-            model,
-            task,
-            strategies,
-            config,
-            seeds: a.first_seed..a.first_seed.saturating_add(a.seeds),
-            pictures: a.pictures,
-        })
-    }
+fn plan(a: &CellArgs) -> Result<CellPlan> {
+    Ok(CellPlan::new(&CellRequest {
+        part: a.part.clone(),
+        model: a.model.clone(),
+        task: a.task.clone(),
+        strategy: a.strategy.clone(),
+        in_hand_check: a.in_hand_check,
+        seeds: a.seeds,
+        first_seed: a.first_seed,
+        parts: a.parts,
+        insertions: a.insertions,
+        grasp_budget: a.grasp_budget,
+        wrong_reflection: a.wrong_reflection,
+        revolution_right: a.revolution_right,
+        revolution_sigma: a.revolution_sigma,
+        insertable: a.insertable.clone(),
+        min_visib: a.min_visib,
+        pictures: a.pictures,
+    })?)
 }
 
 pub fn run(a: CellArgs) -> Result<()> {
     let started = Instant::now();
-    let s = Settings::from_args(&a)?;
+    let s = plan(&a)?;
     let model = crate::predict_cmd::load_model(&s.model, "cpu")
         .with_context(|| format!("the cell needs a model of the part: {}", s.model.display()))?;
     model.check_object(&s.object.spec)?;

@@ -11,6 +11,7 @@ mod object_cmd;
 mod onboard_cmd;
 mod out;
 mod predict_cmd;
+mod serve_cmd;
 mod synth_cmd;
 mod train_cmd;
 
@@ -50,6 +51,7 @@ pub fn dispatch(command: args::Command) -> anyhow::Result<()> {
         args::Command::Demo(a) => demo_cmd::run(a),
         args::Command::Onboard(a) => onboard_cmd::run(a),
         args::Command::Cell(a) => cell_cmd::run(a),
+        args::Command::Serve(a) => serve_cmd::run(a),
     }
 }
 

@@ -1,6 +1,7 @@
 //! End-to-end tests of the `opde` binary, run as a user would.
 
 mod catalogue;
+mod serve;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

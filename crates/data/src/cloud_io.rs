@@ -57,6 +57,36 @@ pub fn read_cloud(path: &Path, depth: &DepthOptions) -> Result<LoadedCloud> {
     LoadedCloud::from_raw(path, raw, organised)
 }
 
+/// A cloud held in memory (a request's body): `format` is `ply`, `pcd`, `npy` or `png` (a depth
+/// image with `depth`'s camera); `name` names it in errors.
+pub fn parse_cloud(
+    name: &Path,
+    format: &str,
+    bytes: &[u8],
+    depth: &DepthOptions,
+) -> Result<LoadedCloud> {
+    let (raw, organised) = match format {
+        "ply" => (ply::parse_ply(name, bytes)?.cloud, None),
+        "pcd" => (pcd::parse_pcd(name, bytes)?, None),
+        "npy" => (npy::parse_npy(name, bytes)?, None),
+        "png" => {
+            let image = crate::depth::parse_depth_png(name, bytes)?;
+            let size = (image.width, image.height);
+            (depth_image_cloud(name, &image, depth)?, Some(size))
+        }
+        other => {
+            return Err(DataError::new(
+                name,
+                DataErrorKind::UnknownExtension {
+                    extension: other.to_string(),
+                    expected: CLOUD_EXTENSIONS,
+                },
+            ));
+        }
+    };
+    LoadedCloud::from_raw(name, raw, organised)
+}
+
 impl LoadedCloud {
     /// Drops non-finite points of a cloud read from `path`; an all-invalid cloud is an error.
     /// `organised` is the image size of a depth image, whose invalid pixels count as dropped.

@@ -16,8 +16,8 @@ pub mod poses;
 mod scalar;
 pub mod stl;
 
-pub use cloud_io::{DepthOptions, LoadedCloud, read_cloud};
+pub use cloud_io::{DepthOptions, LoadedCloud, parse_cloud, read_cloud};
 pub use error::{DataError, DataErrorKind, Result};
 pub use mesh_io::{read_mesh, read_mesh_unchecked};
 pub use object_spec::{AxisSource, ObjectSpec};
-pub use poses::{InitialPose, read_poses};
+pub use poses::{InitialPose, parse_poses, read_poses};

@@ -53,6 +53,16 @@ pub fn read_poses(path: &Path, image: Option<u32>) -> Result<Vec<InitialPose>> {
     let bytes = read_bytes(path)?;
     let value: serde_json::Value = serde_json::from_slice(&bytes)
         .map_err(|e| DataError::invalid(path, format!("not JSON: {e}")))?;
+    parse_poses(path, value, image)
+}
+
+/// [`read_poses`] of a JSON value already parsed (a request's `poses`); `path` names it in
+/// errors.
+pub fn parse_poses(
+    path: &Path,
+    value: serde_json::Value,
+    image: Option<u32>,
+) -> Result<Vec<InitialPose>> {
     let file: PosesFile = serde_json::from_value(value.clone())
         .map_err(|_| DataError::invalid(path, explain_layout(&value)))?;
     let entries = match file {

@@ -66,6 +66,17 @@ pub fn seeds(target: Target) -> Result<Vec<(String, Vec<u8>)>> {
         Target::Poses => named(poses_files()),
         Target::SceneCamera => named(vec![("scene_camera.json", scene_camera_json().into_bytes())]),
         Target::SceneGt => named(vec![("scene_gt.json", scene_gt_json().into_bytes())]),
+        Target::ServeRequest => {
+            use base64::Engine;
+            let pose = opde_geom::pose::pose_to_matrix(&seed_pose());
+            let ply = encode_ply(&bare, &[], PlyEncoding::BinaryLittleEndian);
+            let body = serde_json::json!({
+                "cloud": {"format": "ply", "data_base64": base64::engine::general_purpose::STANDARD.encode(ply)},
+                "poses": [{"cam_from_obj": pose}],
+                "policy": "reflection",
+            });
+            named(vec![("request.json", serde_json::to_vec_pretty(&body)?)])
+        }
         Target::ModelJson | Target::Safetensors | Target::ObjectSpec => {
             let dir = model_dir();
             let file = match target {

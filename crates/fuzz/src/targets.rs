@@ -30,10 +30,11 @@ pub enum Target {
     ModelJson,
     Safetensors,
     ObjectSpec,
+    ServeRequest,
 }
 
 impl Target {
-    pub const ALL: [Target; 13] = [
+    pub const ALL: [Target; 14] = [
         Target::Ply,
         Target::Pcd,
         Target::Npy,
@@ -47,6 +48,7 @@ impl Target {
         Target::ModelJson,
         Target::Safetensors,
         Target::ObjectSpec,
+        Target::ServeRequest,
     ];
 
     pub fn name(self) -> &'static str {
@@ -64,6 +66,7 @@ impl Target {
             Target::ModelJson => "model_json",
             Target::Safetensors => "safetensors",
             Target::ObjectSpec => "object_spec",
+            Target::ServeRequest => "serve_request",
         }
     }
 
@@ -86,6 +89,9 @@ impl Target {
                 "model.safetensors beside the shipped model.json → load → predict"
             }
             Target::ObjectSpec => "object spec JSON → read → symmetry frame and keypoints",
+            Target::ServeRequest => {
+                "a POST /v1/predict body → opde serve's handler, in-process → answer or refusal"
+            }
         }
     }
 
@@ -105,6 +111,7 @@ impl Target {
             Target::ModelJson => "model.json",
             Target::Safetensors => "model.safetensors",
             Target::ObjectSpec => "object.json",
+            Target::ServeRequest => "request.json",
         }
     }
 
@@ -271,6 +278,16 @@ fn exec(target: Target, file: &Path) -> Outcome {
                 }
             }
             predict_on(&seeds::seed_cloud(), &[seeds::seed_pose()], &scratch.0)
+        }
+        Target::ServeRequest => {
+            let body = std::fs::read(file).map_err(s)?;
+            let service =
+                opde_serve::Service::load(&opde_serve::ServeConfig::new(vec![seeds::model_dir()]))
+                    .map_err(s)?;
+            service
+                .predict(&body, &std::sync::atomic::AtomicBool::new(false))
+                .map(|_| ())
+                .map_err(|r| r.message)
         }
         Target::ObjectSpec => {
             let spec = ObjectSpec::read(file).map_err(s)?;
