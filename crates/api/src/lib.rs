@@ -37,7 +37,7 @@ pub mod scene;
 pub mod train;
 
 pub use calibrate::{CalibrateSettings, CalibrationRun, calibrate};
-pub use error::{ApiError, Result};
+pub use error::{ApiError, Result, one_line};
 pub use evaluate::{EvalReport, EvalSettings, evaluate};
 pub use model::{Model, NoDecision, PoseResult, RuleChoice, Scored, TableNote};
 pub use onboard::{Onboard, OnboardSettings, Stage};

@@ -9,7 +9,7 @@ use numpy::ndarray::{Array1, Array2, ArrayView3};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods,
 };
-use opde_api::{ApiError, Model as ApiModel, PoseResult, RuleChoice, Scene as ApiScene};
+use opde_api::{ApiError, Model as ApiModel, PoseResult, RuleChoice, Scene as ApiScene, one_line};
 use opde_data::DepthOptions;
 use opde_data::intrinsics::{parse_intrinsics, read_intrinsics};
 use opde_geom::Pose;
@@ -26,21 +26,6 @@ create_exception!(
     PyValueError,
     "An input opde refuses (a wrong shape, NaN, metres for millimetres, a non-rigid pose, an unreadable file, a model for another part), with opde's one-line message."
 );
-
-/// The whole cause chain in one line, as the command line prints it.
-fn one_line(e: &dyn std::error::Error) -> String {
-    let mut line = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-        cause = c.source();
-    }
-    line
-}
 
 fn err(e: ApiError) -> PyErr {
     OpdeError::new_err(one_line(&e))

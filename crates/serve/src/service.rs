@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use base64::Engine;
-use opde_api::{ApiError, Model, PredictReport, RuleChoice, Scene};
+use opde_api::{ApiError, Model, PredictReport, RuleChoice, Scene, one_line};
 use opde_data::DepthOptions;
 use opde_data::intrinsics::{check_depth_scale, parse_intrinsics};
 use serde::Deserialize;
@@ -45,21 +45,6 @@ impl Refusal {
             message: message.into(),
         }
     }
-}
-
-/// The whole cause chain in one line, as the command line prints it.
-pub fn one_line(e: &dyn std::error::Error) -> String {
-    let mut line = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !line.contains(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-        cause = c.source();
-    }
-    line
 }
 
 impl From<ApiError> for Refusal {
