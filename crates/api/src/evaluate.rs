@@ -213,9 +213,22 @@ pub fn evaluate(
         scoring: crate::report::scoring_line(predictor.meta()),
         cases: total,
         rules,
+        eval: run.eval,
+        by_view: run.by_view,
+        tau_sweep: run.tau_sweep,
+        ms_per_case: run.ms_per_case,
+        dumped: run.dumped,
         noise_warning,
-        ..run
     })
+}
+
+/// What running the cases found (the rest of an [`EvalReport`] is known before).
+struct Ran {
+    eval: Evaluation,
+    by_view: Option<ByView>,
+    tau_sweep: Option<TauSweep>,
+    ms_per_case: f64,
+    dumped: usize,
 }
 
 /// Runs every case.
@@ -226,7 +239,7 @@ fn run_cases(
     s: &EvalSettings,
     total: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<EvalReport> {
+) -> Result<Ran> {
     let object = &predictor.meta().object;
     let frame = object.frame();
     let grid = *predictor.grid();
@@ -296,17 +309,12 @@ fn run_cases(
         progress(done, total);
         Ok(true)
     })?;
-    Ok(EvalReport {
-        obj_id: 0,
-        scoring: String::new(),
-        cases: counted,
-        rules: Vec::new(),
+    Ok(Ran {
         eval,
         by_view: s.by_view.then_some(views),
         tau_sweep: s.tau_sweep.then_some(sweep),
         ms_per_case: started.elapsed().as_secs_f64() * 1e3 / counted.max(1) as f64,
         dumped,
-        noise_warning: None,
     })
 }
 
