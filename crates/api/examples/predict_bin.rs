@@ -14,20 +14,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use opde_api::object::shipped_model;
+use opde_api::sample_bin::SampleBin;
 use opde_api::{Model, PoseResult, PredictReport, RuleChoice, Scene};
-use opde_data::bop::SceneCamera;
-use opde_data::depth::{DepthImage, write_depth_png};
 use opde_data::read_poses;
-use opde_geom::pose::pose_to_matrix;
-use opde_geom::{PoseNoise, random_initial_pose};
-use opde_synth::bin::BinConfig;
-use opde_synth::camera::CameraConfig;
-use opde_synth::dataset::DEPTH_SCALE;
-use opde_synth::noise::NoiseConfig;
 use opde_synth::object::SynthObject;
-use opde_synth::scene::{SceneRecipe, make_scene};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 const PARTS: usize = 20;
 const SEED: u64 = 4242;
@@ -37,58 +27,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let object = SynthObject::load("builtin:object-2", 1)?;
     model.check_object(&object.spec)?;
 
-    // A bin of 20 parts, its depth image and camera written where `opde predict` reads them.
-    let camera = CameraConfig::zivid();
-    let (noise, bin) = (NoiseConfig::default(), BinConfig::default());
-    let recipe = SceneRecipe {
-        object: &object,
-        distractor: None,
-        instances: (PARTS, PARTS),
-        distractors: (0, 0),
-        bin: &bin,
-        camera: &camera,
-        noise: &noise,
-        depth_scale: DEPTH_SCALE,
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(SEED);
-    let scene = make_scene(&recipe, 0, &mut rng)?;
+    // A bin of 20 parts, its depth image, camera and initial poses written where `opde predict`
+    // reads them, and the poses read back as any caller's poses are.
+    let bin = SampleBin::zivid("builtin:object-2", PARTS, SEED)?;
     let dir = std::env::temp_dir().join(format!("opde-predict-bin-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let depth = DepthImage {
-        width: camera.width,
-        height: camera.height,
-        data: scene.depth.clone(),
-    };
-    write_depth_png(&dir.join("depth.png"), &depth)?;
-    let cam = SceneCamera {
-        cam_k: camera.intrinsics.cam_k(),
-        depth_scale: DEPTH_SCALE,
-        cam_r_w2c: None,
-        cam_t_w2c: None,
-    };
-    std::fs::write(dir.join("camera.json"), serde_json::to_string(&cam)?)?;
-
-    // One initial pose per part: the truth with a random reflection and revolution plus the
-    // paper's noise, written as a poses file and read back as any caller's poses are.
-    let frame = object.spec.frame();
-    let entries: Vec<_> = scene
-        .instances
-        .iter()
-        .map(|inst| {
-            let init =
-                random_initial_pose(&inst.cam_from_obj, &frame, &PoseNoise::default(), &mut rng);
-            serde_json::json!({"cam_from_obj": pose_to_matrix(&init)})
-        })
-        .collect();
-    let poses_file = dir.join("poses.json");
-    std::fs::write(&poses_file, serde_json::to_string(&entries)?)?;
+    let files = bin.write(&dir)?;
+    let (depth, cam) = (&bin.depth, &bin.camera);
+    let poses_file = files.poses_json.clone();
     let poses: Vec<_> = read_poses(&poses_file, None)?
         .into_iter()
         .map(|p| p.cam_from_obj)
         .collect();
 
     // The library: the scene indexed once, 20 poses in one call.
-    let scene = Scene::from_depth(&depth, &cam.intrinsics(), DEPTH_SCALE)?;
+    let scene = Scene::from_depth(depth, &cam.intrinsics(), cam.depth_scale)?;
     let rule = model.rule(&RuleChoice::default())?;
     let results = model.predict(&scene, &poses, &rule, 0)?;
     for (i, r) in results.iter().enumerate() {
@@ -104,9 +56,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .args(["predict", "--json", "--model"])
         .arg(model.dir())
         .arg("--cloud")
-        .arg(dir.join("depth.png"))
+        .arg(&files.depth_png)
         .arg("--intrinsics")
-        .arg(dir.join("camera.json"))
+        .arg(&files.camera_json)
         .arg("--poses")
         .arg(&poses_file)
         .output()?;

@@ -33,6 +33,7 @@ mod model;
 pub mod object;
 pub mod onboard;
 pub mod report;
+pub mod sample_bin;
 pub mod scene;
 pub mod train;
 
