@@ -21,7 +21,7 @@ use opde_data::bop::BopDataset;
 use opde_eval::{
     Evaluation, Outcome, PoseDistribution, Rule, ScoredCase, Unscored, plot_distribution,
 };
-use opde_geom::refine::ViewClass;
+use opde_geom::refine::{RefineError, ViewClass};
 use opde_geom::{Bin, PointCloud, PoseNoise, crop_sphere};
 use opde_model::bop_views::{Case, CaseDraw, ImageViews, split_views};
 use opde_model::{ModelError, Prediction, Predictor};
@@ -155,6 +155,63 @@ impl EvalReport {
                 .tau_sweep
                 .as_ref()
                 .map_or(String::new(), |t| format!("\n{}", t.markdown()))
+    }
+
+    /// What `opde eval` prints: the run, the header, the table, the by-view and τ tables when
+    /// made, and where the wrong decisions went.
+    pub fn printed(&self, model: &Path, s: &EvalSettings) -> String {
+        let mut out = format!(
+            "{} on {} split {:?}, object {}: {} cases ({}), {:.0} ms each\n{}\n\n{}",
+            model.display(),
+            s.data.display(),
+            s.split,
+            self.obj_id,
+            self.cases,
+            s.noise_words(),
+            self.ms_per_case,
+            self.header(),
+            self.eval.markdown()
+        );
+        for extra in [
+            self.by_view.as_ref().map(ByView::markdown),
+            self.tau_sweep.as_ref().map(TauSweep::markdown),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            out.push_str(&format!("\n{extra}"));
+        }
+        if let Some(dir) = &s.dump_wrong {
+            out.push_str(&format!(
+                "wrong certain decisions: {}, written to {} (plot, crop, case per decision)\n",
+                self.dumped,
+                dir.display()
+            ));
+        }
+        out
+    }
+
+    /// `opde eval --json`'s document: `rows` are the default decisions.
+    pub fn json(&self, s: &EvalSettings) -> serde_json::Value {
+        let n = s.pose_noise;
+        serde_json::json!({
+            "run": {"data": s.data, "split": s.split, "obj_id": self.obj_id, "seed": s.seed,
+                "pose_noise": {"translation_mm": n.translation_mm, "tilt_deg": n.tilt_deg, "twist_deg": n.twist_deg}},
+            "scoring": self.scoring,
+            "rules": self.rules.iter().map(Rule::describe).collect::<Vec<_>>(),
+            "rows": self.eval.rows(),
+            "reflection_recall": self.eval.reflection_recall(),
+            "mean_log_likelihood": self.eval.mean_log_likelihood(),
+            "evaluation": self.eval,
+            "ms_per_instance": self.ms_per_case,
+            "by_view": self.by_view.as_ref().map(ByView::rows),
+            "tau_sweep": self.tau_sweep.as_ref().map(TauSweep::markdown),
+        })
+    }
+
+    /// Writes the `--report` file to `path`.
+    pub fn write_report(&self, path: &Path, model: &Path, s: &EvalSettings) -> Result<()> {
+        std::fs::write(path, self.report_text(model, s)).map_err(|e| ApiError::write(path, e))
     }
 
     /// The whole `--report` file.
@@ -294,6 +351,9 @@ fn run_cases(
             Err(e @ (ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }))
             | Err(e @ ModelError::RefinementFailed(_)) => {
                 let why = match e {
+                    ModelError::RefinementFailed(
+                        RefineError::Unpinned { .. } | RefineError::NotThere { .. },
+                    ) => Unscored::OutsideEnvelope,
                     ModelError::RefinementFailed(_) => Unscored::RefinementFailed,
                     _ => Unscored::Sparse,
                 };

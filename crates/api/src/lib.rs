@@ -35,6 +35,7 @@ pub mod onboard;
 pub mod report;
 pub mod sample_bin;
 pub mod scene;
+pub mod shift;
 pub mod train;
 
 pub use calibrate::{CalibrateSettings, CalibrationRun, calibrate};

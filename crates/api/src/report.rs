@@ -22,7 +22,11 @@ pub fn scoring_line(meta: &ModelMeta) -> String {
     } else {
         "the initial pose's axis"
     };
-    format!("scores: {scores}, candidates about {axes}")
+    let covers = meta
+        .certification
+        .as_ref()
+        .map_or(String::new(), |c| format!("; {}", c.covers()));
+    format!("scores: {scores}, candidates about {axes}{covers}")
 }
 
 #[derive(Serialize, Debug, Clone)]

@@ -459,6 +459,14 @@ pub struct EvalArgs {
     /// frame, mm) and its case (initial and true pose) into this folder.
     #[arg(long)]
     pub dump_wrong: Option<PathBuf>,
+    /// Run the shift suite instead (docs/robustness.md): comma-separated conditions noise-xK
+    /// (the --pose-noise σ times K), heavy-tails, decoy-turned, decoy-beside, decoy-off-part, or
+    /// all; one table of decisions, wrong ones and precision per condition and rule.
+    #[arg(long, value_delimiter = ',')]
+    pub shift: Vec<String>,
+    /// With --shift: every case's measures (refinement, crop) and decisions, one CSV row each.
+    #[arg(long, requires = "shift")]
+    pub cases_csv: Option<PathBuf>,
     /// The initial poses' error: σ of translation per axis (mm), tilt and twist (degrees); the
     /// paper's 1 mm, 3°, 0.5° by default. Set it to your pose estimator's to see its coverage.
     #[arg(long, value_parser = parse_pose_noise, default_value = "1,3,0.5")]
@@ -563,6 +571,11 @@ pub struct CalibrateArgs {
     /// coverage, printed only (model.json keeps the global pair).
     #[arg(long)]
     pub view_temperatures: bool,
+    /// The certificate's envelope: Q fits the gate on --split so that it lets through that share
+    /// of its cases (the view pins the fitted axis at least that tightly), and certifies the
+    /// thresholds behind it; `none` for no gate (docs/robustness.md).
+    #[arg(long, default_value = "0.97", value_parser = parse_envelope)]
+    pub envelope: EnvelopeShare,
     /// Print the fit and the tables, but leave model.json as it is.
     #[arg(long)]
     pub dry_run: bool,
@@ -749,4 +762,18 @@ pub struct ServeArgs {
     /// Seconds a client may take to send its request's header, and again its body.
     #[arg(long, default_value_t = 10.0)]
     pub read_timeout_s: f64,
+}
+
+/// `--envelope Q|none`.
+#[derive(Debug, Clone, Copy)]
+pub struct EnvelopeShare(pub Option<f32>);
+
+fn parse_envelope(s: &str) -> Result<EnvelopeShare, String> {
+    match s {
+        "none" => Ok(EnvelopeShare(None)),
+        _ => match s.parse::<f32>() {
+            Ok(q) if q > 0.0 && q <= 1.0 => Ok(EnvelopeShare(Some(q))),
+            _ => Err(format!("expected a share in (0, 1] or none, got {s:?}")),
+        },
+    }
 }

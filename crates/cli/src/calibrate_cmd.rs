@@ -2,7 +2,6 @@
 //! certifies each rule's threshold on `cal/` (`opde_api::calibrate`), then prints what it did.
 
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
 use opde_api::calibrate::{EvidenceMode, ReflectionEvidence};
 use opde_api::{CalibrateSettings, CalibrationRun, Model, calibrate};
 
@@ -37,18 +36,17 @@ fn settings(a: &CalibrateArgs) -> CalibrateSettings {
         seed: a.seed,
         pose_noise: a.pose_noise,
         view_temperatures: a.view_temperatures,
+        envelope: a.envelope.0,
         dry_run: a.dry_run,
     }
 }
 
 /// [`calibrate`] with a progress bar per split scored.
 pub fn calibrate_with_bar(model: Model, s: &CalibrateSettings) -> Result<CalibrationRun> {
-    let bar = ProgressBar::new(0);
-    let style = ProgressStyle::with_template(
+    let bar = crate::out::bar(
+        0,
         "{spinner} scoring {msg} [{bar:30}] {pos}/{len} instances, ETA {eta}",
-    )?
-    .progress_chars("=> ");
-    bar.set_style(style);
+    )?;
     let run = calibrate(model, s, &|split, done, total| {
         if done <= 1 {
             bar.reset();

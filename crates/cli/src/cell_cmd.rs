@@ -4,7 +4,6 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use opde_api::cell::{CellPlan, CellRequest};
 use opde_cell::{Episode, Panel, Scorer, Summary, binomial_two_sided, run_episode, write_strip};
 
@@ -60,6 +59,7 @@ pub fn run(a: CellArgs) -> Result<()> {
         s.model.display()
     );
     outln!("  task {}: {}", s.task, rule.describe());
+    outln!("  {}", opde_api::report::scoring_line(predictor.meta()));
     outln!(
         "  estimator: ends swapped {:.1} %, revolution locked {:.1} % (σ {}°) else uniform, noise {} mm / {}° / {}°",
         100.0 * c.estimator.wrong_reflection,
@@ -84,12 +84,10 @@ pub fn run(a: CellArgs) -> Result<()> {
     );
 
     let episodes_total = s.strategies.len() as u64 * (s.seeds.end - s.seeds.start);
-    let bar = ProgressBar::new(episodes_total).with_style(
-        ProgressStyle::with_template(
-            "{spinner} cell [{bar:30}] {pos}/{len} bins, ETA {eta}  {msg}",
-        )?
-        .progress_chars("=> "),
-    );
+    let bar = crate::out::bar(
+        episodes_total,
+        "{spinner} cell [{bar:30}] {pos}/{len} bins, ETA {eta}  {msg}",
+    )?;
     let mut all: Vec<(String, Vec<Episode>)> = Vec::new();
     let mut strips = Vec::new();
     for &strategy in &s.strategies {

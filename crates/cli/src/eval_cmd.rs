@@ -3,7 +3,7 @@
 //! of wrong certain decisions; `--dump-wrong` writes what a person needs to see why.
 
 use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
+use opde_api::shift::{Shift, ShiftSettings, run_shifts};
 use opde_api::{EvalReport, EvalSettings, Model, evaluate};
 
 use crate::args::EvalArgs;
@@ -35,16 +35,11 @@ fn settings(a: &EvalArgs) -> EvalSettings {
 /// [`evaluate`] with a progress bar and the noise warning on stderr.
 pub fn evaluate_with_bar(model: &Model, s: &EvalSettings) -> Result<EvalReport> {
     s.validate()?;
-    let bar = ProgressBar::new(0).with_style(
-        ProgressStyle::with_template(
-            "{spinner} eval [{bar:30}] {pos}/{len} instances, {per_sec}, ETA {eta}",
-        )?
-        .progress_chars("=> "),
-    );
-    let report = evaluate(model, s, &|done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    });
+    let bar = crate::out::bar(
+        0,
+        "{spinner} eval [{bar:30}] {pos}/{len} instances, {per_sec}, ETA {eta}",
+    )?;
+    let report = evaluate(model, s, &crate::out::moves(&bar));
     bar.finish_and_clear();
     let report = report?;
     if let Some(w) = &report.noise_warning {
@@ -53,72 +48,42 @@ pub fn evaluate_with_bar(model: &Model, s: &EvalSettings) -> Result<EvalReport> 
     Ok(report)
 }
 
-/// The table as `opde eval` prints it (and onboard's eval stage).
-pub fn print(model: &Model, s: &EvalSettings, r: &EvalReport) {
-    outln!(
-        "{} on {} split {:?}, object {}: {} cases ({}), {:.0} ms each\n{}\n",
-        model.dir().display(),
-        s.data.display(),
-        s.split,
-        r.obj_id,
-        r.cases,
-        s.noise_words(),
-        r.ms_per_case,
-        r.header()
-    );
-    crate::out::write_out(format_args!("{}", r.eval.markdown()));
-    if let Some(v) = &r.by_view {
-        crate::out::write_out(format_args!("\n{}", v.markdown()));
+/// `opde eval --shift`: the suite's table (JSON: `{"shift": …}`).
+fn shift(a: &EvalArgs, eval: EvalSettings, model: &Model) -> Result<()> {
+    let mut s = ShiftSettings::new(eval, Shift::parse_list(&a.shift)?);
+    s.cases_csv = a.cases_csv.clone();
+    let bar = crate::out::bar(
+        0,
+        "{spinner} shift suite [{bar:30}] {pos}/{len} cases, ETA {eta}",
+    )?;
+    let r = run_shifts(model, &s, &crate::out::moves(&bar));
+    bar.finish_and_clear();
+    let r = r?;
+    match a.json {
+        true => outln!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({"shift": r}))?
+        ),
+        false => crate::out::write_out(format_args!("{}", r.markdown())),
     }
-    if let Some(t) = &r.tau_sweep {
-        crate::out::write_out(format_args!("\n{}", t.markdown()));
-    }
-    if let Some(dir) = &s.dump_wrong {
-        outln!(
-            "wrong certain decisions: {}, written to {} (plot, crop, case per decision)",
-            r.dumped,
-            dir.display()
-        );
-    }
-}
-
-/// Writes `--report`.
-pub fn write_report(
-    path: &std::path::Path,
-    model: &Model,
-    s: &EvalSettings,
-    r: &EvalReport,
-) -> Result<()> {
-    std::fs::write(path, r.report_text(model.dir(), s))
-        .map_err(|e| anyhow::anyhow!("{}: cannot write the report: {e}", path.display()))
+    Ok(())
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
     let s = settings(&a);
     s.validate()?;
     let model = load_model(&a.model, &a.device)?;
+    if !a.shift.is_empty() {
+        return shift(&a, s, &model);
+    }
     let r = evaluate_with_bar(&model, &s)?;
     if a.json {
-        let n = s.pose_noise;
-        let out = serde_json::json!({
-            "run": {"data": s.data, "split": s.split, "obj_id": r.obj_id, "seed": s.seed,
-                "pose_noise": {"translation_mm": n.translation_mm, "tilt_deg": n.tilt_deg, "twist_deg": n.twist_deg}},
-            "scoring": r.scoring,
-            "rules": r.rules.iter().map(opde_eval::Rule::describe).collect::<Vec<_>>(),
-            "rows": r.eval.rows(),
-            "reflection_recall": r.eval.reflection_recall(),
-            "mean_log_likelihood": r.eval.mean_log_likelihood(),
-            "evaluation": r.eval,
-            "ms_per_instance": r.ms_per_case,
-            "by_view": r.by_view.as_ref().map(opde_api::evaluate::ByView::rows),
-            "tau_sweep": r.tau_sweep.as_ref().map(opde_api::evaluate::TauSweep::markdown),
-        });
-        outln!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&r.json(&s))?);
     } else {
-        print(&model, &s, &r);
+        crate::out::write_out(format_args!("{}", r.printed(model.dir(), &s)));
     }
     if let Some(path) = &a.report {
-        write_report(path, &model, &s, &r)?;
+        r.write_report(path, model.dir(), &s)?;
         if !a.json {
             outln!("report: {}", path.display());
         }

@@ -60,8 +60,8 @@ fn run_stage(o: &Onboard, stage: Stage) -> Result<()> {
             let s = o.eval_settings();
             let model: Model = crate::predict_cmd::load_model(&o.path("model"), "cpu")?;
             let report = crate::eval_cmd::evaluate_with_bar(&model, &s)?;
-            crate::eval_cmd::print(&model, &s, &report);
-            crate::eval_cmd::write_report(&o.path("test-report.md"), &model, &s, &report)?;
+            crate::out::write_out(format_args!("{}", report.printed(model.dir(), &s)));
+            report.write_report(&o.path("test-report.md"), model.dir(), &s)?;
             outln!("report: {}", o.path("test-report.md").display());
             o.write_report(model.meta(), &report)?;
         }

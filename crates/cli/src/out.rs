@@ -23,3 +23,17 @@ macro_rules! outln {
 }
 
 pub(crate) use outln;
+
+/// A progress bar of `len` steps in the commands' one style (`template`: indicatif's).
+pub fn bar(len: u64, template: &str) -> anyhow::Result<indicatif::ProgressBar> {
+    let style = indicatif::ProgressStyle::with_template(template)?.progress_chars("=> ");
+    Ok(indicatif::ProgressBar::new(len).with_style(style))
+}
+
+/// A library's `progress(done, total)` shown on `bar`.
+pub fn moves(bar: &indicatif::ProgressBar) -> impl Fn(usize, usize) + Sync + '_ {
+    |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    }
+}

@@ -4,7 +4,6 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::Summary;
@@ -91,14 +90,10 @@ pub fn run(a: SynthArgs) -> Result<()> {
 
 /// [`generate`] with a progress bar, then the closing summary (also onboard's data stages).
 pub fn generate_with_bar(cfg: &SynthConfig, out: &Path) -> Result<Summary> {
-    let bar = ProgressBar::new(cfg.total_scenes() as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} scenes {pos}/{len} [{bar:30}] {per_sec} ETA {eta} {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
+    let bar = crate::out::bar(
+        cfg.total_scenes() as u64,
+        "{spinner} scenes {pos}/{len} [{bar:30}] {per_sec} ETA {eta} {msg}",
+    )?;
     let instances = AtomicUsize::new(0);
     let summary = generate(cfg, out, &|r| {
         let n = instances.fetch_add(r.instances, Ordering::Relaxed) + r.instances;

@@ -2,6 +2,7 @@
 
 mod catalogue;
 mod serve;
+mod shift;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -69,6 +69,9 @@ pub struct Evaluation {
     /// Of those, the instances whose axis refinement failed.
     #[serde(default)]
     pub refinement_failed: usize,
+    /// Of those, the instances outside the certificate's envelope.
+    #[serde(default)]
+    pub outside_envelope: usize,
 }
 
 /// Why an instance has no distribution.
@@ -78,6 +81,8 @@ pub enum Unscored {
     Sparse,
     /// The axis refinement found no axis.
     RefinementFailed,
+    /// The case lies outside the certificate's envelope (the gate refused it).
+    OutsideEnvelope,
 }
 
 /// One row of the paper-style table.
@@ -114,6 +119,7 @@ impl Evaluation {
             bins: 0,
             without_distribution: 0,
             refinement_failed: 0,
+            outside_envelope: 0,
         }
     }
 
@@ -123,8 +129,10 @@ impl Evaluation {
             tally.instances += 1;
         }
         self.without_distribution += 1;
-        if why == Unscored::RefinementFailed {
-            self.refinement_failed += 1;
+        match why {
+            Unscored::RefinementFailed => self.refinement_failed += 1,
+            Unscored::OutsideEnvelope => self.outside_envelope += 1,
+            Unscored::Sparse => {}
         }
     }
 
@@ -213,7 +221,7 @@ impl Evaluation {
             self.mean_log_likelihood(),
             -(self.bins.max(1) as f64).ln()
         ));
-        let sparse = self.without_distribution - self.refinement_failed;
+        let sparse = self.without_distribution - self.refinement_failed - self.outside_envelope;
         if sparse > 0 {
             s.push_str(&format!(
                 "{sparse} instances had too few points in their crop for a distribution (counted as no decision)\n"
@@ -223,6 +231,12 @@ impl Evaluation {
             s.push_str(&format!(
                 "{} instances: axis refinement failed (counted as no decision)\n",
                 self.refinement_failed
+            ));
+        }
+        if self.outside_envelope > 0 {
+            s.push_str(&format!(
+                "{} instances: outside the certificate's envelope (counted as no decision)\n",
+                self.outside_envelope
             ));
         }
         s

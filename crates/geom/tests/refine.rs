@@ -414,3 +414,31 @@ fn regression_a_profile_point_a_kilometre_off_exhausted_memory() {
     let e = RevolutionBody::from_profile(points, body.cell).unwrap_err();
     assert!(e.to_string().contains("mm across"), "{e}");
 }
+
+/// The depth check (issue 27): the exact view of the cylinder agrees with its body at the true
+/// pose (median |observed − body| near 0, no ray seeing behind it); moved 15 mm across the view,
+/// most rays through the body see the floor behind it, and the paper's 2.5 mm check drops it.
+#[test]
+fn the_depth_check_agrees_at_the_truth_and_sees_free_space_beside_the_part() {
+    use opde_geom::refine::{PAPER_DEPTH_CHECK_MM, depth_agreement};
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    for upright in [true, false] {
+        let truth = cam_from_sym_true(upright, 0.0);
+        let (points, _) = render(&truth);
+        let here = depth_agreement(&body, &truth, &points);
+        assert!(here.rays > 500, "{here:?}");
+        assert!(here.median_abs_mm < 0.2, "upright {upright}: {here:?}");
+        assert!(here.behind_share < 0.02, "upright {upright}: {here:?}");
+        let beside = Translation3::new(0.0, 15.0, 0.0) * truth;
+        let there = depth_agreement(&body, &beside, &points);
+        assert!(there.behind_share > 0.5, "upright {upright}: {there:?}");
+        assert!(
+            there.median_abs_mm > PAPER_DEPTH_CHECK_MM,
+            "upright {upright}: {there:?}"
+        );
+    }
+    let nowhere = depth_agreement(&body, &cam_from_sym_true(true, 0.0), &[]);
+    assert_eq!(nowhere.rays, 0);
+    assert!(nowhere.median_abs_mm.is_infinite());
+}

@@ -31,6 +31,9 @@ pub struct ImageViews {
     pub image_id: u32,
     pub camera: SceneCamera,
     pub views: Vec<GtView>,
+    /// Every annotated instance of the object in the image, whatever its visibility
+    /// (`cam_from_obj`): what a decision off the given part is judged against.
+    pub parts: Vec<Pose>,
 }
 
 impl ImageViews {
@@ -94,12 +97,18 @@ pub fn split_views(
             if views.is_empty() {
                 continue;
             }
+            let parts = instances
+                .iter()
+                .filter(|gt| gt.obj_id == obj_id)
+                .filter_map(|gt| gt.cam_from_obj().ok())
+                .collect();
             out.push(ImageViews {
                 scene_dir: dir.clone(),
                 scene_id,
                 image_id,
                 camera: scene.camera(&dir, image_id)?.clone(),
                 views,
+                parts,
             });
         }
     }

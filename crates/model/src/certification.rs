@@ -74,6 +74,46 @@ pub struct Certification {
     pub seed: u64,
     pub min_visib: f32,
     pub rules: Vec<CertifiedRule>,
+    /// What the certificate covers; `None` in a model.json written before envelopes (it
+    /// decides as it did then).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub envelope: Option<Envelope>,
+}
+
+/// The cases a certificate covers (docs/robustness.md): a case outside is refused with the
+/// gate's reason instead of decided. Fitted on the fitting split (val), so that the thresholds
+/// certified behind it on cal, and the test split, are not looked at.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    /// The largest data-alone standard deviation of a fitted axis's position (mm,
+    /// `FitMeasure::position_sd_mm`): beyond it, the initial pose's prior rather than the view
+    /// places the axis, and a worse estimator than certified would go unnoticed.
+    pub position_sd_mm: f32,
+    /// The largest share of the rays through the fitted part that see behind it
+    /// (`FitMeasure::behind_share`): beyond it, the crop does not look like this part at this
+    /// pose. `None` in an envelope made before this gate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub behind_share: Option<f32>,
+    /// The share of the fitting split's scored cases within each bound.
+    pub quantile: f32,
+    pub data: DataRef,
+}
+
+impl Envelope {
+    pub fn describe(&self) -> String {
+        let behind = self.behind_share.map_or(String::new(), |b| {
+            format!(
+                " and at most {:.1} % of the rays through the fitted part see behind it",
+                b * 100.0
+            )
+        });
+        format!(
+            "the view pins the fitted axis to ±{:.3} mm or better{behind} (each bound the {:.0} % of {} it covered)",
+            self.position_sd_mm,
+            self.quantile * 100.0,
+            self.data.describe()
+        )
+    }
 }
 
 impl Certification {
@@ -87,6 +127,20 @@ impl Certification {
                 self.target, self.alpha
             ));
         }
+        if let Some(e) = &self.envelope {
+            let share = |x: f32| (0.0..=1.0).contains(&x);
+            let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
+            if !(spread
+                && e.behind_share.is_none_or(share)
+                && share(e.quantile)
+                && e.quantile > 0.0)
+            {
+                return Some(format!(
+                    "the envelope's bounds (±{} mm, {:?} behind, share {}) must be a positive spread and shares within [0, 1]",
+                    e.position_sd_mm, e.behind_share, e.quantile
+                ));
+            }
+        }
         self.rules
             .iter()
             .find_map(|r| match r.certificate.threshold {
@@ -95,6 +149,14 @@ impl Certification {
                 }
                 _ => None,
             })
+    }
+
+    /// The envelope in words, or that this certificate records none.
+    pub fn covers(&self) -> String {
+        match &self.envelope {
+            Some(e) => format!("certificate covers: {}", e.describe()),
+            None => "certificate records no envelope (made before envelopes): it holds for initial poses like those it was certified with".into(),
+        }
     }
 
     pub fn rule(&self, label: &str, window_deg: Option<f32>) -> Option<&CertifiedRule> {

@@ -53,6 +53,8 @@ pub struct PreparedInput {
     /// The axes the candidates of each reflection half revolve about (refined, or the initial
     /// pose's own).
     pub halves: AxisHalves,
+    /// What each half's axis fit did (empty without refinement, or with given axes).
+    pub fits: Vec<crate::FitMeasure>,
     /// The crop centre in the camera frame (mm) and the object radius (mm).
     pub centre_cam: Point3<f32>,
     pub radius_mm: f32,
@@ -187,11 +189,12 @@ pub fn prepare_for(
             needed: cfg.k,
         });
     }
-    let (halves, refine_time) = match axes {
-        Axes::Refine(r) => r.halves(cloud, &inside, cam_from_obj_init, &spec.frame())?,
-        Axes::Given(h) => (h, Duration::ZERO),
+    let (halves, fits, refine_time) = match axes {
+        Axes::Refine(r) => r.fit_halves(cloud, &inside, cam_from_obj_init, &spec.frame())?,
+        Axes::Given(h) => (h, Vec::new(), Duration::ZERO),
         Axes::Initial => (
             AxisHalves::unrefined(cam_from_obj_init, &spec.frame()),
+            Vec::new(),
             Duration::ZERO,
         ),
     };
@@ -235,6 +238,7 @@ pub fn prepare_for(
         candidates: bins.len(),
         keypoints,
         halves,
+        fits,
         centre_cam,
         radius_mm,
         points_in_crop: inside.len(),

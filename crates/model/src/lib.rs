@@ -19,7 +19,7 @@ mod refinement;
 pub mod train;
 
 pub use allocator::keep_freed_memory;
-pub use certification::{Certification, CertifiedRule, DataRef, not_certified_reason};
+pub use certification::{Certification, CertifiedRule, DataRef, Envelope, not_certified_reason};
 pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_model};
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
@@ -28,4 +28,4 @@ pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
-pub use refinement::{AxisRefiner, BodyProfile};
+pub use refinement::{AxisRefiner, BodyProfile, FitMeasure, gate};

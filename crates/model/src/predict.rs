@@ -63,6 +63,8 @@ pub struct Prediction {
     pub centre_cam: Point3<f32>,
     /// The axes the candidates revolved about (refined, or the initial pose's own).
     pub halves: AxisHalves,
+    /// What each half's axis fit did (empty without refinement).
+    pub fits: Vec<crate::FitMeasure>,
     pub times: StageTimes,
 }
 
@@ -121,7 +123,7 @@ impl Predictor {
 
     pub fn new(net: PoseNet, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
         let grid = CandidateGrid::new(meta.config.grid_step_deg)?;
-        let refiner = match (&meta.config.refine_axis, &meta.revolution_body) {
+        let mut refiner = match (&meta.config.refine_axis, &meta.revolution_body) {
             (false, _) => None,
             (true, Some(body)) => Some(AxisRefiner::from_profile(body)?),
             (true, None) => {
@@ -130,6 +132,9 @@ impl Predictor {
                 ));
             }
         };
+        if let Some(r) = &mut refiner {
+            r.envelope = meta.certification.as_ref().and_then(|c| c.envelope.clone());
+        }
         let cpu_net = if *device == Device::flex() {
             Some(CpuNet::of(&net)?)
         } else {
@@ -148,6 +153,14 @@ impl Predictor {
 
     pub fn meta(&self) -> &ModelMeta {
         &self.meta
+    }
+
+    /// Gates fits by `envelope` from now on (none: every fit the refinement accepts);
+    /// calibration measures cases without it. The metadata is unchanged.
+    pub fn set_envelope_gate(&mut self, envelope: Option<crate::Envelope>) {
+        if let Some(r) = &mut self.refiner {
+            r.envelope = envelope;
+        }
     }
 
     pub fn grid(&self) -> &CandidateGrid {
@@ -278,6 +291,7 @@ impl Predictor {
             points_in_crop: x.points_in_crop,
             centre_cam: x.centre_cam,
             halves: x.halves,
+            fits: x.fits.clone(),
             times,
         })
     }

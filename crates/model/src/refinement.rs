@@ -4,12 +4,13 @@
 use std::time::{Duration, Instant};
 
 use opde_geom::refine::{
-    AxisHalves, ObservedView, Pinhole, ProfilePoint, RefineConfig, RevolutionBody,
+    AxisFit, AxisHalves, ObservedView, Pinhole, ProfilePoint, RefineConfig, RefineError,
+    RevolutionBody, depth_agreement,
 };
 use opde_geom::{PointCloud, Pose, SymmetryFrame, TriMesh};
 use serde::{Deserialize, Serialize};
 
-use crate::ModelError;
+use crate::{Envelope, ModelError};
 
 /// The body as `model.json` keeps it: profile points and the cell they were made on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -24,6 +25,10 @@ pub struct AxisRefiner {
     body: RevolutionBody,
     flip_symmetric: bool,
     pub config: RefineConfig,
+    /// The certificate's envelope, whose gates refuse a fit the view pins more loosely
+    /// (`RefineError::Unpinned`) or whose rays see behind the part more often
+    /// (`RefineError::NotThere`) than in the certified cases.
+    pub envelope: Option<Envelope>,
 }
 
 /// Tolerance (mm) within which the flipped body is the body: one fit serves both halves.
@@ -48,6 +53,7 @@ impl AxisRefiner {
             body,
             flip_symmetric,
             config: RefineConfig::default(),
+            envelope: None,
         }
     }
 
@@ -68,6 +74,18 @@ impl AxisRefiner {
         cam_from_obj_init: &Pose,
         frame: &SymmetryFrame,
     ) -> Result<(AxisHalves, Duration), ModelError> {
+        let (halves, _, time) = self.fit_halves(cloud, inside, cam_from_obj_init, frame)?;
+        Ok((halves, time))
+    }
+
+    /// [`AxisRefiner::halves`] with what each successful fit rests on ([`FitMeasure`]).
+    pub fn fit_halves(
+        &self,
+        cloud: &PointCloud,
+        inside: &[usize],
+        cam_from_obj_init: &Pose,
+        frame: &SymmetryFrame,
+    ) -> Result<(AxisHalves, Vec<FitMeasure>, Duration), ModelError> {
         let start = Instant::now();
         let points: Vec<_> = inside.iter().map(|&i| cloud.points[i]).collect();
         let normals: Option<Vec<_>> = cloud
@@ -75,7 +93,7 @@ impl AxisRefiner {
             .as_ref()
             .map(|n| inside.iter().map(|&i| n[i]).collect());
         let view = ObservedView::new(&points, normals.as_deref(), Pinhole::for_cloud(&points)?)?;
-        let (halves, _) = AxisHalves::refined(
+        let (halves, fits) = AxisHalves::refined(
             &view,
             &self.body,
             self.flip_symmetric,
@@ -83,6 +101,112 @@ impl AxisRefiner {
             frame,
             &self.config,
         )?;
-        Ok((halves, start.elapsed()))
+        let init = AxisHalves::unrefined(cam_from_obj_init, frame);
+        let measures: Vec<FitMeasure> = fits
+            .iter()
+            .map(|f| FitMeasure::of(f, &init, &self.body, &points))
+            .collect();
+        if let Some(e) = &self.envelope {
+            gate(&measures, e)?;
+        }
+        Ok((halves, measures, start.elapsed()))
     }
+}
+
+/// What one half's axis fit did: how far it moved the axis from the initial pose, and how well
+/// the part's body fits the crop there. Only what `opde predict` sees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FitMeasure {
+    /// The refined axis's origin from the initial pose's (mm).
+    pub shift_mm: f32,
+    /// The refined axis's direction from the initial pose's (degrees).
+    pub tilt_deg: f32,
+    /// Root mean square of the surface residuals (mm).
+    pub rms_mm: f32,
+    pub surface_points: usize,
+    pub contour_points: usize,
+    /// How well the crop alone pins the axis: the largest standard deviation of the fit's
+    /// position (mm) and of its tilt (degrees) from the data's information, without the prior
+    /// at the initial pose (infinite where the data leave a direction free).
+    pub position_sd_mm: f32,
+    pub tilt_sd_deg: f32,
+    /// The crop's depth against the body's: the median |observed − body| at the initial pose
+    /// (the paper's depth check, [`opde_geom::refine::PAPER_DEPTH_CHECK_MM`]) and the share of
+    /// rays seeing behind the body at the refined pose.
+    pub initial_depth_median_mm: f32,
+    pub behind_share: f32,
+}
+
+impl FitMeasure {
+    /// `fit` against the initial pose's half whose axis points the same way, and the crop
+    /// (`points`, camera frame) against `body` at both.
+    pub fn of(
+        fit: &AxisFit,
+        init: &AxisHalves,
+        body: &RevolutionBody,
+        points: &[opde_geom::nalgebra::Point3<f32>],
+    ) -> Self {
+        let z = |p: &Pose| p.rotation * opde_geom::nalgebra::Vector3::z();
+        let (fz, fo) = (z(&fit.cam_from_sym), fit.cam_from_sym.translation.vector);
+        let half = &init.cam_from_sym[usize::from(z(&init.cam_from_sym[0]).dot(&fz) < 0.0)];
+        let (position_sd_mm, tilt_sd_rad) = data_sd(&fit.information);
+        Self {
+            shift_mm: (fo - half.translation.vector).norm(),
+            tilt_deg: z(half).dot(&fz).clamp(-1.0, 1.0).acos().to_degrees(),
+            rms_mm: fit.surface_rms_mm,
+            surface_points: fit.surface_points,
+            contour_points: fit.contour_points,
+            position_sd_mm,
+            tilt_sd_deg: tilt_sd_rad.to_degrees(),
+            initial_depth_median_mm: depth_agreement(body, half, points).median_abs_mm,
+            behind_share: depth_agreement(body, &fit.cam_from_sym, points).behind_share,
+        }
+    }
+}
+
+/// The envelope's gates on a pose's fits (the larger of the halves' measures). A NaN measure is
+/// outside (`within` is false for it), and so is an infinite one.
+pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
+    // `f32::max` would drop a NaN: a NaN anywhere makes the worst NaN, which is outside.
+    let worst = |f: fn(&FitMeasure) -> f32| {
+        measures.iter().map(f).fold(0.0f32, |a, b| {
+            if a.is_nan() || b.is_nan() {
+                f32::NAN
+            } else {
+                a.max(b)
+            }
+        })
+    };
+    let position_sd_mm = worst(|m| m.position_sd_mm);
+    let within = |x: f32, limit: f32| x.is_finite() && x <= limit;
+    if !within(position_sd_mm, e.position_sd_mm) {
+        return Err(RefineError::Unpinned {
+            position_sd_mm,
+            limit_mm: e.position_sd_mm,
+        });
+    }
+    if let Some(limit) = e.behind_share {
+        let share = worst(|m| m.behind_share);
+        if !within(share, limit) {
+            return Err(RefineError::NotThere { share, limit });
+        }
+    }
+    Ok(())
+}
+
+/// The largest standard deviation of the position block (x, y, z, mm) and of the tilt block
+/// (swing x, y, radians) of the covariance `information⁻¹`; infinite when it is singular.
+fn data_sd(information: &[[f32; 5]; 5]) -> (f32, f32) {
+    use opde_geom::nalgebra::{Matrix2, Matrix3, SMatrix};
+    let m = SMatrix::<f64, 5, 5>::from_fn(|r, c| f64::from(information[r][c]));
+    let Some(cov) = m.try_inverse().filter(|c| c.iter().all(|v| v.is_finite())) else {
+        return (f32::INFINITY, f32::INFINITY);
+    };
+    let position: Matrix3<f64> = cov.fixed_view::<3, 3>(0, 0).into_owned();
+    let tilt: Matrix2<f64> = cov.fixed_view::<2, 2>(3, 3).into_owned();
+    let largest = |e: &[f64]| e.iter().copied().fold(0.0f64, f64::max).max(0.0).sqrt() as f32;
+    (
+        largest(position.symmetric_eigenvalues().as_slice()),
+        largest(tilt.symmetric_eigenvalues().as_slice()),
+    )
 }

@@ -45,7 +45,7 @@ fn meta(certification: Option<Certification>) -> ModelMeta {
     }
 }
 
-fn certification(revolution_temperature: f32) -> Certification {
+pub fn certification(revolution_temperature: f32) -> Certification {
     Certification {
         target: 0.99,
         alpha: 0.05,
@@ -63,6 +63,7 @@ fn certification(revolution_temperature: f32) -> Certification {
         pose_noise: PoseNoise::default(),
         seed: 1,
         min_visib: 0.5,
+        envelope: None,
         rules: vec![
             CertifiedRule {
                 rule: "reflection".into(),

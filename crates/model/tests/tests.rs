@@ -2,6 +2,7 @@
 
 mod backends;
 mod certification;
+mod envelope;
 mod evidence;
 mod fixture;
 mod input;

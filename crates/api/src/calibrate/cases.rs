@@ -17,6 +17,12 @@ use opde_model::EvidenceTerm;
 pub struct HeldOut {
     pub scene: u32,
     pub points: usize,
+    /// How loosely the view pins the fitted axes (`FitMeasure::position_sd_mm`, the larger of
+    /// the halves'; 0 without refinement): what the envelope is fitted on and gates.
+    pub position_sd_mm: f32,
+    /// The share of the rays through the fitted part that see behind it (the larger of the
+    /// halves'; 0 without refinement).
+    pub behind_share: f32,
     pub network: Vec<f32>,
     pub evidence: Option<Vec<f32>>,
     pub case: CalibrationCase,
@@ -75,6 +81,8 @@ pub(super) fn held_out(
                 cases.push(HeldOut {
                     scene: case.scene_id,
                     points: x.points_in_crop,
+                    position_sd_mm: x.fits.iter().map(|f| f.position_sd_mm).fold(0.0, f32::max),
+                    behind_share: x.fits.iter().map(|f| f.behind_share).fold(0.0, f32::max),
                     network,
                     evidence,
                     case: CalibrationCase::new(logits, grid.index(truth))?,

@@ -16,6 +16,7 @@
 //! ```
 
 mod cases;
+mod envelope;
 mod thresholds;
 mod weights;
 
@@ -58,6 +59,13 @@ pub enum ReflectionEvidence {
     Fit,
 }
 
+/// The share of the fitting split's cases the envelope covers by default: on o2-cert/val (the
+/// shipped object-2's fitting split; 653 cases per condition), the largest of 0.90, 0.93,
+/// 0.95, 0.97, 0.98 and 0.99 that added no wrong decision to any condition of the shift suite
+/// (0.98 added one reflection at ×1 and with heavy tails, 0.99 one under ×2 and one under ×3;
+/// docs/robustness.md). Chosen there, never on a test split.
+pub const DEFAULT_ENVELOPE: f32 = 0.97;
+
 /// What to calibrate on and how; the defaults are `opde calibrate`'s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrateSettings {
@@ -83,6 +91,9 @@ pub struct CalibrateSettings {
     pub seed: u64,
     pub pose_noise: PoseNoise,
     pub view_temperatures: bool,
+    /// The envelope (docs/robustness.md): the share of the fitting split's scored cases whose
+    /// view pins the axis at least as well as the gate then demands; `None`: no envelope.
+    pub envelope: Option<f32>,
     /// Compute and report, but leave the model folder as it was.
     pub dry_run: bool,
 }
@@ -108,6 +119,7 @@ impl CalibrateSettings {
             seed: 1,
             pose_noise: PoseNoise::default(),
             view_temperatures: false,
+            envelope: Some(DEFAULT_ENVELOPE),
             dry_run: false,
         }
     }
@@ -202,6 +214,8 @@ pub struct CalibrationRun {
     pub certification: Option<CertificationTable>,
     pub no_cal_split: Option<NoCalSplit>,
     pub view_temperatures: Option<ViewTemperatures>,
+    /// The envelope fitted on the fitting split (the thresholds were certified behind it).
+    pub envelope: Option<opde_model::Envelope>,
     /// The split the reliability was judged on.
     pub reliability_split: String,
     pub reliability: Vec<ReliabilityLine>,
@@ -234,6 +248,8 @@ pub fn calibrate(
     let (obj_id, spec) = ds.object(model.meta().obj_id)?;
     model.check_object(&spec)?;
     let (part_mesh, evidence_built) = set_evidence(s, &mut model, &ds, obj_id, &spec)?;
+    // Cases are measured without the old envelope's gate: a new one is fitted below.
+    model.predictor_mut().set_envelope_gate(None);
     let mut meta = model.meta().clone();
     let cal_exists = s.data.join(&s.cal_split).is_dir();
     let cal_digest = if cal_exists {
@@ -250,6 +266,7 @@ pub fn calibrate(
         certification: None,
         no_cal_split: None,
         view_temperatures: None,
+        envelope: None,
         reliability_split: String::new(),
         reliability: Vec::new(),
         plot: None,
@@ -286,12 +303,39 @@ pub fn calibrate(
         (t, Some(cases))
     };
 
-    // 2. The thresholds, on cal/.
+    // 2. The envelope, on the fitting split; the thresholds behind it, on cal/.
     meta.certification = None;
+    let envelope = match (s.envelope, &cal_digest) {
+        (Some(q), Some(_)) if meta.config.refine_axis => {
+            let fitted = match &fit_cases {
+                Some(c) => envelope::fit(c, q, ds.split_digest(&s.split)?)?,
+                None => envelope::fit(
+                    &cases::held_out(&model, &ds, obj_id, &s.split, s, progress)?,
+                    q,
+                    ds.split_digest(&s.split)?,
+                )?,
+            };
+            run.envelope = Some(fitted.clone());
+            Some(fitted)
+        }
+        (Some(_), Some(_)) => {
+            warnings.push(
+                "no envelope: the model does not refine the axis, whose fit the envelope gates"
+                    .into(),
+            );
+            None
+        }
+        _ => None,
+    };
     let (rel_cases, rel_split) = match &cal_digest {
         Some(digest) => {
-            let cases = cases::held_out(&model, &ds, obj_id, &s.cal_split, s, progress)?;
-            let table = thresholds::certify_rules(s, &policies, &grid, &temps, &cases, digest)?;
+            let mut cases = cases::held_out(&model, &ds, obj_id, &s.cal_split, s, progress)?;
+            if let Some(e) = &envelope {
+                // Gated cases are never decided: certified on the cases the gate lets through.
+                cases.retain(|c| envelope::inside(c, e));
+            }
+            let mut table = thresholds::certify_rules(s, &policies, &grid, &temps, &cases, digest)?;
+            table.certification.envelope = envelope.clone();
             meta.certification = Some(table.certification.clone());
             run.certification = Some(table);
             (cases, s.cal_split.clone())

@@ -79,7 +79,7 @@ impl CertificationTable {
             (1.0 - c.alpha) * 100.0,
             opde_eval::min_decisions(c.target, c.alpha),
             c.min_tau
-        );
+        ) + &format!("{}\n\n", c.covers());
         out.push_str(&format!(
             "| rule | certified τ | decided | wrong | coverage % | precision ≥ (one-sided {:.0} %) | scene bootstrap: 5th pct. of the bound |\n|---|---|---|---|---|---|---|\n",
             (1.0 - c.alpha) * 100.0
@@ -164,6 +164,7 @@ pub(super) fn certify_rules(
             seed: s.seed,
             min_visib: s.min_visib,
             rules,
+            envelope: None,
         },
     })
 }

@@ -76,6 +76,19 @@ pub enum RefineError {
         "the surface residuals stay at {rms_mm:.2} mm (at most {limit_mm:.2} mm): the view does not show the part's body where the initial pose puts it"
     )]
     PoorFit { rms_mm: f32, limit_mm: f32 },
+    /// The certificate's envelope: the view must pin the fitted axis as well as it did for the
+    /// cases the thresholds were certified on.
+    #[error(
+        "outside the certificate's envelope: the view pins the fitted axis only to ±{position_sd_mm:.3} mm, looser than the ±{limit_mm:.3} mm the thresholds were certified for, so the initial pose rather than the view would place the axis"
+    )]
+    Unpinned { position_sd_mm: f32, limit_mm: f32 },
+    /// The certificate's envelope: the crop must show the part where the fit puts it.
+    #[error(
+        "outside the certificate's envelope: the crop does not look like this part at this pose ({:.0} % of the rays through the fitted part see behind it, at most {:.0} % in the cases the thresholds were certified for)",
+        share * 100.0,
+        limit * 100.0
+    )]
+    NotThere { share: f32, limit: f32 },
 }
 
 /// The refined symmetry frame and what it rests on.

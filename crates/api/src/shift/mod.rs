@@ -1,0 +1,400 @@
+//! The shift suite (issue 27): a model's certified rules under conditions its certificate was
+//! not made in — initial poses worse than certified, heavy-tailed, or not on a part as given
+//! (decoys) — on any BOP split (made by `opde synth` with clutter, more sensor noise, a depth
+//! scale off or the other camera for the dataset conditions). One table: per condition and rule,
+//! the cases, decisions, wrong ones, coverage and precision with its 95 % Clopper–Pearson
+//! interval. A certain decision on a decoy is right only when the pose it decided is right for
+//! the nearest annotated part ([`judge`]).
+//!
+//! ```no_run
+//! use opde_api::shift::{Shift, ShiftSettings, run_shifts};
+//! use opde_api::{EvalSettings, Model};
+//! # fn main() -> Result<(), opde_api::ApiError> {
+//! let model = Model::load_cpu("models/object-2".as_ref())?;
+//! let s = ShiftSettings::new(EvalSettings::new("data/o2-test".as_ref()), Shift::SUITE.to_vec());
+//! print!("{}", run_shifts(&model, &s, &|_, _| {})?.markdown());
+//! # Ok(()) }
+//! ```
+
+pub mod draw;
+pub mod judge;
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use opde_data::bop::BopDataset;
+use opde_eval::{Rule, Tally};
+use opde_geom::refine::RefineError;
+use opde_geom::{CropSource, PoseNoise, SceneCloud};
+use opde_model::bop_views::{Case, case_seed, split_views};
+use opde_model::{ModelError, Prediction};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+pub use draw::{DrawScene, Shift, draw_initial};
+pub use judge::{PoseGap, decoy_decision_is_right};
+
+use crate::error::{ApiError, Result};
+use crate::evaluate::EvalSettings;
+use crate::model::Model;
+
+/// The suite's settings: the split and rules as `opde eval` takes them, and the conditions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShiftSettings {
+    /// Data, split, object, visibility, cases per instance, limit, rules and seed; its
+    /// `pose_noise` is the noise the conditions scale (by default the certificate's).
+    pub eval: EvalSettings,
+    pub shifts: Vec<Shift>,
+    /// Every case's measures and decisions, one CSV row each.
+    pub cases_csv: Option<PathBuf>,
+}
+
+impl ShiftSettings {
+    pub fn new(eval: EvalSettings, shifts: Vec<Shift>) -> Self {
+        Self {
+            eval,
+            shifts,
+            cases_csv: None,
+        }
+    }
+}
+
+/// One condition under one rule.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ShiftRow {
+    pub condition: String,
+    pub strength: String,
+    pub rule: String,
+    pub tau: Option<f32>,
+    /// Cases run (scored or not), decisions, and the wrong ones among them.
+    pub cases: usize,
+    pub decisions: usize,
+    pub wrong: usize,
+    pub coverage: f64,
+    pub precision: Option<f64>,
+    /// The precision's two-sided 95 % Clopper–Pearson interval.
+    pub interval: Option<(f64, f64)>,
+    /// Cases without a distribution (too few points, the refinement refused the pose, the
+    /// envelope's gate), and of those the gated ones.
+    pub unscored: usize,
+    pub gated: usize,
+}
+
+/// What the suite found.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ShiftReport {
+    pub obj_id: u32,
+    pub object: String,
+    pub noise: PoseNoise,
+    pub rows: Vec<ShiftRow>,
+}
+
+impl ShiftReport {
+    /// The table, Markdown.
+    pub fn markdown(&self) -> String {
+        let mut out = format!(
+            "shift suite, {} (obj_id {}); the conditions scale initial-pose noise σ {} mm, {}° tilt, {}° twist\n\n| condition | rule | τ | cases | decided | wrong | coverage % | precision % | 95 % interval | unscored | of which gated |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+            self.object,
+            self.obj_id,
+            self.noise.translation_mm,
+            self.noise.tilt_deg,
+            self.noise.twist_deg
+        );
+        for r in &self.rows {
+            let (p, i) = match (r.precision, r.interval) {
+                (Some(p), Some((lo, hi))) => (
+                    format!("{:.1}", 100.0 * p),
+                    format!("{:.1}–{:.1}", 100.0 * lo, 100.0 * hi),
+                ),
+                _ => ("–".into(), "–".into()),
+            };
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {p} | {i} | {} | {} |\n",
+                r.condition,
+                r.rule,
+                r.tau.map_or("–".into(), |t| format!("{t:.4}")),
+                r.cases,
+                r.decisions,
+                r.wrong,
+                100.0 * r.coverage,
+                r.unscored,
+                r.gated
+            ));
+        }
+        out.push_str("\nconditions:\n");
+        let mut seen = Vec::new();
+        for r in &self.rows {
+            if !seen.contains(&r.condition) {
+                out.push_str(&format!("- {}: {}\n", r.condition, r.strength));
+                seen.push(r.condition.clone());
+            }
+        }
+        out
+    }
+}
+
+/// One case's result under every rule: `None` when unscored; per rule `Some(right)` when
+/// certain.
+struct Judged {
+    verdicts: Option<Vec<Option<bool>>>,
+    gated: bool,
+    row: String,
+}
+
+/// Runs every condition of `s` on its split; `progress(done, total)` per case.
+pub fn run_shifts(
+    model: &Model,
+    s: &ShiftSettings,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<ShiftReport> {
+    let e = &s.eval;
+    e.validate()?;
+    if s.shifts.is_empty() {
+        return Err(ApiError::settings(
+            "the shift suite needs at least one condition",
+        ));
+    }
+    let predictor = model.predictor();
+    let meta = predictor.meta();
+    let mut labels = vec!["reflection", "pose"];
+    labels.extend(e.also.iter().map(String::as_str));
+    let rules = meta.rules(&labels, e.rule.window_deg, e.rule.tau)?;
+    let ds = BopDataset::new(&e.data);
+    let (obj_id, spec) = ds.object(e.obj_id.or(meta.obj_id))?;
+    model.check_object(&spec)?;
+    let images = split_views(&ds, &e.split, obj_id, e.min_visib)?;
+    let per_condition: usize =
+        images.iter().map(|i| i.views.len()).sum::<usize>() * e.poses_per_instance as usize;
+    let per_condition = e.limit.map_or(per_condition, |l| l.min(per_condition));
+    if per_condition == 0 {
+        return Err(ApiError::settings(format!(
+            "{}: no instance of object {obj_id} in split {:?} is visible ≥ {}",
+            e.data.display(),
+            e.split,
+            e.min_visib
+        )));
+    }
+    let total = per_condition * s.shifts.len();
+    let frame = meta.object.frame();
+    let grid = *predictor.grid();
+    let noise = e.pose_noise;
+    let mut csv = match &s.cases_csv {
+        Some(path) => {
+            let mut f = std::fs::File::create(path).map_err(|err| ApiError::write(path, err))?;
+            let head = rules
+                .iter()
+                .map(|r| format!("{0}_decided,{0}_right", r.label()))
+                .collect::<Vec<_>>()
+                .join(",");
+            writeln!(f, "condition,scene,image,instance,draw,scored,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,reflection_mass,best_window_mass,{head}")
+                .map_err(|err| ApiError::write(path, err))?;
+            Some((f, path.clone()))
+        }
+        None => None,
+    };
+    let mut rows = Vec::new();
+    let mut done = 0;
+    for shift in &s.shifts {
+        let mut tallies = vec![Tally::default(); rules.len()];
+        let (mut unscored, mut gated) = (0, 0);
+        let mut cases = 0;
+        for image in &images {
+            if cases == per_condition {
+                break;
+            }
+            let cloud = SceneCloud::new(image.cloud_of(&image.read_depth()?)?);
+            let mut todo = Vec::new();
+            'views: for view in &image.views {
+                for draw in 0..e.poses_per_instance {
+                    if cases + todo.len() == per_condition {
+                        break 'views;
+                    }
+                    todo.push((view, draw));
+                }
+            }
+            let judged: Vec<Judged> = todo
+                .par_iter()
+                .map(|&(view, draw)| -> Result<Option<Judged>> {
+                    let seed = case_seed(e.seed, image.scene_id, image.image_id, view.index, draw);
+                    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                    let scene = DrawScene {
+                        parts: &image.parts,
+                        points: &cloud.cloud().points,
+                        radius_mm: meta.object.radius_mm,
+                    };
+                    let Some(init) =
+                        draw_initial(shift, &view.cam_from_obj, &frame, &noise, &scene, &mut rng)
+                    else {
+                        return Ok(None);
+                    };
+                    let case = Case {
+                        scene_id: image.scene_id,
+                        image_id: image.image_id,
+                        instance: view.index,
+                        seed,
+                        cam_from_obj_init: init,
+                        cam_from_obj_gt: view.cam_from_obj,
+                    };
+                    let row = format!(
+                        "{},{},{},{},{draw}",
+                        shift.name(),
+                        case.scene_id,
+                        case.image_id,
+                        case.instance
+                    );
+                    let init_error =
+                        (frame.centre_in(&init) - frame.centre_in(&case.cam_from_obj_gt)).norm();
+                    let p = match predictor.predict(&cloud, &init, seed) {
+                        Ok(p) => p,
+                        Err(
+                            e @ (ModelError::TooFewPoints { .. }
+                            | ModelError::EmptyCrop { .. }
+                            | ModelError::DegenerateCrop { .. }
+                            | ModelError::RefinementFailed(_)),
+                        ) => {
+                            let gated = matches!(
+                                e,
+                                ModelError::RefinementFailed(
+                                    RefineError::Unpinned { .. } | RefineError::NotThere { .. }
+                                )
+                            );
+                            return Ok(Some(Judged {
+                                verdicts: None,
+                                gated,
+                                row: format!("{row},0,{init_error:.3}"),
+                            }));
+                        }
+                        Err(err) => return Err(err.into()),
+                    };
+                    let outcomes = rules
+                        .iter()
+                        .map(|r| r.decide(&p.distribution))
+                        .collect::<std::result::Result<Vec<_>, _>>()?;
+                    let verdicts: Vec<Option<bool>> = if shift.is_decoy() {
+                        let most_likely = p.most_likely_pose(&frame);
+                        outcomes
+                            .iter()
+                            .map(|o| {
+                                decoy_decision_is_right(
+                                    o,
+                                    &p.halves,
+                                    &most_likely,
+                                    &image.parts,
+                                    &frame,
+                                )
+                            })
+                            .collect()
+                    } else {
+                        let truth = case.truth(&p.halves, &grid, &frame);
+                        outcomes
+                            .iter()
+                            .map(|o| o.is_correct(truth, grid.revolutions()))
+                            .collect()
+                    };
+                    let row = format!(
+                        "{row},1,{init_error:.3},{}",
+                        measures(&p, &rules, &verdicts)
+                    );
+                    Ok(Some(Judged {
+                        verdicts: Some(verdicts),
+                        gated: false,
+                        row,
+                    }))
+                })
+                .collect::<Result<Vec<_>>>()?
+                .into_iter()
+                .flatten()
+                .collect();
+            for j in judged {
+                cases += 1;
+                done += 1;
+                for t in &mut tallies {
+                    t.instances += 1;
+                }
+                gated += usize::from(j.gated);
+                match &j.verdicts {
+                    None => unscored += 1,
+                    Some(v) => {
+                        for (t, verdict) in tallies.iter_mut().zip(v) {
+                            if let Some(right) = verdict {
+                                t.decisions += 1;
+                                t.correct += usize::from(*right);
+                            }
+                        }
+                    }
+                }
+                if let Some((f, path)) = &mut csv {
+                    writeln!(f, "{}", j.row).map_err(|err| ApiError::write(path, err))?;
+                }
+            }
+            progress(done, total);
+        }
+        for (rule, t) in rules.iter().zip(&tallies) {
+            rows.push(row(shift, rule, t, (unscored, gated), &noise));
+        }
+    }
+    Ok(ShiftReport {
+        obj_id,
+        object: meta.object.name.clone(),
+        noise,
+        rows,
+    })
+}
+
+fn row(
+    shift: &Shift,
+    rule: &Rule,
+    t: &Tally,
+    (unscored, gated): (usize, usize),
+    noise: &PoseNoise,
+) -> ShiftRow {
+    ShiftRow {
+        condition: shift.name(),
+        strength: shift.strength(noise),
+        rule: rule.label(),
+        tau: rule.tau(),
+        cases: t.instances,
+        decisions: t.decisions,
+        wrong: t.wrong(),
+        coverage: t.coverage(),
+        precision: t.precision(),
+        interval: t.precision_interval(),
+        unscored,
+        gated,
+    }
+}
+
+/// A scored case's measures and verdicts, CSV.
+fn measures(p: &Prediction, rules: &[Rule], verdicts: &[Option<bool>]) -> String {
+    let d = &p.distribution;
+    let fold = |f: fn(&opde_model::FitMeasure) -> f32| p.fits.iter().map(f).fold(0.0f32, f32::max);
+    let best = rules
+        .iter()
+        .find_map(|r| r.policy.window_deg())
+        .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
+    let v = verdicts
+        .iter()
+        .map(|v| match v {
+            None => "0,".to_string(),
+            Some(right) => format!("1,{}", u8::from(*right)),
+        })
+        .collect::<Vec<_>>()
+        .join(",");
+    format!(
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.6},{:.6},{v}",
+        p.points_in_crop,
+        p.fits.len(),
+        fold(|f| f.shift_mm),
+        fold(|f| f.tilt_deg),
+        fold(|f| f.rms_mm),
+        p.fits.iter().map(|f| f.surface_points).min().unwrap_or(0),
+        p.fits.iter().map(|f| f.contour_points).min().unwrap_or(0),
+        fold(|f| f.position_sd_mm),
+        fold(|f| f.tilt_sd_deg),
+        fold(|f| f.initial_depth_median_mm),
+        fold(|f| f.behind_share),
+        d.reflection_mass(0).max(d.reflection_mass(1)),
+        d.best_window(best).mass
+    )
+}

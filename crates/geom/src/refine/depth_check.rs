@@ -1,0 +1,128 @@
+//! Whether the crop's depth agrees with the part's body at a pose: each crop point's view ray is
+//! met with the body's outer surface of revolution (the largest radius at each height), and
+//! the observed depth compared with the body's there. The paper's previous system dropped a
+//! pose whose median |observed − rendered| depth exceeded 2.5 mm ([`PAPER_DEPTH_CHECK_MM`]);
+//! the share of rays that see *behind* the body (free space where the part should be) says
+//! whether the part is there at all.
+
+use nalgebra::{Point3, Vector3};
+
+use super::body::RevolutionBody;
+use crate::Pose;
+
+/// The paper's depth check: a pose is dropped beyond this median |observed − rendered| (mm).
+pub const PAPER_DEPTH_CHECK_MM: f32 = 2.5;
+/// A ray sees behind the body when its observed depth is this much beyond the body's (mm).
+pub const BEHIND_MM: f32 = 2.5;
+/// Height bins of the radius table and the ray-march step (mm).
+const BIN_MM: f32 = 0.25;
+const STEP_MM: f32 = 0.1;
+
+/// How the crop's depth agrees with the body's at a pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthAgreement {
+    /// Crop points whose ray meets the body.
+    pub rays: usize,
+    /// Median |observed − body| depth over them (mm); infinite without rays.
+    pub median_abs_mm: f32,
+    /// Share of them whose observed depth lies [`BEHIND_MM`] or more beyond the body's.
+    pub behind_share: f32,
+}
+
+/// The body's largest radius per height bin (a bin and its neighbours).
+fn radius_table(body: &RevolutionBody) -> Vec<f32> {
+    let (z0, z1) = body.z_range;
+    let n = (((z1 - z0) / BIN_MM).ceil() as usize).max(1);
+    let mut r = vec![0.0f32; n];
+    for p in body.points() {
+        let i = (((p.z - z0) / BIN_MM) as usize).min(n - 1);
+        r[i] = r[i].max(p.rho);
+    }
+    (0..n)
+        .map(|i| {
+            r[i.saturating_sub(1)..(i + 2).min(n)]
+                .iter()
+                .copied()
+                .fold(0.0, f32::max)
+        })
+        .collect()
+}
+
+/// The depth agreement of `points` (camera frame, mm) with `body` posed as `cam_from_sym`.
+pub fn depth_agreement(
+    body: &RevolutionBody,
+    cam_from_sym: &Pose,
+    points: &[Point3<f32>],
+) -> DepthAgreement {
+    let table = radius_table(body);
+    let (z0, z1) = body.z_range;
+    let rho_max = body.rho_max;
+    let sym_from_cam = cam_from_sym.inverse();
+    let o = sym_from_cam * Point3::origin();
+    let mut diffs = Vec::new();
+    let mut behind = 0usize;
+    for p in points {
+        let Some(dir_cam) = p.coords.try_normalize(1e-9) else {
+            continue;
+        };
+        let d: Vector3<f32> = sym_from_cam.rotation * dir_cam;
+        // The ray's span inside the bounding cylinder ρ ≤ ρ_max, z ∈ [z0, z1].
+        let (a, b, c) = (
+            d.x * d.x + d.y * d.y,
+            2.0 * (o.x * d.x + o.y * d.y),
+            o.x * o.x + o.y * o.y - rho_max * rho_max,
+        );
+        let (mut t0, mut t1) = if a < 1e-12 {
+            if c > 0.0 {
+                continue;
+            }
+            (0.0, f32::INFINITY)
+        } else {
+            let disc = b * b - 4.0 * a * c;
+            if disc < 0.0 {
+                continue;
+            }
+            let s = disc.sqrt();
+            ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
+        };
+        if d.z.abs() > 1e-9 {
+            let (za, zb) = ((z0 - o.z) / d.z, (z1 - o.z) / d.z);
+            t0 = t0.max(za.min(zb));
+            t1 = t1.min(za.max(zb));
+        } else if o.z < z0 || o.z > z1 {
+            continue;
+        }
+        t0 = t0.max(0.0);
+        if t1 <= t0 {
+            continue;
+        }
+        let mut t = t0;
+        while t <= t1 {
+            let q = o + d * t;
+            let i = (((q.z - z0) / BIN_MM) as usize).min(table.len() - 1);
+            if q.x * q.x + q.y * q.y <= table[i] * table[i] {
+                let body_depth = (dir_cam * t).z;
+                let diff = p.z - body_depth;
+                behind += usize::from(diff >= BEHIND_MM);
+                diffs.push(diff.abs());
+                break;
+            }
+            t += STEP_MM;
+        }
+    }
+    let rays = diffs.len();
+    if rays == 0 {
+        return DepthAgreement {
+            rays,
+            median_abs_mm: f32::INFINITY,
+            behind_share: 0.0,
+        };
+    }
+    let mid = rays / 2;
+    let (_, median, _) = diffs.select_nth_unstable_by(mid, f32::total_cmp);
+    DepthAgreement {
+        rays,
+        median_abs_mm: *median,
+        behind_share: behind as f32 / rays as f32,
+    }
+}

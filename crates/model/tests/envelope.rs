@@ -1,0 +1,179 @@
+//! The certificate's envelope (issue 27): its gates refuse what lies outside, a model.json
+//! without one still reads, and on a real bin the gates refuse a decoy beside a part while
+//! the part's own pose passes.
+
+use opde_data::bop::SplitDigest;
+use opde_geom::nalgebra::Translation3;
+use opde_geom::refine::RefineError;
+use opde_geom::{PoseNoise, crop_sphere_indices, perturbed_pose};
+use opde_model::{AxisRefiner, Certification, DataRef, Envelope, FitMeasure, ModelConfig, gate};
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
+    Envelope {
+        position_sd_mm,
+        behind_share,
+        quantile: 0.97,
+        data: DataRef::Digest(SplitDigest {
+            dataset: "d".into(),
+            split: "val".into(),
+            seed: Some(3),
+            scenes: 40,
+            files: 160,
+            sha256: "cd".repeat(32),
+        }),
+    }
+}
+
+fn measure(position_sd_mm: f32, behind_share: f32) -> FitMeasure {
+    FitMeasure {
+        shift_mm: 1.0,
+        tilt_deg: 2.0,
+        rms_mm: 0.15,
+        surface_points: 1000,
+        contour_points: 100,
+        position_sd_mm,
+        tilt_sd_deg: 0.1,
+        initial_depth_median_mm: 1.0,
+        behind_share,
+    }
+}
+
+proptest! {
+    #[test]
+    fn the_gates_pass_a_pose_whose_worse_half_lies_inside_and_refuse_it_beyond(
+        limit in 0.001f32..1.0, share in 0.0f32..1.0, a in 0.0f32..2.0, b in 0.0f32..2.0,
+        ba in 0.0f32..1.0, bb in 0.0f32..1.0,
+    ) {
+        let e = envelope(limit, Some(share));
+        let verdict = gate(&[measure(a, ba), measure(b, bb)], &e);
+        let inside = a.max(b) <= limit && ba.max(bb) <= share;
+        prop_assert_eq!(verdict.is_ok(), inside);
+        if a.max(b) > limit {
+            let is_unpinned = matches!(verdict, Err(RefineError::Unpinned { .. }));
+            prop_assert!(is_unpinned);
+        }
+    }
+}
+
+#[test]
+fn a_nan_or_infinite_measure_is_outside_and_an_envelope_without_the_behind_bound_skips_it() {
+    for bad in [f32::NAN, f32::INFINITY] {
+        assert!(gate(&[measure(bad, 0.0)], &envelope(1.0, Some(0.5))).is_err());
+        assert!(gate(&[measure(0.01, bad)], &envelope(1.0, Some(0.5))).is_err());
+    }
+    assert!(gate(&[measure(0.01, 0.99)], &envelope(1.0, None)).is_ok());
+    let why = gate(&[measure(0.01, 0.6)], &envelope(1.0, Some(0.2)))
+        .expect_err("outside")
+        .to_string();
+    assert!(
+        why.contains("does not look like this part") && why.contains("60 %"),
+        "{why}"
+    );
+}
+
+#[test]
+fn a_certification_written_before_envelopes_reads_and_says_it_records_none() {
+    let c = crate::certification::certification(1.0);
+    let mut json = serde_json::to_value(&c).expect("JSON");
+    assert!(
+        json.get("envelope").is_none(),
+        "no envelope, no key: {json}"
+    );
+    json.as_object_mut().expect("object").remove("envelope");
+    let back: Certification = serde_json::from_value(json).expect("reads");
+    assert_eq!(back.envelope, None);
+    assert!(
+        back.covers().contains("records no envelope"),
+        "{}",
+        back.covers()
+    );
+    let mut with = c.clone();
+    with.envelope = Some(envelope(0.033, Some(0.042)));
+    let back: Certification =
+        serde_json::from_str(&serde_json::to_string(&with).expect("JSON")).expect("reads");
+    assert_eq!(back, with);
+    assert!(
+        back.covers().contains("±0.033 mm") && back.covers().contains("4.2 %"),
+        "{}",
+        back.covers()
+    );
+}
+
+/// On a simulated Zivid bin: a part's own noisy pose and the same pose 20 mm across the view
+/// ray, through the refinement with the shipped object-2's envelope bounds. The part's own
+/// poses mostly pass; no decoy that the refinement accepts passes the gates.
+#[test]
+fn the_gates_refuse_decoys_beside_a_part_that_the_refinement_accepts() {
+    let object = crate::fixture::builtin("object-2");
+    let frame = object.spec.frame();
+    let mut refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    refiner.envelope = Some(envelope(0.033, Some(0.042)));
+    let crop_mm = ModelConfig::cpu().crop_factor * object.spec.radius_mm;
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (mut own, mut own_passed, mut decoys, mut decoys_passed) = (0, 0, 0, 0);
+    for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
+        let init = perturbed_pose(
+            &inst.cam_from_obj,
+            &frame,
+            false,
+            0.0,
+            &PoseNoise::default(),
+            &mut rng,
+        );
+        let centre = frame.centre_in(&init);
+        let across = centre
+            .coords
+            .cross(&opde_geom::nalgebra::Vector3::x())
+            .normalize()
+            * 20.0;
+        let decoy = Translation3::from(across) * init;
+        for (pose, is_decoy) in [(init, false), (decoy, true)] {
+            let c = frame.centre_in(&pose);
+            let inside = crop_sphere_indices(&cloud, &c, crop_mm);
+            let verdict = refiner.fit_halves(&cloud, &inside, &pose, &frame);
+            let passed = verdict.is_ok();
+            if is_decoy {
+                decoys += 1;
+                decoys_passed += usize::from(passed);
+            } else {
+                own += 1;
+                own_passed += usize::from(passed);
+            }
+        }
+    }
+    assert!(own >= 5, "too few visible parts: {own}");
+    assert!(
+        own_passed * 10 >= own * 7,
+        "the parts' own poses: {own_passed} of {own} passed"
+    );
+    assert_eq!(
+        decoys_passed, 0,
+        "{decoys_passed} of {decoys} decoys passed the gates"
+    );
+}
+
+#[test]
+fn a_damaged_envelope_makes_the_certification_invalid() {
+    let mut c = crate::certification::certification(1.0);
+    assert_eq!(c.invalid(), None);
+    for (sd, behind, q) in [
+        (f32::NAN, Some(0.1), 0.97),
+        (-0.1, Some(0.1), 0.97),
+        (0.03, Some(1.5), 0.97),
+        (0.03, None, 0.0),
+    ] {
+        let mut e = envelope(sd, behind);
+        e.quantile = q;
+        c.envelope = Some(e);
+        assert!(
+            c.invalid().is_some_and(|w| w.contains("envelope")),
+            "{sd} {behind:?} {q}"
+        );
+    }
+    c.envelope = Some(envelope(0.03, None));
+    assert_eq!(c.invalid(), None);
+}
