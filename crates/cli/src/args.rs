@@ -660,8 +660,9 @@ pub struct SynthArgs {
     /// Distractor blocks per scene (rendered, not annotated): N or LO..HI.
     #[arg(long, default_value = "0")]
     pub distractors: String,
-    /// Noise of the test split: default (Zivid-like) or none. Train scenes are written without
-    /// noise (the trainer adds it on the fly) unless --train-noise default.
+    /// Noise of the test split: default (Zivid-like), none, or xK (the default sensor K times as
+    /// bad: Gaussian σ, edge drop-out, holes). Train scenes are written without noise (the
+    /// trainer adds it on the fly) unless --train-noise default.
     #[arg(long, default_value = "default")]
     pub noise: String,
     /// Noise of the train split: none or default.

@@ -35,7 +35,12 @@ fn parse_noise(text: &str, flag: &str) -> Result<NoiseConfig> {
     match text {
         "default" => Ok(NoiseConfig::default()),
         "none" => Ok(NoiseConfig::none()),
-        other => bail!("{flag} {other:?}: expected default or none"),
+        x => match x.strip_prefix('x').map(str::parse::<f32>) {
+            Some(Ok(k)) if k > 0.0 && k <= 10.0 => Ok(NoiseConfig::default().scaled(k)),
+            _ => bail!(
+                "{flag} {x:?}: expected default, none or xK (the default sensor K times as bad, 0 < K ≤ 10)"
+            ),
+        },
     }
 }
 

@@ -70,6 +70,21 @@ impl NoiseConfig {
     }
 }
 
+impl NoiseConfig {
+    /// The sensor `k` times as bad (the shift suite's "sensor noise ×k"): the Gaussian σ, the
+    /// share of edge pixels dropped (at most all) and the small-hole rate times `k`, large holes
+    /// up to `k` times as many.
+    pub fn scaled(&self, k: f32) -> Self {
+        Self {
+            gaussian_sigma_mm: self.gaussian_sigma_mm * k,
+            edge_drop: (self.edge_drop * k).min(1.0),
+            small_holes_per_mpx: self.small_holes_per_mpx * k,
+            large_holes_max: (self.large_holes_max as f32 * k).round() as u32,
+            ..*self
+        }
+    }
+}
+
 impl Default for NoiseConfig {
     /// A structured-light sensor like the Zivid: sub-mm noise, edge drop-out, some holes.
     fn default() -> Self {

@@ -121,3 +121,24 @@ fn noise_on_a_16_bit_image_for_the_trainer() {
     assert_eq!(img.data.len(), before.len());
     assert_ne!(img.data, before);
 }
+
+/// The shift suite's sensor condition (issue 27): `--noise x2` is the default sensor with the
+/// Gaussian σ, the edge drop-out share and the holes doubled, and nothing else changed.
+#[test]
+fn a_sensor_k_times_as_bad_scales_sigma_edge_drop_and_holes_only() {
+    let d = NoiseConfig::default();
+    let x2 = d.scaled(2.0);
+    assert_eq!(x2.gaussian_sigma_mm, 2.0 * d.gaussian_sigma_mm);
+    assert_eq!(x2.edge_drop, (2.0 * d.edge_drop).min(1.0));
+    assert_eq!(x2.small_holes_per_mpx, 2.0 * d.small_holes_per_mpx);
+    assert_eq!(x2.large_holes_max, 2 * d.large_holes_max);
+    let back = NoiseConfig {
+        gaussian_sigma_mm: d.gaussian_sigma_mm,
+        edge_drop: d.edge_drop,
+        small_holes_per_mpx: d.small_holes_per_mpx,
+        large_holes_max: d.large_holes_max,
+        ..x2
+    };
+    assert_eq!(back, d);
+    assert_eq!(d.scaled(1.0), d);
+}
