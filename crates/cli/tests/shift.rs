@@ -154,7 +154,7 @@ fn regression_a_pose_outside_the_envelope_gets_no_decision_naming_the_gate() {
         .filter(|p| {
             p["no_decision"]
                 .as_str()
-                .is_some_and(|r| r.contains("outside the certificate's envelope"))
+                .is_some_and(|r| r.starts_with("outside the certificate's envelope"))
         })
         .count();
     assert!(gated >= 4, "{}", stdout(&o));
