@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use opde_geom::refine::{
-    AxisFit, AxisHalves, ObservedView, Pinhole, ProfilePoint, RefineConfig, RefineError,
-    RevolutionBody, depth_agreement,
+    AxisFit, AxisHalves, DepthProbe, ObservedView, Pinhole, ProfilePoint, RefineConfig,
+    RefineError, RevolutionBody,
 };
 use opde_geom::{PointCloud, Pose, SymmetryFrame, TriMesh};
 use serde::{Deserialize, Serialize};
@@ -23,6 +23,8 @@ pub struct BodyProfile {
 #[derive(Debug, Clone)]
 pub struct AxisRefiner {
     body: RevolutionBody,
+    /// The body's radius table for the depth agreement, built once.
+    probe: DepthProbe,
     flip_symmetric: bool,
     pub config: RefineConfig,
     /// The certificate's envelope, whose gates refuse a fit the view pins more loosely
@@ -50,6 +52,7 @@ impl AxisRefiner {
     fn from_body(body: RevolutionBody) -> Self {
         let flip_symmetric = body.is_flip_symmetric(FLIP_TOLERANCE_MM);
         Self {
+            probe: DepthProbe::new(&body),
             body,
             flip_symmetric,
             config: RefineConfig::default(),
@@ -104,7 +107,7 @@ impl AxisRefiner {
         let init = AxisHalves::unrefined(cam_from_obj_init, frame);
         let measures: Vec<FitMeasure> = fits
             .iter()
-            .map(|f| FitMeasure::of(f, &init, &self.body, &points))
+            .map(|f| FitMeasure::of(f, &init, &self.probe, &points))
             .collect();
         if let Some(e) = &self.envelope {
             gate(&measures, e)?;
@@ -139,11 +142,11 @@ pub struct FitMeasure {
 
 impl FitMeasure {
     /// `fit` against the initial pose's half whose axis points the same way, and the crop
-    /// (`points`, camera frame) against `body` at both.
+    /// (`points`, camera frame) against the body (`probe`) at both.
     pub fn of(
         fit: &AxisFit,
         init: &AxisHalves,
-        body: &RevolutionBody,
+        probe: &DepthProbe,
         points: &[opde_geom::nalgebra::Point3<f32>],
     ) -> Self {
         let z = |p: &Pose| p.rotation * opde_geom::nalgebra::Vector3::z();
@@ -158,8 +161,8 @@ impl FitMeasure {
             contour_points: fit.contour_points,
             position_sd_mm,
             tilt_sd_deg: tilt_sd_rad.to_degrees(),
-            initial_depth_median_mm: depth_agreement(body, half, points).median_abs_mm,
-            behind_share: depth_agreement(body, &fit.cam_from_sym, points).behind_share,
+            initial_depth_median_mm: probe.agreement(half, points).median_abs_mm,
+            behind_share: probe.agreement(&fit.cam_from_sym, points).behind_share,
         }
     }
 }

@@ -48,81 +48,104 @@ fn radius_table(body: &RevolutionBody) -> Vec<f32> {
         .collect()
 }
 
+/// A body's radius table, built once, for many depth agreements.
+#[derive(Debug, Clone)]
+pub struct DepthProbe {
+    table: Vec<f32>,
+    z_range: (f32, f32),
+    rho_max: f32,
+}
+
 /// The depth agreement of `points` (camera frame, mm) with `body` posed as `cam_from_sym`.
 pub fn depth_agreement(
     body: &RevolutionBody,
     cam_from_sym: &Pose,
     points: &[Point3<f32>],
 ) -> DepthAgreement {
-    let table = radius_table(body);
-    let (z0, z1) = body.z_range;
-    let rho_max = body.rho_max;
-    let sym_from_cam = cam_from_sym.inverse();
-    let o = sym_from_cam * Point3::origin();
-    let mut diffs = Vec::new();
-    let mut behind = 0usize;
-    for p in points {
-        let Some(dir_cam) = p.coords.try_normalize(1e-9) else {
-            continue;
-        };
-        let d: Vector3<f32> = sym_from_cam.rotation * dir_cam;
-        // The ray's span inside the bounding cylinder ρ ≤ ρ_max, z ∈ [z0, z1].
-        let (a, b, c) = (
-            d.x * d.x + d.y * d.y,
-            2.0 * (o.x * d.x + o.y * d.y),
-            o.x * o.x + o.y * o.y - rho_max * rho_max,
-        );
-        let (mut t0, mut t1) = if a < 1e-12 {
-            if c > 0.0 {
-                continue;
-            }
-            (0.0, f32::INFINITY)
-        } else {
-            let disc = b * b - 4.0 * a * c;
-            if disc < 0.0 {
-                continue;
-            }
-            let s = disc.sqrt();
-            ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
-        };
-        if d.z.abs() > 1e-9 {
-            let (za, zb) = ((z0 - o.z) / d.z, (z1 - o.z) / d.z);
-            t0 = t0.max(za.min(zb));
-            t1 = t1.min(za.max(zb));
-        } else if o.z < z0 || o.z > z1 {
-            continue;
-        }
-        t0 = t0.max(0.0);
-        if t1 <= t0 {
-            continue;
-        }
-        let mut t = t0;
-        while t <= t1 {
-            let q = o + d * t;
-            let i = (((q.z - z0) / BIN_MM) as usize).min(table.len() - 1);
-            if q.x * q.x + q.y * q.y <= table[i] * table[i] {
-                let body_depth = (dir_cam * t).z;
-                let diff = p.z - body_depth;
-                behind += usize::from(diff >= BEHIND_MM);
-                diffs.push(diff.abs());
-                break;
-            }
-            t += STEP_MM;
+    DepthProbe::new(body).agreement(cam_from_sym, points)
+}
+
+impl DepthProbe {
+    pub fn new(body: &RevolutionBody) -> Self {
+        Self {
+            table: radius_table(body),
+            z_range: body.z_range,
+            rho_max: body.rho_max,
         }
     }
-    let rays = diffs.len();
-    if rays == 0 {
-        return DepthAgreement {
+
+    /// [`depth_agreement`] with this probe's body.
+    pub fn agreement(&self, cam_from_sym: &Pose, points: &[Point3<f32>]) -> DepthAgreement {
+        let table = &self.table;
+        let (z0, z1) = self.z_range;
+        let rho_max = self.rho_max;
+        let sym_from_cam = cam_from_sym.inverse();
+        let o = sym_from_cam * Point3::origin();
+        let mut diffs = Vec::new();
+        let mut behind = 0usize;
+        for p in points {
+            let Some(dir_cam) = p.coords.try_normalize(1e-9) else {
+                continue;
+            };
+            let d: Vector3<f32> = sym_from_cam.rotation * dir_cam;
+            // The ray's span inside the bounding cylinder ρ ≤ ρ_max, z ∈ [z0, z1].
+            let (a, b, c) = (
+                d.x * d.x + d.y * d.y,
+                2.0 * (o.x * d.x + o.y * d.y),
+                o.x * o.x + o.y * o.y - rho_max * rho_max,
+            );
+            let (mut t0, mut t1) = if a < 1e-12 {
+                if c > 0.0 {
+                    continue;
+                }
+                (0.0, f32::INFINITY)
+            } else {
+                let disc = b * b - 4.0 * a * c;
+                if disc < 0.0 {
+                    continue;
+                }
+                let s = disc.sqrt();
+                ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a))
+            };
+            if d.z.abs() > 1e-9 {
+                let (za, zb) = ((z0 - o.z) / d.z, (z1 - o.z) / d.z);
+                t0 = t0.max(za.min(zb));
+                t1 = t1.min(za.max(zb));
+            } else if o.z < z0 || o.z > z1 {
+                continue;
+            }
+            t0 = t0.max(0.0);
+            if t1 <= t0 {
+                continue;
+            }
+            let mut t = t0;
+            while t <= t1 {
+                let q = o + d * t;
+                let i = (((q.z - z0) / BIN_MM) as usize).min(table.len() - 1);
+                if q.x * q.x + q.y * q.y <= table[i] * table[i] {
+                    let body_depth = (dir_cam * t).z;
+                    let diff = p.z - body_depth;
+                    behind += usize::from(diff >= BEHIND_MM);
+                    diffs.push(diff.abs());
+                    break;
+                }
+                t += STEP_MM;
+            }
+        }
+        let rays = diffs.len();
+        if rays == 0 {
+            return DepthAgreement {
+                rays,
+                median_abs_mm: f32::INFINITY,
+                behind_share: 0.0,
+            };
+        }
+        let mid = rays / 2;
+        let (_, median, _) = diffs.select_nth_unstable_by(mid, f32::total_cmp);
+        DepthAgreement {
             rays,
-            median_abs_mm: f32::INFINITY,
-            behind_share: 0.0,
-        };
-    }
-    let mid = rays / 2;
-    let (_, median, _) = diffs.select_nth_unstable_by(mid, f32::total_cmp);
-    DepthAgreement {
-        rays,
-        median_abs_mm: *median,
-        behind_share: behind as f32 / rays as f32,
+            median_abs_mm: *median,
+            behind_share: behind as f32 / rays as f32,
+        }
     }
 }
