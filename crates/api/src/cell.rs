@@ -1,9 +1,15 @@
 //! The simulated bin-picking cell's run as `opde cell` makes it: a request checked into a plan
-//! (the part, its model, the task, the strategies, the cell's configuration, the bins' seeds).
+//! (the part, its model, the task, the strategies, the cell's configuration, the bins' seeds),
+//! and the plan run over its bins, a strip of pictures per strategy for the first ones.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use opde_cell::{CellConfig, Estimator, Gripper, Insertability};
+use opde_cell::{
+    CellConfig, Contender, Episode, Estimator, Gripper, Insertability, Panel, Scorer, StrategyKind,
+    run_episode, write_strip,
+};
+use opde_eval::{Policy, Rule};
+use opde_model::Predictor;
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::noise::NoiseConfig;
@@ -19,9 +25,10 @@ pub struct CellRequest {
     pub part: String,
     /// Default: a built-in part's shipped model.
     pub model: Option<PathBuf>,
-    /// `reflection` or `pose` (default: pose for object-2, else reflection).
+    /// `reflection`, `pose` or `task:N` (default: pose for object-2, else reflection).
     pub task: Option<String>,
-    /// `both`, `distribution` or `baseline`.
+    /// `both`, `all`, or a comma list of `distribution`, `paper`, `baseline`,
+    /// `baseline+check`.
     pub strategy: String,
     pub in_hand_check: Option<f32>,
     pub seeds: u64,
@@ -43,7 +50,7 @@ pub struct CellPlan {
     pub object: SynthObject,
     pub model: PathBuf,
     pub task: String,
-    pub strategies: Vec<&'static str>,
+    pub strategies: Vec<Entry>,
     pub config: CellConfig,
     pub seeds: std::ops::Range<u64>,
     pub pictures: u64,
@@ -72,21 +79,19 @@ impl CellPlan {
             }
             .into()
         });
-        if task != "reflection" && task != "pose" {
+        let task_ok = task == "reflection"
+            || task == "pose"
+            || (task.starts_with("task:")
+                && Policy::from_name(&task, 0.99, 15.0).is_ok_and(|p| p.validate(360).is_ok()));
+        if !task_ok {
             return Err(ApiError::Settings(format!(
-                "--task must be reflection or pose, got {task:?}"
+                "--task must be reflection, pose or task:N (±N° of revolution, N > 0), got {task:?}"
             )));
         }
-        let strategies = match a.strategy.as_str() {
-            "both" => vec!["distribution", "baseline"],
-            "distribution" => vec!["distribution"],
-            "baseline" => vec!["baseline"],
-            s => {
-                return Err(ApiError::Settings(format!(
-                    "--strategy must be both, distribution or baseline, got {s:?}"
-                )));
-            }
-        };
+        let strategies = Entry::parse_list(&a.strategy)?;
+        if a.in_hand_check.is_some_and(|r| !(0.0..=1.0).contains(&r)) {
+            return Err(ApiError::settings("--in-hand-check must be within 0–1"));
+        }
         if a.seeds == 0 || a.seeds > 10_000 {
             return Err(ApiError::Settings(format!(
                 "--seeds must be within 1..=10000, got {}",
@@ -133,5 +138,181 @@ impl CellPlan {
             seeds: a.first_seed..a.first_seed.saturating_add(a.seeds),
             pictures: a.pictures,
         })
+    }
+}
+
+/// One row of the table: a strategy on a scorer, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Entry {
+    /// opde's distribution, used beyond act / re-orient (`StrategyKind::Distribution`).
+    Distribution,
+    /// opde's distribution under the paper's strategy (act / align / flip).
+    Paper,
+    /// The estimator's pose believed as it is, the paper's strategy (the previous system).
+    Baseline,
+    /// The baseline with the previous system's in-hand check.
+    BaselineCheck,
+}
+
+impl Entry {
+    const ALL: [Entry; 4] = [
+        Entry::Distribution,
+        Entry::Paper,
+        Entry::Baseline,
+        Entry::BaselineCheck,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Entry::Distribution => "distribution",
+            Entry::Paper => "paper",
+            Entry::Baseline => "baseline",
+            Entry::BaselineCheck => "baseline+check",
+        }
+    }
+
+    /// `both` (distribution and baseline), `all`, or names joined by commas.
+    pub fn parse_list(s: &str) -> Result<Vec<Entry>> {
+        let list = match s {
+            "both" => vec![Entry::Distribution, Entry::Baseline],
+            "all" => Entry::ALL.to_vec(),
+            _ => s
+                .split(',')
+                .map(|n| {
+                    Entry::ALL
+                        .into_iter()
+                        .find(|e| e.name() == n.trim())
+                        .ok_or_else(|| {
+                            ApiError::Settings(format!(
+                                "--strategy must be both, all, or a comma list of distribution, paper, baseline, baseline+check; got {n:?}"
+                            ))
+                        })
+                })
+                .collect::<Result<Vec<_>>>()?,
+        };
+        Ok(list)
+    }
+
+    /// Whether it believes opde's distribution (else the estimator's pose).
+    pub fn uses_model(&self) -> bool {
+        matches!(self, Entry::Distribution | Entry::Paper)
+    }
+}
+
+/// The rules the cell decides with: the task's, and the certified reflection rule that says
+/// whose ends are known.
+pub struct CellRules {
+    pub task: Rule,
+    pub reflection: Rule,
+}
+
+/// What a run of the plan made: each strategy's episodes and the strips drawn.
+pub struct CellRun {
+    pub episodes: Vec<(Entry, Vec<Episode>)>,
+    pub strips: Vec<PathBuf>,
+}
+
+/// Columns of a strip.
+const STRIP_COLUMNS: usize = 5;
+
+impl CellPlan {
+    /// The baseline's pose decision for the task: the estimator's pose as the decided window
+    /// (`None`: the reflection task), and the task rule's tolerance.
+    fn as_estimated(&self, rule: &Rule, predictor: &Predictor) -> Scorer<'static> {
+        let grid = *predictor.grid();
+        let tolerance_deg = match rule.policy {
+            Policy::Task { tolerance_deg, .. } => Some(tolerance_deg),
+            _ => None,
+        };
+        Scorer::AsEstimated {
+            window_deg: (self.task != "reflection")
+                .then(|| rule.policy.window_deg_on(&grid))
+                .flatten(),
+            tolerance_deg,
+            grid,
+        }
+    }
+
+    /// The estimator's wrong rate per task: what a pose taken as it is gets wrong.
+    pub fn baseline_wrong_rate(&self, rule: &Rule, predictor: &Predictor) -> f64 {
+        let window = (self.task != "reflection")
+            .then(|| rule.policy.window_deg_on(predictor.grid()))
+            .flatten();
+        self.config.estimator.wrong_rate(window)
+    }
+
+    /// Runs every strategy over every bin; the first `pictures` bins of each are drawn as a
+    /// strip into `out`. `on_step` sees the strategy, the bin's seed and the episode so far
+    /// after each grasp; `on_bin` is called after each bin.
+    pub fn run(
+        &self,
+        predictor: &Predictor,
+        rules: &CellRules,
+        out: &Path,
+        mut on_step: impl FnMut(Entry, u64, &Episode),
+        mut on_bin: impl FnMut(),
+    ) -> Result<CellRun> {
+        let mut episodes = Vec::new();
+        let mut strips = Vec::new();
+        for &entry in &self.strategies {
+            let contender = Contender {
+                name: entry.name().into(),
+                strategy: match entry {
+                    Entry::Distribution => StrategyKind::Distribution,
+                    _ => StrategyKind::Paper,
+                },
+                scorer: match entry.uses_model() {
+                    true => Scorer::Distribution {
+                        predictor,
+                        rule: rules.task.clone(),
+                        reflection_rule: rules.reflection.clone(),
+                    },
+                    false => self.as_estimated(&rules.task, predictor),
+                },
+            };
+            // The in-hand check is the previous system's hardware: only the baseline has it.
+            let mut config = self.config;
+            config.in_hand_check = match entry {
+                Entry::Baseline => self.config.in_hand_check,
+                Entry::BaselineCheck => Some(self.config.in_hand_check.unwrap_or(1.0)),
+                _ => None,
+            };
+            let mut mine = Vec::new();
+            for seed in self.seeds.clone() {
+                let pictures = seed - self.seeds.start < self.pictures;
+                let mut panels: Vec<Panel> = Vec::new();
+                let ep = run_episode(&self.object, config, &contender, seed, pictures, |e, p| {
+                    on_step(entry, seed, e);
+                    panels.extend(p);
+                })
+                .map_err(|source| ApiError::Cell {
+                    at: format!("{}, bin seed {seed}", entry.name()),
+                    source,
+                })?;
+                if !panels.is_empty() {
+                    let path = out.join(format!("strip-{}-seed{seed}.png", entry.name()));
+                    let heading = format!(
+                        "{} · {} · bin seed {seed}: {} grasps, {} right, {} wrong insertions, {} failures",
+                        self.object.spec.name,
+                        entry.name(),
+                        ep.grasps,
+                        ep.correct,
+                        ep.incorrect,
+                        ep.failures
+                    );
+                    write_strip(&path, &heading, &panels, STRIP_COLUMNS).map_err(|source| {
+                        ApiError::Cell {
+                            at: path.display().to_string(),
+                            source,
+                        }
+                    })?;
+                    strips.push(path);
+                }
+                mine.push(ep);
+                on_bin();
+            }
+            episodes.push((entry, mine));
+        }
+        Ok(CellRun { episodes, strips })
     }
 }

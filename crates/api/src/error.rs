@@ -26,6 +26,13 @@ pub enum ApiError {
     Synth(#[from] opde_synth::SynthError),
     #[error(transparent)]
     Plot(#[from] opde_eval::PlotError),
+    /// The simulated cell failed (`at` names the strategy and bin, or the picture).
+    #[error("{at}: {source}")]
+    Cell {
+        at: String,
+        #[source]
+        source: opde_cell::CellError,
+    },
     /// A setting out of its range, or settings that do not fit together (the message names the
     /// setting and what it accepts).
     #[error("{0}")]

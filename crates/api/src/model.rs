@@ -308,7 +308,7 @@ impl Scored {
         let outcome = rule.decide(d)?;
         let best_window_deg = rule
             .policy
-            .window_deg()
+            .window_deg_on(d.grid())
             .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
         Ok(Self {
             best_window: d.best_window(best_window_deg),

@@ -6,7 +6,9 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use opde_cell::{Cell, CellConfig, Estimator, Gripper, Insertability, Scorer, Strategy};
+use opde_cell::{
+    Cell, CellConfig, Estimator, Gripper, Insertability, Scorer, Strategy, StrategyKind,
+};
 use opde_model::{Predictor, device_by_name};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
@@ -24,6 +26,7 @@ fn step(c: &mut Criterion) {
         .remove(0);
     let scorer = Scorer::Distribution {
         predictor: &predictor,
+        reflection_rule: rule.clone(),
         rule,
     };
     let config = CellConfig {
@@ -62,12 +65,13 @@ fn step(c: &mut Criterion) {
         .expect("believes");
     g.bench_function("choose", |b| {
         b.iter(|| {
-            Strategy::new(config.insertability, config.gripper, 3).choose(
-                &obs,
-                &beliefs,
-                &cell.geometry(),
-                config.bin.inner_mm,
+            Strategy::new(
+                StrategyKind::Distribution,
+                config.insertability,
+                config.gripper,
+                3,
             )
+            .choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
         })
     });
     g.finish();

@@ -4,16 +4,17 @@
 
 use std::time::Instant;
 
-use nalgebra::Point3;
+use nalgebra::{Point3, UnitQuaternion};
 use opde_data::depth::DepthImage;
-use opde_geom::{CandidateGrid, Pose, SceneCloud, SymmetryFrame};
+use opde_eval::{Decision, Outcome};
+use opde_geom::{CandidateGrid, Pose, SceneCloud, SymmetryFrame, gaussian};
 use opde_model::bop_views::case_seed;
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::dataset::DEPTH_SCALE;
 use opde_synth::noise::{NoiseConfig, apply_noise, quantise};
 use opde_synth::object::SynthObject;
-use opde_synth::physics::{MAX_STEPS, Pile, drop_until_settled, random_rotation};
+use opde_synth::physics::{MAX_STEPS, Pile, drop_until_settled};
 use opde_synth::render::{Frame, coverage};
 use opde_synth::scene::render_bin;
 use rand::{Rng, SeedableRng};
@@ -21,15 +22,19 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::check_range;
-use crate::gripper::{DepthView, GraspGeometry, Gripper, Insertability};
+use crate::gripper::{DepthView, GraspGeometry, Gripper, Insertability, Release};
 use crate::observation::{Detection, Observation, StepResult};
 use crate::picture::{Panel, panel};
 use crate::scorer::{Belief, Scorer};
-use crate::strategy::{Action, ActionKind, Strategy};
+use crate::strategy::{Action, ActionKind, Strategy, StrategyKind, gripper_turn};
 use crate::{CellError, Estimator};
 
 /// Where a caught part is dropped back from (mm above the surface under it).
 const CAUGHT_DROP_MM: f32 = 10.0;
+/// A placement's error (the gripper's and the part's slip as it lets go): Gaussian σ on each
+/// horizontal axis, mm, and on each component of the rotation vector, degrees.
+pub const PLACE_SIGMA_MM: f32 = 1.0;
+pub const PLACE_SIGMA_DEG: f32 = 2.0;
 /// Stream offsets: the strategy's and the in-hand check's randomness apart from the world's.
 const STRATEGY_STREAM: u64 = 0x5354_5241_5445_4759;
 const CHECK_STREAM: u64 = 0x494e_4841_4e44_4348;
@@ -149,6 +154,12 @@ pub struct Episode {
     pub failures: usize,
     pub inserts: usize,
     pub aligns: usize,
+    /// Parts with a certain reflection stood with the decided face up (each placement counts).
+    #[serde(default)]
+    pub align_reflections: usize,
+    /// Parts stood on their likelier end (each placement counts).
+    #[serde(default)]
+    pub places: usize,
     pub flips: usize,
     pub caught: usize,
     /// Alignments after which the part was truly insertable.
@@ -166,6 +177,8 @@ impl Episode {
         match step.action {
             ActionKind::Insert => self.inserts += 1,
             ActionKind::Align => self.aligns += 1,
+            ActionKind::AlignReflection => self.align_reflections += 1,
+            ActionKind::Place => self.places += 1,
             ActionKind::Flip => self.flips += 1,
         }
         match step.result {
@@ -257,6 +270,12 @@ impl<'a> Cell<'a> {
             .iter()
             .map(|&i| self.pile.pose(i))
             .collect()
+    }
+
+    /// `world_from_obj` of the part behind a detection of the last observation (the truth; for
+    /// tests and diagnostics).
+    pub fn detection_truth(&self, detection: usize) -> Option<Pose> {
+        self.sources.get(detection).map(|&i| self.pile.pose(i))
     }
 
     /// Moves every part in the bin to the given poses (the truth scrambled, for the test that
@@ -411,27 +430,33 @@ impl<'a> Cell<'a> {
                     self.pile.remove(src);
                     return self.settle(StepResult::Inserted { correct });
                 }
-                let turn = random_rotation(&mut self.rng);
+                let turn = gripper_turn(&mut self.rng);
+                let here = self.geometry().grasp_point(&action.world_from_obj_believed);
+                let release = Release {
+                    rotation: turn,
+                    to: here.xy(),
+                    drop_mm: CAUGHT_DROP_MM,
+                };
                 self.geometry().release_pose(
                     &action.world_from_obj_believed,
-                    turn,
+                    &release,
                     &obs.view(),
                     &self.config.gripper,
                     self.config.bin.inner_mm,
-                    CAUGHT_DROP_MM,
                 )
             }
-            ActionKind::Align | ActionKind::Flip => {
-                action.release.expect("a re-orientation has a release pose")
-            }
+            _ => action.release.expect("a re-orientation has a release pose"),
         };
+        let release = self.placement_error(&release);
         self.pile.place(src, &held(&release));
         let mut executed = self.settle(match action.kind {
             ActionKind::Insert => StepResult::Caught,
             ActionKind::Flip => StepResult::Flipped,
-            ActionKind::Align => StepResult::Aligned {
-                insertable_now: false,
-            },
+            ActionKind::Align | ActionKind::AlignReflection | ActionKind::Place => {
+                StepResult::Aligned {
+                    insertable_now: false,
+                }
+            }
         })?;
         // Whether an alignment worked is known once the part has come to rest.
         if let StepResult::Aligned { insertable_now } = &mut executed.result {
@@ -442,6 +467,19 @@ impl<'a> Cell<'a> {
                     .allows(&self.pile.pose(src), &self.frame);
         }
         Ok(executed)
+    }
+
+    /// Where a release really puts the part: `release` off by the placement error (about the
+    /// grasp point).
+    fn placement_error(&mut self, release: &Pose) -> Pose {
+        let rng = &mut self.rng;
+        let mut g = |sigma: f32| gaussian(rng, sigma);
+        let shift = nalgebra::Vector3::new(g(PLACE_SIGMA_MM), g(PLACE_SIGMA_MM), 0.0);
+        let sd = PLACE_SIGMA_DEG.to_radians();
+        let rotation =
+            UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(g(sd), g(sd), g(sd)));
+        let at = self.geometry().grasp_point(release);
+        nalgebra::Translation3::from(shift) * Pose::rotation_wrt_point(rotation, at) * release
     }
 
     /// Lets the pile settle after an action that ended in `result`; parts that fell out of the
@@ -493,13 +531,26 @@ impl<'a> Cell<'a> {
 /// The judge of an insertion: the part truly at `cam_from_obj_true` is inserted rightly when
 /// its ground-truth bin, about the axes the belief's candidates revolved about (the initial
 /// pose's, or the model's refined ones), lies in what the belief decided (its reflection; for
-/// the pose task also its revolution window). An uncertain belief is never right to insert.
+/// the pose task also its revolution window). Under the task rule the fixture decides: the
+/// true reflection is the decided one and the true revolution, unrounded, lies within the
+/// tolerance of the commanded one (the decided window's centre). An uncertain belief is never
+/// right to insert.
 pub fn insertion_correct(
     belief: &Belief,
     cam_from_obj_true: &Pose,
     grid: &CandidateGrid,
     frame: &SymmetryFrame,
 ) -> bool {
+    if let (Some(tolerance), Outcome::Certain(Decision::Pose { window })) =
+        (belief.tolerance_deg, &belief.outcome)
+    {
+        let (reflection, twist_deg) =
+            belief
+                .halves
+                .ground_truth_twist(grid, cam_from_obj_true, frame);
+        let off = (twist_deg - window.centre_deg(grid)).rem_euclid(360.0);
+        return reflection == window.reflection && off.min(360.0 - off) <= tolerance;
+    }
     let truth = belief
         .halves
         .ground_truth_bin(grid, cam_from_obj_true, frame);
@@ -513,29 +564,45 @@ fn failed(why: &str) -> StepResult {
     StepResult::Failed { why: why.into() }
 }
 
-/// Runs the strategy in the cell until `config.insertions` correct insertions, the grasp budget,
-/// or an empty bin. `on_step` sees the episode after every step (its last step just recorded:
-/// for a progress bar), and that step's panel when `pictures`.
+/// A strategy on a scorer's beliefs, by the name the table gives it.
+pub struct Contender<'a> {
+    pub name: String,
+    pub strategy: StrategyKind,
+    pub scorer: Scorer<'a>,
+}
+
+/// Runs a contender's strategy on its scorer's beliefs in the cell until `config.insertions` correct
+/// insertions, the grasp budget, or an empty bin; the episode takes its name. `on_step` sees
+/// the episode after every step (its last step just recorded: for a progress bar), and that
+/// step's panel when `pictures`.
 pub fn run_episode(
     object: &SynthObject,
     config: CellConfig,
-    scorer: &Scorer,
+    contender: &Contender,
     seed: u64,
     pictures: bool,
     mut on_step: impl FnMut(&Episode, Option<Panel>),
 ) -> Result<Episode, CellError> {
     let started = Instant::now();
+    let scorer = &contender.scorer;
     let mut cell = Cell::new(object, config, scorer.grid(), seed)?;
-    let mut strategy = Strategy::new(config.insertability, config.gripper, seed ^ STRATEGY_STREAM);
+    let mut strategy = Strategy::new(
+        contender.strategy,
+        config.insertability,
+        config.gripper,
+        seed ^ STRATEGY_STREAM,
+    );
     let mut ep = Episode {
         seed,
-        strategy: scorer.name().into(),
+        strategy: contender.name.clone(),
         grasps: 0,
         correct: 0,
         incorrect: 0,
         failures: 0,
         inserts: 0,
         aligns: 0,
+        align_reflections: 0,
+        places: 0,
         flips: 0,
         caught: 0,
         aligned_insertable: 0,

@@ -5,7 +5,7 @@
 //! gripper goes): the strategy asks it of the observed depth; the cell asks it of the noise-free
 //! render of everything but the part itself to decide whether the grasp really gets through.
 
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
 use opde_data::intrinsics::Intrinsics;
 use opde_geom::{Pose, SymmetryFrame};
 use serde::{Deserialize, Serialize};
@@ -70,6 +70,15 @@ impl Insertability {
             // Elevation of the axis above the horizontal plane, either way.
             Insertability::Lying { max_deg } => up.abs().asin().to_degrees() <= max_deg,
             Insertability::Upright { max_deg } => up.acos().to_degrees() <= max_deg,
+        }
+    }
+
+    /// Placements it takes to set right a part stood insertable on the wrong end: a half turn
+    /// (two) for an upright part; none for a lying one (either end may go first).
+    pub fn wrong_end_placements(&self) -> usize {
+        match self {
+            Insertability::Lying { .. } => 0,
+            Insertability::Upright { .. } => 2,
         }
     }
 
@@ -151,6 +160,17 @@ impl Gripper {
     }
 }
 
+/// How a re-placement lets go of a part.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Release {
+    /// The turn the part gets in the hand (world frame, about its grasp point).
+    pub rotation: UnitQuaternion<f32>,
+    /// Where its grasp point goes (world x, y).
+    pub to: Point2<f32>,
+    /// How far above the surface under it it is let go, mm.
+    pub drop_mm: f32,
+}
+
 /// A depth image in mm with what the footprint test needs to read it in the world.
 pub struct DepthView<'a> {
     pub width: u32,
@@ -167,6 +187,15 @@ impl DepthView<'_> {
     /// World heights (z, mm) of the pixels whose surface point lies within `radius` of
     /// `centre` horizontally.
     pub fn heights_within(&self, centre: &Point3<f32>, radius: f32) -> Vec<f32> {
+        self.points_within(centre, radius)
+            .into_iter()
+            .map(|p| p.z)
+            .collect()
+    }
+
+    /// The surface points (world) of the pixels that lie within `radius` of `centre`
+    /// horizontally.
+    pub fn points_within(&self, centre: &Point3<f32>, radius: f32) -> Vec<Point3<f32>> {
         let k = &self.intrinsics;
         let c = self.cam_from_world * centre;
         if c.z <= 1.0 {
@@ -196,7 +225,7 @@ impl DepthView<'_> {
                 }
                 let p = world_from_cam * k.back_project(x as f32, y as f32, z);
                 if (p.x - centre.x).hypot(p.y - centre.y) <= radius {
-                    out.push(p.z);
+                    out.push(p);
                 }
             }
         }
@@ -242,45 +271,64 @@ impl GraspGeometry<'_> {
         view: &DepthView,
         gripper: &Gripper,
     ) -> bool {
-        let top = self.z_range(world_from_obj).0;
-        let above = view
-            .heights_within(&self.grasp_point(world_from_obj), self.footprint(gripper))
-            .into_iter()
-            .filter(|&z| z > top + gripper.clearance_mm)
-            .count();
-        above < gripper.blocking_px
+        self.blocking(world_from_obj, view, gripper).len() < gripper.blocking_px
     }
 
-    /// Where to let go of a part held at `world_from_obj` so that it ends up rotated by
-    /// `rotation` (world frame, about its grasp point), above its spot: the part's lowest point
-    /// `drop_mm` above the highest surface seen in the footprint, the grasp point kept a
+    /// The surface points that block the approach to a part believed at `world_from_obj`:
+    /// those in the footprint higher than its believed top plus the clearance.
+    pub fn blocking(
+        &self,
+        world_from_obj: &Pose,
+        view: &DepthView,
+        gripper: &Gripper,
+    ) -> Vec<Point3<f32>> {
+        let top = self.z_range(world_from_obj).0;
+        let mut points =
+            view.points_within(&self.grasp_point(world_from_obj), self.footprint(gripper));
+        points.retain(|p| p.z > top + gripper.clearance_mm);
+        points
+    }
+
+    /// The radius of the part's bounding sphere about its grasp point, mm.
+    pub fn reach_mm(&self) -> f32 {
+        let c = self.frame.centre_in(&Pose::identity());
+        self.vertices
+            .iter()
+            .map(|v| (v - c).norm())
+            .fold(0.0, f32::max)
+    }
+
+    /// Where to let go of a part held at `world_from_obj` so that it ends up as `release`
+    /// says: rotated (world frame, about its grasp point) above its spot, its lowest point the
+    /// drop above the highest surface seen in the footprint there, the grasp point kept a
     /// footprint inside the bin's walls.
     pub fn release_pose(
         &self,
         world_from_obj: &Pose,
-        rotation: UnitQuaternion<f32>,
+        release: &Release,
         view: &DepthView,
         gripper: &Gripper,
         bin_inner_mm: [f32; 3],
-        drop_mm: f32,
     ) -> Pose {
+        let Release {
+            rotation,
+            to,
+            drop_mm,
+        } = *release;
         let c = self.grasp_point(world_from_obj);
-        let floor = view
-            .heights_within(&c, self.footprint(gripper))
-            .into_iter()
-            .fold(0.0f32, f32::max);
-        let turned = Pose::rotation_wrt_point(rotation, c) * world_from_obj;
-        let low = self.z_range(&turned).1;
         let reach = self.footprint(gripper);
         let (hx, hy) = (
             (bin_inner_mm[0] / 2.0 - reach).max(0.0),
             (bin_inner_mm[1] / 2.0 - reach).max(0.0),
         );
-        let shift = Vector3::new(
-            c.x.clamp(-hx, hx) - c.x,
-            c.y.clamp(-hy, hy) - c.y,
-            floor + drop_mm - low,
-        );
+        let target = Point3::new(to.x.clamp(-hx, hx), to.y.clamp(-hy, hy), c.z);
+        let floor = view
+            .heights_within(&target, reach)
+            .into_iter()
+            .fold(0.0f32, f32::max);
+        let turned = Pose::rotation_wrt_point(rotation, c) * world_from_obj;
+        let low = self.z_range(&turned).1;
+        let shift = Vector3::new(target.x - c.x, target.y - c.y, floor + drop_mm - low);
         nalgebra::Translation3::from(shift) * turned
     }
 }

@@ -17,18 +17,23 @@ mod gripper;
 mod observation;
 mod picture;
 mod scorer;
+mod spot;
 mod strategy;
 mod summary;
 
 pub use cell::{
-    Cell, CellConfig, Episode, Executed, StepRecord, Stop, insertion_correct, run_episode,
-    settle_pile,
+    Cell, CellConfig, Contender, Episode, Executed, StepRecord, Stop, insertion_correct,
+    run_episode, settle_pile,
 };
 pub use error::CellError;
 pub use estimator::Estimator;
-pub use gripper::{DepthView, GraspGeometry, Gripper, Insertability};
+pub use gripper::{DepthView, GraspGeometry, Gripper, Insertability, Release, axis_world};
 pub use observation::{Detection, Observation, StepResult};
 pub use picture::{Panel, write_strip};
 pub use scorer::{Belief, Scorer};
-pub use strategy::{Action, ActionKind, Strategy};
+pub use spot::HeightMap;
+pub use strategy::{
+    Action, ActionKind, FollowUp, MAX_RELEASE_TILT_DEG, PLACE_DROP_MM, Strategy, StrategyKind,
+    gripper_turn,
+};
 pub use summary::{Summary, binomial_two_sided};

@@ -21,6 +21,8 @@ const SHADE_MM: f32 = 40.0;
 const INSERT_RIGHT: [u8; 3] = [40, 200, 60];
 const INSERT_WRONG: [u8; 3] = [235, 30, 30];
 const ALIGN: [u8; 3] = [60, 130, 250];
+const ALIGN_REFLECTION: [u8; 3] = [40, 200, 220];
+const PLACE: [u8; 3] = [255, 105, 180];
 const FLIP: [u8; 3] = [250, 190, 40];
 const FAILED: [u8; 3] = [200, 60, 220];
 
@@ -77,17 +79,19 @@ pub fn describe(action: &Action, result: &StepResult) -> ([u8; 3], String) {
             (INSERT_WRONG, format!("insert{certain}: WRONG"))
         }
         StepResult::Caught => (INSERT_WRONG, format!("insert{certain}: caught in hand")),
-        StepResult::Aligned { insertable_now } => (
-            ALIGN,
-            format!(
-                "align{certain}{}",
-                if *insertable_now {
-                    ""
-                } else {
-                    ": still not insertable"
-                }
-            ),
-        ),
+        StepResult::Aligned { insertable_now } => {
+            let colour = match action.kind {
+                ActionKind::AlignReflection => ALIGN_REFLECTION,
+                ActionKind::Place => PLACE,
+                _ => ALIGN,
+            };
+            let then = match (action.then.is_some(), insertable_now) {
+                (true, _) => ": 1 of 2",
+                (false, true) => "",
+                (false, false) => ": still not insertable",
+            };
+            (colour, format!("{}{certain}{then}", action.kind.name()))
+        }
         StepResult::Flipped => (FLIP, "flip".into()),
         StepResult::Failed { why } => (
             FAILED,

@@ -20,25 +20,57 @@ pub struct Belief {
     /// The axes the belief's candidates revolve about (refined by the model, or the initial
     /// pose's own): decisions and their truth are bins about these.
     pub halves: AxisHalves,
+    /// The mass of each reflection half (the baseline: all on the estimator's).
+    pub reflection_mass: [f32; 2],
+    /// The reflection the reflection rule decides at its certified threshold, if any.
+    pub reflection_certain: Option<u8>,
+    /// The most likely pose within each reflection half (what the part is believed to be if
+    /// that end is the one the symmetry axis points out of).
+    pub cam_from_obj_by_reflection: [Pose; 2],
+    /// The task rule's fixture tolerance (±degrees of revolution): the judge then measures the
+    /// true revolution against the decided window's centre, not the grid's bins.
+    pub tolerance_deg: Option<f32>,
 }
 
 impl Belief {
     pub fn is_certain(&self) -> bool {
         self.outcome.is_certain()
     }
+
+    /// A belief with nothing decided about the part at `cam_from_obj_init` (too few points).
+    pub fn uncertain(reason: String, cam_from_obj_init: &Pose, frame: &SymmetryFrame) -> Self {
+        let halves = AxisHalves::unrefined(cam_from_obj_init, frame);
+        Belief {
+            outcome: Outcome::Uncertain {
+                reason,
+                best_mass: 0.0,
+            },
+            confidence: 0.0,
+            cam_from_obj: *cam_from_obj_init,
+            reflection_mass: [0.5, 0.5],
+            reflection_certain: None,
+            cam_from_obj_by_reflection: [0, 1]
+                .map(|r| halves.cam_from_sym[r] * frame.sym_from_obj()),
+            halves,
+            tolerance_deg: None,
+        }
+    }
 }
 
 /// How a detection becomes a belief.
 pub enum Scorer<'a> {
-    /// opde: the model's distribution, decided by the task's rule (its certified threshold).
+    /// opde: the model's distribution, decided by the task's rule (its certified threshold);
+    /// the reflection rule (certified) says which parts' ends are known.
     Distribution {
         predictor: &'a Predictor,
         rule: Rule,
+        reflection_rule: Rule,
     },
     /// The previous system: the estimator's pose is believed as it is, for a task's window
-    /// (`None`: the reflection task).
+    /// (`None`: the reflection task) and, for the task rule, its tolerance.
     AsEstimated {
         window_deg: Option<f32>,
+        tolerance_deg: Option<f32>,
         grid: CandidateGrid,
     },
 }
@@ -68,7 +100,11 @@ impl Scorer<'_> {
         seed: u64,
     ) -> Result<Belief, CellError> {
         match self {
-            Scorer::AsEstimated { window_deg, grid } => {
+            Scorer::AsEstimated {
+                window_deg,
+                tolerance_deg,
+                grid,
+            } => {
                 let decision = match window_deg {
                     None => Decision::Reflection {
                         reflection: 0,
@@ -78,42 +114,47 @@ impl Scorer<'_> {
                         window: centred_window(grid, *w),
                     },
                 };
+                let halves = AxisHalves::unrefined(cam_from_obj_init, frame);
                 Ok(Belief {
                     outcome: Outcome::Certain(decision),
                     confidence: 1.0,
                     cam_from_obj: *cam_from_obj_init,
-                    halves: AxisHalves::unrefined(cam_from_obj_init, frame),
+                    reflection_mass: [1.0, 0.0],
+                    reflection_certain: Some(0),
+                    cam_from_obj_by_reflection: [0, 1]
+                        .map(|r| halves.cam_from_sym[r] * frame.sym_from_obj()),
+                    halves,
+                    tolerance_deg: *tolerance_deg,
                 })
             }
-            Scorer::Distribution { predictor, rule } => {
+            Scorer::Distribution {
+                predictor,
+                rule,
+                reflection_rule,
+            } => {
                 let grid = *predictor.grid();
                 let (d, halves) = match predictor.predict(cloud, cam_from_obj_init, seed) {
                     Ok(p) => (p.distribution, p.halves),
                     // Too few points in the crop: nothing to believe, like a hidden part.
                     Err(e) => {
-                        return Ok(Belief {
-                            outcome: Outcome::Uncertain {
-                                reason: e.to_string(),
-                                best_mass: 0.0,
-                            },
-                            confidence: 0.0,
-                            cam_from_obj: *cam_from_obj_init,
-                            halves: AxisHalves::unrefined(cam_from_obj_init, frame),
-                        });
+                        return Ok(Belief::uncertain(e.to_string(), cam_from_obj_init, frame));
                     }
                 };
                 let outcome = rule.decide(&d)?;
                 let confidence = outcome.confidence();
+                let most_likely = |reflection: u8| {
+                    let half = d.half(reflection);
+                    let a = (0..half.len())
+                        .max_by(|&i, &j| half[i].total_cmp(&half[j]))
+                        .unwrap_or(0);
+                    Bin {
+                        reflection,
+                        revolution: a as u32,
+                    }
+                };
                 let bin = match &outcome {
                     Outcome::Certain(Decision::Reflection { reflection, .. }) => {
-                        let half = d.half(*reflection);
-                        let a = (0..half.len())
-                            .max_by(|&i, &j| half[i].total_cmp(&half[j]))
-                            .unwrap_or(0);
-                        Bin {
-                            reflection: *reflection,
-                            revolution: a as u32,
-                        }
+                        most_likely(*reflection)
                     }
                     Outcome::Certain(Decision::Pose { window }) => {
                         window.centre_bin(grid.revolutions())
@@ -126,10 +167,22 @@ impl Scorer<'_> {
                         revolution: 0,
                     },
                 };
+                let reflection_certain = match reflection_rule.decide(&d)? {
+                    Outcome::Certain(Decision::Reflection { reflection, .. }) => Some(reflection),
+                    _ => None,
+                };
+                let pose_of = |bin| halves.candidate(&grid, bin) * frame.sym_from_obj();
                 Ok(Belief {
-                    cam_from_obj: halves.candidate(&grid, bin) * frame.sym_from_obj(),
+                    cam_from_obj: pose_of(bin),
                     outcome,
                     confidence,
+                    reflection_mass: [d.reflection_mass(0), d.reflection_mass(1)],
+                    reflection_certain,
+                    cam_from_obj_by_reflection: [0, 1].map(|r| pose_of(most_likely(r))),
+                    tolerance_deg: match rule.policy {
+                        opde_eval::Policy::Task { tolerance_deg, .. } => Some(tolerance_deg),
+                        _ => None,
+                    },
                     halves,
                 })
             }

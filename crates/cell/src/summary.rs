@@ -49,6 +49,10 @@ pub struct Summary {
     pub failures: Spread,
     pub inserts: Spread,
     pub aligns: Spread,
+    /// Placements of parts whose reflection was certain, decided face up.
+    pub align_reflections: Spread,
+    /// Placements of parts stood on their likelier end.
+    pub places: Spread,
     pub flips: Spread,
     pub caught: Spread,
     /// Incorrect insertions over all insertions, with the two-sided 95 % Clopper–Pearson
@@ -72,6 +76,8 @@ impl Summary {
             failures: Spread::of(eps.clone().map(|e| e.failures)),
             inserts: Spread::of(eps.clone().map(|e| e.inserts)),
             aligns: Spread::of(eps.clone().map(|e| e.aligns)),
+            align_reflections: Spread::of(eps.clone().map(|e| e.align_reflections)),
+            places: Spread::of(eps.clone().map(|e| e.places)),
             flips: Spread::of(eps.clone().map(|e| e.flips)),
             caught: Spread::of(eps.map(|e| e.caught)),
             incorrect_rate: (n > 0).then(|| {
@@ -87,7 +93,7 @@ impl Summary {
 
     /// The Markdown header of [`Summary::markdown_row`].
     pub fn markdown_header() -> String {
-        "| strategy | episodes reaching K | grasps | incorrect insertions | failures | inserts | aligns | flips | caught in hand | incorrect / insertions (95 % CI) |\n|---|---|---|---|---|---|---|---|---|---|".into()
+        "| strategy | episodes reaching K | grasps | incorrect insertions | failures | inserts | aligns | aligns on reflection | places | flips | caught in hand | incorrect / insertions (95 % CI) |\n|---|---|---|---|---|---|---|---|---|---|---|---|".into()
     }
 
     /// One row: per-episode mean (range) of each count, and the pooled rate.
@@ -105,7 +111,7 @@ impl Summary {
                 )
             });
         format!(
-            "| {} | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             self.strategy,
             self.done,
             self.episodes,
@@ -114,6 +120,8 @@ impl Summary {
             self.failures.cell(),
             self.inserts.cell(),
             self.aligns.cell(),
+            self.align_reflections.cell(),
+            self.places.cell(),
             self.flips.cell(),
             self.caught.cell(),
             rate

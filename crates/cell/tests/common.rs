@@ -1,6 +1,6 @@
 use std::path::PathBuf;
 
-use opde_cell::{CellConfig, Estimator, Gripper, Insertability};
+use opde_cell::{CellConfig, Contender, Estimator, Gripper, Insertability, Scorer, StrategyKind};
 use opde_synth::bin::BinConfig;
 use opde_synth::camera::CameraConfig;
 use opde_synth::noise::NoiseConfig;
@@ -39,4 +39,22 @@ pub fn shipped(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../models")
         .join(name)
+}
+
+/// `scorer` under the paper's strategy (a baseline when the scorer is), named by the scorer.
+pub fn paper(scorer: Scorer<'_>) -> Contender<'_> {
+    Contender {
+        name: scorer.name().into(),
+        strategy: StrategyKind::Paper,
+        scorer,
+    }
+}
+
+/// `scorer` under the distribution strategy.
+pub fn distribution(scorer: Scorer<'_>) -> Contender<'_> {
+    Contender {
+        name: "distribution".into(),
+        strategy: StrategyKind::Distribution,
+        scorer,
+    }
 }

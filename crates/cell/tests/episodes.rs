@@ -2,19 +2,21 @@
 //! budget, the strategy blind to the truth, and determinism for a seed.
 
 use opde_cell::{
-    ActionKind, Cell, Episode, Insertability, Scorer, StepResult, Stop, Strategy, run_episode,
+    ActionKind, Cell, Contender, Episode, Insertability, Scorer, StepResult, Stop, Strategy,
+    StrategyKind, run_episode,
 };
 use opde_geom::CandidateGrid;
 use opde_model::{Predictor, device_by_name};
 use opde_synth::object::SynthObject;
 
-use crate::common::{perfect, shipped, tiny};
+use crate::common::{distribution, paper, perfect, shipped, tiny};
 
-fn baseline(window_deg: Option<f32>) -> Scorer<'static> {
-    Scorer::AsEstimated {
+fn baseline(window_deg: Option<f32>) -> Contender<'static> {
+    paper(Scorer::AsEstimated {
         window_deg,
+        tolerance_deg: None,
         grid: CandidateGrid::default(),
-    }
+    })
 }
 
 fn kinds(ep: &Episode) -> Vec<ActionKind> {
@@ -87,10 +89,16 @@ fn a_policy_that_is_never_certain_flips_until_its_budget() {
         .expect("rules")
         .remove(0);
     assert!(!rule.decides());
-    let scorer = Scorer::Distribution {
+    let reflection_rule = predictor
+        .meta()
+        .rules(&["reflection"], 15.0, None)
+        .expect("rules")
+        .remove(0);
+    let scorer = paper(Scorer::Distribution {
         predictor: &predictor,
         rule,
-    };
+        reflection_rule,
+    });
     let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
     config.grasp_budget = 3;
     let ep = run_episode(&object, config, &scorer, 5, false, |_, _| {}).expect("runs");
@@ -108,7 +116,7 @@ fn scrambling_the_truth_after_the_drop_leaves_the_chosen_action_unchanged() {
     let object = SynthObject::load("builtin:object-1", 1).expect("built in");
     let config = tiny(5, Insertability::Lying { max_deg: 30.0 });
     let grid = CandidateGrid::default();
-    let scorer = baseline(None);
+    let scorer = baseline(None).scorer;
     let mut cell = Cell::new(&object, config, grid, 8).expect("drops");
     let obs = cell.observe().expect("observes");
     assert!(!obs.detections.is_empty());
@@ -118,13 +126,29 @@ fn scrambling_the_truth_after_the_drop_leaves_the_chosen_action_unchanged() {
         .map(|d| scorer.believe(&obs.cloud, &d.cam_from_obj_init, &object.spec.frame(), 0))
         .collect::<Result<_, _>>()
         .expect("believes");
+    // Both kinds, on the baseline's beliefs (everything certain) and on beliefs where only the
+    // ends are known (so the distribution strategy re-places).
+    let frame = object.spec.frame();
+    let ends_only: Vec<_> = obs
+        .detections
+        .iter()
+        .map(|d| {
+            let mut b = opde_cell::Belief::uncertain("test".into(), &d.cam_from_obj_init, &frame);
+            b.reflection_mass = [0.7, 0.3];
+            b
+        })
+        .collect();
     let choose = |cell: &Cell| {
-        Strategy::new(config.insertability, config.gripper, 99).choose(
-            &obs,
-            &beliefs,
-            &cell.geometry(),
-            config.bin.inner_mm,
-        )
+        [StrategyKind::Paper, StrategyKind::Distribution].map(|kind| {
+            [&beliefs, &ends_only].map(|beliefs| {
+                Strategy::new(kind, config.insertability, config.gripper, 99).choose(
+                    &obs,
+                    beliefs,
+                    &cell.geometry(),
+                    config.bin.inner_mm,
+                )
+            })
+        })
     };
     let before = choose(&cell);
     let truth = cell.truth();
@@ -136,7 +160,7 @@ fn scrambling_the_truth_after_the_drop_leaves_the_chosen_action_unchanged() {
     cell.set_truth(&scrambled);
     assert_ne!(cell.truth(), truth);
     assert_eq!(choose(&cell), before);
-    assert!(before.is_some());
+    assert!(before.iter().flatten().all(|a| a.is_some()));
 }
 
 #[test]
@@ -210,8 +234,139 @@ fn regression_the_judge_tested_the_approach_at_the_true_top() {
             world_from_obj_believed: believed,
             release: None,
             confidence: 0.0,
+            then: None,
         };
         assert_ne!(cell.grasp_fails(&action), Some("occluded"), "detection {d}");
     }
     assert!(free >= 5, "{free} free-looking detections");
+}
+
+/// Issue 32: a part lying on its side whose reflection is certain (its pose is not) is the
+/// distribution strategy's choice over parts that know nothing, and is stood up the right way:
+/// its decided face up, on the open floor, insertable.
+#[test]
+fn a_part_lying_on_its_side_with_a_certain_reflection_is_stood_up_the_right_way() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let mut config = tiny(6, Insertability::Upright { max_deg: 20.0 });
+    config.estimator = perfect();
+    let frame = object.spec.frame();
+    let mut tried = 0;
+    for seed in 1..20 {
+        let mut cell = Cell::new(&object, config, CandidateGrid::default(), seed).expect("drops");
+        let obs = cell.observe().expect("observes");
+        let world_from_cam = obs.cam_from_world.inverse();
+        let geometry = cell.geometry();
+        // Nothing known about any part but one lying down whose approach is free: its end.
+        let lying = obs.detections.iter().position(|d| {
+            let world_from_obj = world_from_cam * d.cam_from_obj_init;
+            opde_cell::axis_world(&world_from_obj, &frame).z.abs() < 0.3
+                && geometry.approach_free(&world_from_obj, &obs.view(), &config.gripper)
+        });
+        let Some(lying) = lying else { continue };
+        tried += 1;
+        let beliefs: Vec<_> = obs
+            .detections
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let mut b =
+                    opde_cell::Belief::uncertain("test".into(), &d.cam_from_obj_init, &frame);
+                if i == lying {
+                    b.reflection_mass = [1.0, 0.0];
+                    b.reflection_certain = Some(0);
+                }
+                b
+            })
+            .collect();
+        let mut strategy = Strategy::new(
+            StrategyKind::Distribution,
+            config.insertability,
+            config.gripper,
+            seed,
+        );
+        let action = strategy
+            .choose(&obs, &beliefs, &geometry, config.bin.inner_mm)
+            .expect("an action");
+        assert_eq!(action.kind, ActionKind::AlignReflection, "seed {seed}");
+        assert_eq!(action.detection, lying);
+        assert!(action.then.is_none(), "a quarter turn is one placement");
+        let done = cell
+            .execute(&action, &obs, &beliefs[lying])
+            .expect("executes");
+        assert_eq!(
+            done.result,
+            StepResult::Aligned {
+                insertable_now: true
+            },
+            "seed {seed}: the part stands with its decided face up"
+        );
+        if tried == 3 {
+            return;
+        }
+    }
+    panic!("only {tried} bins had a free lying part");
+}
+
+/// Issue 32: the distribution strategy with a rule that never decides (object-1's pose rule is
+/// not certified) still ends within its budget, having inserted nothing.
+#[test]
+fn a_never_certain_policy_ends_within_its_budget_under_the_distribution_strategy() {
+    let object = SynthObject::load("builtin:object-1", 1).expect("built in");
+    let predictor = Predictor::load(&shipped("object-1"), &device_by_name("cpu").expect("cpu"))
+        .expect("the shipped model");
+    let rules = |label| {
+        predictor
+            .meta()
+            .rules(&[label], 15.0, None)
+            .expect("rules")
+            .remove(0)
+    };
+    let contender = distribution(Scorer::Distribution {
+        predictor: &predictor,
+        rule: rules("pose"),
+        reflection_rule: rules("reflection"),
+    });
+    let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
+    config.grasp_budget = 4;
+    let ep = run_episode(&object, config, &contender, 5, false, |_, _| {}).expect("runs");
+    assert_eq!(ep.stop, Stop::Budget);
+    assert_eq!(ep.grasps, 4);
+    assert_eq!(
+        ep.inserts + ep.correct + ep.incorrect,
+        0,
+        "{:?}",
+        kinds(&ep)
+    );
+}
+
+/// Issue 32: the distribution strategy on the shipped object-2 model runs the same episode for
+/// the same seed (its placements, follow-ups and spots included).
+#[test]
+fn the_distribution_strategy_runs_the_same_episode_for_the_same_seed() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let predictor = Predictor::load(&shipped("object-2"), &device_by_name("cpu").expect("cpu"))
+        .expect("the shipped model");
+    let rules = |label| {
+        predictor
+            .meta()
+            .rules(&[label], 15.0, None)
+            .expect("rules")
+            .remove(0)
+    };
+    let contender = distribution(Scorer::Distribution {
+        predictor: &predictor,
+        rule: rules("pose"),
+        reflection_rule: rules("reflection"),
+    });
+    let mut config = tiny(6, Insertability::Upright { max_deg: 20.0 });
+    config.grasp_budget = 5;
+    let run = || {
+        let mut ep = run_episode(&object, config, &contender, 4, false, |_, _| {}).expect("runs");
+        ep.seconds = 0.0;
+        ep.steps.iter_mut().for_each(|s| s.seconds = 0.0);
+        ep
+    };
+    let a = run();
+    assert_eq!(a, run());
+    assert_eq!(a.grasps, a.steps.len());
 }

@@ -135,6 +135,7 @@ fn the_judge_of_an_insertion_wants_the_decided_reflection_and_revolution() {
     // The reflection task: any revolution, not the other end.
     let reflection = Scorer::AsEstimated {
         window_deg: None,
+        tolerance_deg: None,
         grid,
     };
     let b = certain(&reflection, &init, &f);
@@ -144,6 +145,7 @@ fn the_judge_of_an_insertion_wants_the_decided_reflection_and_revolution() {
     // The pose task with a 15° window centred on the estimate: ±7 bins.
     let pose = Scorer::AsEstimated {
         window_deg: Some(15.0),
+        tolerance_deg: None,
         grid,
     };
     let b = certain(&pose, &init, &f);
@@ -152,16 +154,79 @@ fn the_judge_of_an_insertion_wants_the_decided_reflection_and_revolution() {
     assert!(!insertion_correct(&b, &revolved(9.0), &grid, &f));
     assert!(!insertion_correct(&b, &flipped, &grid, &f));
     // An uncertain belief is never right to insert.
-    let unsure = Belief {
-        outcome: opde_eval::Outcome::Uncertain {
-            reason: "test".into(),
-            best_mass: 0.5,
-        },
-        confidence: 0.5,
-        cam_from_obj: init,
-        halves: opde_geom::refine::AxisHalves::unrefined(&init, &f),
-    };
+    let unsure = Belief::uncertain("test".into(), &init, &f);
     assert!(!insertion_correct(&unsure, &init, &grid, &f));
+}
+
+/// The task rule's judge is the fixture's: the true revolution, not rounded to a bin, within
+/// ±N° of the commanded one (the decided window's centre), and the decided end.
+#[test]
+fn the_task_rules_judge_measures_the_true_revolution_against_the_tolerance() {
+    let grid = CandidateGrid::default();
+    let f = frame();
+    let init = tilted(0.0);
+    let revolved = |deg: f32| init * f.revolve_obj(deg);
+    let window = opde_eval::Policy::Task {
+        tolerance_deg: 7.5,
+        tau: 0.9,
+    }
+    .window_deg_on(&grid);
+    assert_eq!(window, Some(15.0));
+    let task = Scorer::AsEstimated {
+        window_deg: window,
+        tolerance_deg: Some(7.5),
+        grid,
+    };
+    let b = certain(&task, &init, &f);
+    for (deg, right) in [
+        (0.0, true),
+        (7.4, true),
+        (-7.4, true),
+        (7.6, false),
+        (-7.6, false),
+    ] {
+        assert_eq!(
+            insertion_correct(&b, &revolved(deg), &grid, &f),
+            right,
+            "{deg}°"
+        );
+    }
+    assert!(!insertion_correct(&b, &(init * f.flip_obj()), &grid, &f));
+    // The bins' judge of the 15° window rounds first: 7.4° is bin 7, inside; 7.6° is bin 8.
+    let pose = Scorer::AsEstimated {
+        window_deg: Some(15.0),
+        tolerance_deg: None,
+        grid,
+    };
+    let b = certain(&pose, &init, &f);
+    assert!(insertion_correct(&b, &revolved(7.4), &grid, &f));
+    assert!(!insertion_correct(&b, &revolved(7.6), &grid, &f));
+}
+
+/// The shipped object-2's task rule at ±7.5° holds the certificate of its 15° window rule: the
+/// same decisions, so the same threshold; another tolerance was not certified.
+#[test]
+fn the_task_rule_at_the_windows_tolerance_takes_the_window_rules_certificate() {
+    let predictor = opde_model::Predictor::load(
+        &crate::common::shipped("object-2"),
+        &opde_model::device_by_name("cpu").expect("cpu"),
+    )
+    .expect("the shipped model");
+    let rules = predictor
+        .meta()
+        .rules(&["pose", "task:7.5", "task:3"], 15.0, None)
+        .expect("rules");
+    assert!(matches!(
+        rules[1].threshold,
+        opde_eval::Threshold::Certified { .. }
+    ));
+    assert_eq!(rules[1].tau(), rules[0].tau());
+    assert!(!rules[2].decides(), "{}", rules[2].describe());
+    assert!(
+        rules[2].describe().contains("task:3"),
+        "{}",
+        rules[2].describe()
+    );
 }
 
 /// The estimator's stated wrong rates are what its poses give under the cell's judge (20,000
@@ -193,6 +258,7 @@ fn the_estimators_wrong_rate_is_what_its_poses_give() {
     ] {
         let scorer = Scorer::AsEstimated {
             window_deg: window,
+            tolerance_deg: None,
             grid,
         };
         let n = 20_000;

@@ -110,9 +110,10 @@ pub struct CellArgs {
     /// Model folder (default for a built-in part: the shipped models/NAME).
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// The task an insertion needs: reflection or pose (reflection and revolution within
-    /// --window-deg). Default: pose for object-2, reflection otherwise.
-    #[arg(long)]
+    /// The task an insertion needs: reflection, pose (reflection and revolution within
+    /// --window-deg) or task:N (a fixture of ±N° of revolution: act when the probability the
+    /// insertion fails is at most the certified ε). Default: pose for object-2, else reflection.
+    #[arg(long, visible_alias = "policy")]
     pub task: Option<String>,
     /// Certainty threshold; by default the model's certified threshold for the task (an
     /// uncertified task decides nothing, so the strategy only flips). Named in the header.
@@ -121,13 +122,15 @@ pub struct CellArgs {
     /// Window of the pose task, degrees.
     #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
     pub window_deg: f32,
-    /// Which strategies to run: both, distribution (opde's) or baseline (the estimator's pose
-    /// as it is).
+    /// Strategies to run: both (distribution and baseline), all, or a comma list of
+    /// distribution (opde's, beyond act / re-orient), paper (opde's under the paper's strategy),
+    /// baseline (the estimator's pose as it is), baseline+check (with the in-hand check).
     #[arg(long, default_value = "both")]
     pub strategy: String,
     /// Give the baseline the previous system's in-hand check, catching this share of the wrong
     /// poses (1: every one): a second camera sees the part in the hand and a caught one is
-    /// dropped back (one grasp and one in-hand image spent). `--in-hand-check` alone: 1.
+    /// dropped back (one grasp and one in-hand image spent). `--in-hand-check` alone: 1; also
+    /// the rate of `baseline+check`.
     #[arg(long, num_args = 0..=1, default_missing_value = "1")]
     pub in_hand_check: Option<f32>,
     /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
@@ -660,9 +663,10 @@ pub struct SynthArgs {
     /// Distractor blocks per scene (rendered, not annotated): N or LO..HI.
     #[arg(long, default_value = "0")]
     pub distractors: String,
-    /// Noise of the test split: default (Zivid-like), none, or xK (the default sensor K times as
-    /// bad: Gaussian σ, edge drop-out, holes). Train scenes are written without noise (the
-    /// trainer adds it on the fly) unless --train-noise default.
+    /// Noise of the test split: default (Zivid-like), none, xK (the default sensor K times as
+    /// bad: Gaussian σ, edge drop-out, holes) or scale+P / scale-P (every depth P % too far /
+    /// near, the poses as annotated). Train scenes are written without noise (the trainer adds
+    /// it on the fly) unless --train-noise default.
     #[arg(long, default_value = "default")]
     pub noise: String,
     /// Noise of the train split: none or default.

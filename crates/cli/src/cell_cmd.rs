@@ -1,17 +1,14 @@
-//! `opde cell`: the bin-picking cell simulated (opde-cell) for a part and its model, both
+//! `opde cell`: the bin-picking cell simulated (opde-cell) for a part and its model, the
 //! strategies over the same seeded bins, the paper's bin-picking table, a strip per strategy.
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use opde_api::cell::{CellPlan, CellRequest};
-use opde_cell::{Episode, Panel, Scorer, Summary, binomial_two_sided, run_episode, write_strip};
+use opde_api::cell::{CellPlan, CellRequest, CellRules, Entry};
+use opde_cell::{Summary, binomial_two_sided};
 
 use crate::args::CellArgs;
 use crate::out::outln;
-
-/// Columns of a strip.
-const STRIP_COLUMNS: usize = 5;
 
 fn plan(a: &CellArgs) -> Result<CellPlan> {
     Ok(CellPlan::new(&CellRequest {
@@ -41,11 +38,14 @@ pub fn run(a: CellArgs) -> Result<()> {
         .with_context(|| format!("the cell needs a model of the part: {}", s.model.display()))?;
     model.check_object(&s.object.spec)?;
     let predictor = model.predictor();
-    let rule = predictor
-        .meta()
-        .rules(&[s.task.as_str()], a.window_deg, a.tau)?
-        .remove(0);
-    let window = (s.task == "pose").then_some(a.window_deg);
+    let meta = predictor.meta();
+    let rules = CellRules {
+        task: meta
+            .rules(&[s.task.as_str()], a.window_deg, a.tau)?
+            .remove(0),
+        reflection: meta.rules(&["reflection"], a.window_deg, None)?.remove(0),
+    };
+    let rule = &rules.task;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let c = &s.config;
@@ -59,7 +59,10 @@ pub fn run(a: CellArgs) -> Result<()> {
         s.model.display()
     );
     outln!("  task {}: {}", s.task, rule.describe());
-    outln!("  {}", opde_api::report::scoring_line(predictor.meta()));
+    if s.strategies.contains(&Entry::Distribution) && s.task != "reflection" {
+        outln!("  ends known by {}", rules.reflection.describe());
+    }
+    outln!("  {}", opde_api::report::scoring_line(meta));
     outln!(
         "  estimator: ends swapped {:.1} %, revolution locked {:.1} % (σ {}°) else uniform, noise {} mm / {}° / {}°",
         100.0 * c.estimator.wrong_reflection,
@@ -70,74 +73,43 @@ pub fn run(a: CellArgs) -> Result<()> {
         c.estimator.noise.twist_deg
     );
     outln!(
-        "  insertable: {}; top-down gripper, ±90° wrist, {} mm finger room; stop at {} correct insertions or {} grasps; bins seeds {}..={}{}",
+        "  insertable: {}; top-down gripper, ±90° wrist, release tilt ≤ 90°, {} mm finger room; stop at {} correct insertions or {} grasps; bins seeds {}..={}",
         c.insertability.describe(),
         c.gripper.finger_mm,
         c.insertions,
         c.grasp_budget,
         s.seeds.start,
         s.seeds.end - 1,
-        c.in_hand_check.map_or(String::new(), |r| format!(
-            "; baseline with an in-hand check catching {:.0} % of wrong poses",
-            100.0 * r
-        ))
     );
 
-    let episodes_total = s.strategies.len() as u64 * (s.seeds.end - s.seeds.start);
+    let bins = s.seeds.end - s.seeds.start;
     let bar = crate::out::bar(
-        episodes_total,
+        s.strategies.len() as u64 * bins,
         "{spinner} cell [{bar:30}] {pos}/{len} bins, ETA {eta}  {msg}",
     )?;
-    let mut all: Vec<(String, Vec<Episode>)> = Vec::new();
-    let mut strips = Vec::new();
-    for &strategy in &s.strategies {
-        let scorer = match strategy {
-            "distribution" => Scorer::Distribution {
-                predictor,
-                rule: rule.clone(),
-            },
-            _ => Scorer::AsEstimated {
-                window_deg: window,
-                grid: *predictor.grid(),
-            },
-        };
-        let mut episodes = Vec::new();
-        for seed in s.seeds.clone() {
-            let pictures = seed - s.seeds.start < s.pictures;
-            let mut panels: Vec<Panel> = Vec::new();
-            // The in-hand check is the previous system's hardware: the distribution strategy
-            // runs without it.
-            let mut config = *c;
-            if strategy == "distribution" {
-                config.in_hand_check = None;
-            }
-            let ep = run_episode(&s.object, config, &scorer, seed, pictures, |so_far, p| {
-                bar.set_message(format!(
-                    "{strategy}, bin {seed}: grasp {}, {} right, {} wrong insertions",
-                    so_far.grasps, so_far.correct, so_far.incorrect
-                ));
-                panels.extend(p);
-            })
-            .with_context(|| format!("{strategy}, bin seed {seed}"))?;
-            if !panels.is_empty() {
-                let path = a.out.join(format!("strip-{strategy}-seed{seed}.png"));
-                let heading = format!(
-                    "{} · {strategy} · bin seed {seed}: {} grasps, {} right, {} wrong insertions, {} failures",
-                    s.object.spec.name, ep.grasps, ep.correct, ep.incorrect, ep.failures
-                );
-                write_strip(&path, &heading, &panels, STRIP_COLUMNS)?;
-                strips.push(path);
-            }
-            episodes.push(ep);
-            bar.inc(1);
-        }
-        all.push((strategy.to_string(), episodes));
-    }
+    let run = s.run(
+        predictor,
+        &rules,
+        &a.out,
+        |entry, seed, so_far| {
+            bar.set_message(format!(
+                "{}, bin {seed}: grasp {}, {} right, {} wrong insertions",
+                entry.name(),
+                so_far.grasps,
+                so_far.correct,
+                so_far.incorrect
+            ))
+        },
+        || bar.inc(1),
+    )?;
     bar.finish_and_clear();
 
-    let summaries: Vec<Summary> = all.iter().map(|(n, e)| Summary::of(n, e)).collect();
+    let summaries: Vec<Summary> = run
+        .episodes
+        .iter()
+        .map(|(n, e)| Summary::of(n.name(), e))
+        .collect();
     outln!();
-    let bins = s.seeds.end - s.seeds.start;
     outln!(
         "{bins} bin{} per strategy, mean per bin (range); the rate pooled over all insertions:",
         if bins == 1 { "" } else { "s" }
@@ -149,7 +121,7 @@ pub fn run(a: CellArgs) -> Result<()> {
     if let Some(b) = summaries.iter().find(|x| x.strategy == "baseline") {
         let n = b.incorrect.total + b.correct.total;
         if n > 0 && c.in_hand_check.is_none() {
-            let p0 = c.estimator.wrong_rate(window);
+            let p0 = s.baseline_wrong_rate(rule, predictor);
             outln!(
                 "baseline vs its estimator: {} wrong in {n} insertions, expected rate {:.1} %: exact two-sided binomial p = {:.3}",
                 b.incorrect.total,
@@ -158,25 +130,26 @@ pub fn run(a: CellArgs) -> Result<()> {
             );
         }
     }
-    if let Some(d) = summaries.iter().find(|x| x.strategy == "distribution")
-        && d.inserts.total == 0
-    {
-        outln!(
-            "distribution: no pose was certain enough to insert ({}); the strategy flipped until its budget: re-orienting is what it does when in doubt",
-            rule.describe()
-        );
+    for d in summaries.iter().filter(|x| x.inserts.total == 0) {
+        if d.strategy == "distribution" || d.strategy == "paper" {
+            outln!(
+                "{}: no pose was certain enough to insert ({}); the strategy re-placed until its budget: re-orienting is what it does when in doubt",
+                d.strategy,
+                rule.describe()
+            );
+        }
     }
     let summary_path = a.out.join("summary.json");
     let json = serde_json::json!({ "config": c, "task": s.task, "rule": rule.describe(), "summaries": summaries });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
         .with_context(|| format!("{}: cannot write the summary", summary_path.display()))?;
     if let Some(path) = &a.json {
-        let steps: Vec<_> = all.iter().flat_map(|(_, e)| e).collect();
+        let steps: Vec<_> = run.episodes.iter().flat_map(|(_, e)| e).collect();
         std::fs::write(path, serde_json::to_string_pretty(&steps)?)
             .with_context(|| format!("{}: cannot write the step log", path.display()))?;
         outln!("step log: {}", path.display());
     }
-    for p in &strips {
+    for p in &run.strips {
         outln!("strip: {}", p.display());
     }
     outln!(

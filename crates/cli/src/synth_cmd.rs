@@ -32,16 +32,7 @@ fn parse_range(text: &str, flag: &str) -> Result<(usize, usize)> {
 }
 
 fn parse_noise(text: &str, flag: &str) -> Result<NoiseConfig> {
-    match text {
-        "default" => Ok(NoiseConfig::default()),
-        "none" => Ok(NoiseConfig::none()),
-        x => match x.strip_prefix('x').map(str::parse::<f32>) {
-            Some(Ok(k)) if k > 0.0 && k <= 10.0 => Ok(NoiseConfig::default().scaled(k)),
-            _ => bail!(
-                "{flag} {x:?}: expected default, none or xK (the default sensor K times as bad, 0 < K ≤ 10)"
-            ),
-        },
-    }
+    NoiseConfig::from_name(text).map_err(|e| anyhow::anyhow!("{flag} {e}"))
 }
 
 fn parse_bin(text: &str) -> Result<BinConfig> {

@@ -1227,14 +1227,23 @@ fn catalogue() -> Vec<Case> {
             vec![],
             &["cell", "--task", "spin", "--out", "{dir}/cell"],
             Refused,
-            &["--task must be reflection or pose"],
+            &["--task must be reflection, pose or task:N"],
         ),
         case(
             "cell_unknown_strategy",
             vec![],
-            &["cell", "--strategy", "all", "--out", "{dir}/cell"],
+            &["cell", "--strategy", "best", "--out", "{dir}/cell"],
             Refused,
-            &["--strategy must be both, distribution or baseline"],
+            &[
+                "--strategy must be both, all, or a comma list of distribution, paper, baseline, baseline+check",
+            ],
+        ),
+        case(
+            "cell_task_tolerance_out_of_range",
+            vec![],
+            &["cell", "--policy", "task:0", "--out", "{dir}/cell"],
+            Refused,
+            &["--task must be reflection, pose or task:N"],
         ),
         case(
             "cell_insertable_unparsable",

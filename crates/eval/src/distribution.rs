@@ -152,7 +152,11 @@ impl PoseDistribution {
 
     /// The run of `⌈w/step⌉` consecutive bins within one half holding the most mass (DESIGN.md).
     pub fn best_window(&self, window_deg: f32) -> Window {
-        let len = self.window_bins(window_deg);
+        self.best_window_of(self.window_bins(window_deg))
+    }
+
+    /// The run of `len` consecutive bins within one half holding the most mass.
+    pub fn best_window_of(&self, len: u32) -> Window {
         let mut best = Window {
             reflection: 0,
             start: 0,

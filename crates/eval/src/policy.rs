@@ -26,6 +26,23 @@ pub enum Policy {
         tau: f32,
         window_deg: f32,
     },
+    /// The paper's acceptable uncertainty from the task: act when the probability that an
+    /// insertion into a fixture of ±`tolerance_deg` of revolution fails (the wrong reflection,
+    /// or a revolution off the commanded one by more than the tolerance) is at most 1 − τ. The
+    /// success mass counts only the bins wholly inside the tolerance ([`task_window_bins`]), so
+    /// a decision right on the grid is right to within the tolerance; the commanded revolution
+    /// is the decided window's centre. `task:7.5` on the 1° grid decides exactly as the pose
+    /// rule's 15° window.
+    Task { tolerance_deg: f32, tau: f32 },
+}
+
+/// The bins a task rule of ±`tolerance_deg` counts as success about a commanded bin: those
+/// whose every angle lies within the tolerance of the commanded bin's centre, `2k + 1` with
+/// `k = ⌊tolerance / step − ½⌋` (a true revolution rounds to its nearest bin, so it lies within
+/// half a step of it). `None` when the tolerance is under half a step: no bin is wholly inside.
+pub fn task_window_bins(grid: &opde_geom::CandidateGrid, tolerance_deg: f32) -> Option<u32> {
+    let k = (tolerance_deg / grid.step_deg() - 0.5 + 1e-4).floor();
+    (k >= 0.0).then(|| (2 * k as u32 + 1).min(grid.revolutions()))
 }
 
 /// What a policy concludes.
@@ -102,8 +119,9 @@ impl Policy {
         }
     }
 
-    /// A policy by name: `reflection`, `pose`, `N-fold` or `N-fold+reflection` (as [`label`]
-    /// writes them), with τ and the window w in degrees (unused by `reflection`).
+    /// A policy by name: `reflection`, `pose`, `N-fold`, `N-fold+reflection` or `task:N` (±N°
+    /// of revolution; as [`label`] writes them), with τ and the window w in degrees (used by
+    /// `pose` and the n-fold rules).
     ///
     /// [`label`]: Self::label
     pub fn from_name(name: &str, tau: f32, window_deg: f32) -> Result<Self, EvalError> {
@@ -111,6 +129,10 @@ impl Policy {
         Ok(match name {
             "reflection" => Policy::Reflection { tau },
             "pose" => Policy::Pose { tau, window_deg },
+            _ if name.starts_with("task:") => Policy::Task {
+                tolerance_deg: name["task:".len()..].parse().map_err(|_| unknown())?,
+                tau,
+            },
             _ => {
                 let (fold, with_reflection) = match name.strip_suffix("+reflection") {
                     Some(f) => (f, true),
@@ -135,6 +157,7 @@ impl Policy {
         match self {
             Policy::Reflection { .. } => "reflection".into(),
             Policy::Pose { .. } => "pose".into(),
+            Policy::Task { tolerance_deg, .. } => format!("task:{tolerance_deg}"),
             Policy::NFold {
                 n, with_reflection, ..
             } => {
@@ -150,6 +173,16 @@ impl Policy {
         let (tau, window) = match *self {
             Policy::Reflection { tau } => (tau, None),
             Policy::Pose { tau, window_deg } => (tau, Some(window_deg)),
+            Policy::Task { tolerance_deg, tau } => {
+                if !(tolerance_deg.is_finite() && tolerance_deg > 0.0 && tolerance_deg <= 180.0) {
+                    return Err(EvalError::OutOfRange {
+                        what: "the task's tolerance",
+                        range: "(0, 180] degrees",
+                        got: tolerance_deg,
+                    });
+                }
+                (tau, None)
+            }
             Policy::NFold {
                 n, tau, window_deg, ..
             } => {
@@ -208,6 +241,29 @@ impl Policy {
                             "the best {window_deg}° window holds only {:.1} % (τ = {:.1} %)",
                             w.mass * 100.0,
                             tau * 100.0
+                        ),
+                        best_mass: w.mass,
+                    }
+                }
+            }
+            Policy::Task { tolerance_deg, tau } => {
+                let Some(len) = task_window_bins(d.grid(), tolerance_deg) else {
+                    return Err(EvalError::OutOfRange {
+                        what: "the task's tolerance",
+                        range: "at least half a grid step",
+                        got: tolerance_deg,
+                    });
+                };
+                let w = d.best_window_of(len);
+                let fail = 1.0 - w.mass;
+                if w.mass >= tau {
+                    Outcome::Certain(Decision::Pose { window: w })
+                } else {
+                    Outcome::Uncertain {
+                        reason: format!(
+                            "an insertion within ±{tolerance_deg}° would fail with probability {:.1} % (ε = {:.1} %)",
+                            fail * 100.0,
+                            (1.0 - tau) * 100.0
                         ),
                         best_mass: w.mass,
                     }

@@ -118,27 +118,42 @@ impl Outcome {
 impl Policy {
     pub fn tau(&self) -> f32 {
         match *self {
-            Policy::Reflection { tau } | Policy::Pose { tau, .. } | Policy::NFold { tau, .. } => {
-                tau
-            }
+            Policy::Reflection { tau }
+            | Policy::Pose { tau, .. }
+            | Policy::NFold { tau, .. }
+            | Policy::Task { tau, .. } => tau,
         }
     }
 
     /// The same rule at another threshold.
     pub fn with_tau(mut self, t: f32) -> Self {
         match &mut self {
-            Policy::Reflection { tau } | Policy::Pose { tau, .. } | Policy::NFold { tau, .. } => {
-                *tau = t
-            }
+            Policy::Reflection { tau }
+            | Policy::Pose { tau, .. }
+            | Policy::NFold { tau, .. }
+            | Policy::Task { tau, .. } => *tau = t,
         }
         self
     }
 
-    /// The window of a windowed rule (`None` for the reflection rule).
+    /// The window of a windowed rule (`None` for the reflection rule, and for the task rule,
+    /// whose window depends on the grid: [`Policy::window_deg_on`]).
     pub fn window_deg(&self) -> Option<f32> {
         match *self {
-            Policy::Reflection { .. } => None,
+            Policy::Reflection { .. } | Policy::Task { .. } => None,
             Policy::Pose { window_deg, .. } | Policy::NFold { window_deg, .. } => Some(window_deg),
+        }
+    }
+
+    /// The window the rule decides on `grid`, degrees: a task rule's wholly-inside bins
+    /// ([`crate::policy::task_window_bins`]), else [`Policy::window_deg`].
+    pub fn window_deg_on(&self, grid: &opde_geom::CandidateGrid) -> Option<f32> {
+        match *self {
+            Policy::Task { tolerance_deg, .. } => {
+                crate::policy::task_window_bins(grid, tolerance_deg)
+                    .map(|len| len as f32 * grid.step_deg())
+            }
+            _ => self.window_deg(),
         }
     }
 }

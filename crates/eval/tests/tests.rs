@@ -3,3 +3,4 @@ mod certify;
 mod plot;
 mod policies;
 mod rules;
+mod task_rule;

@@ -125,6 +125,24 @@ impl CandidateGrid {
         cam_from_obj_gt: &Pose,
         frame: &SymmetryFrame,
     ) -> Bin {
+        let (reflection, twist_deg) =
+            self.ground_truth_twist(cam_from_obj_init, cam_from_obj_gt, frame);
+        let n = self.revolutions as i64;
+        let a = ((twist_deg / self.step_deg).round() as i64).rem_euclid(n);
+        Bin {
+            reflection,
+            revolution: a as u32,
+        }
+    }
+
+    /// The true reflection and revolution of `cam_from_obj_gt` seen from `cam_from_obj_init`,
+    /// the revolution in degrees before it is rounded to a bin ([`Self::ground_truth_bin`]).
+    pub fn ground_truth_twist(
+        &self,
+        cam_from_obj_init: &Pose,
+        cam_from_obj_gt: &Pose,
+        frame: &SymmetryFrame,
+    ) -> (u8, f32) {
         let obj_from_sym = frame.obj_from_sym();
         let d =
             obj_from_sym.inverse() * cam_from_obj_init.inverse() * cam_from_obj_gt * obj_from_sym;
@@ -133,12 +151,9 @@ impl CandidateGrid {
             &Vector3::y_axis(),
             -(reflection as f32) * std::f32::consts::PI,
         );
-        let twist_deg = twist_about_z(&(unflip * d.rotation)).to_degrees();
-        let n = self.revolutions as i64;
-        let a = ((twist_deg / self.step_deg).round() as i64).rem_euclid(n);
-        Bin {
+        (
             reflection,
-            revolution: a as u32,
-        }
+            twist_about_z(&(unflip * d.rotation)).to_degrees(),
+        )
     }
 }

@@ -25,21 +25,18 @@ impl ModelMeta {
         tau: Option<f32>,
     ) -> Result<Vec<Rule>, EvalError> {
         // The model's own grid: a window or fold is checked against the bins it will cover.
-        let revolutions = opde_geom::CandidateGrid::new(self.config.grid_step_deg)
-            .map_or(opde_geom::CandidateGrid::default().revolutions(), |g| {
-                g.revolutions()
-            });
+        let grid = opde_geom::CandidateGrid::new(self.config.grid_step_deg).unwrap_or_default();
         labels
             .iter()
             .map(|label| {
                 let policy = Policy::from_name(label, tau.unwrap_or(DEFAULT_TAU), window_deg)?;
-                policy.validate(revolutions)?;
-                Ok(self.rule_for(policy, tau.is_some()))
+                policy.validate(grid.revolutions())?;
+                Ok(self.rule_for(policy, tau.is_some(), &grid))
             })
             .collect()
     }
 
-    fn rule_for(&self, policy: Policy, tau_given: bool) -> Rule {
+    fn rule_for(&self, policy: Policy, tau_given: bool, grid: &opde_geom::CandidateGrid) -> Rule {
         let Some(cert) = &self.certification else {
             return Rule::given(policy);
         };
@@ -62,7 +59,15 @@ impl ModelMeta {
             return not("certified under other temperatures: rerun opde calibrate".into());
         }
         let label = policy.label();
-        let Some(r) = cert.rule(&label, policy.window_deg()) else {
+        // A task rule decides exactly as the pose rule whose window is its wholly-inside bins
+        // (`task:7.5` and the 15° window on the 1° grid): that certificate holds for it too.
+        let same_as_pose = || {
+            matches!(policy, Policy::Task { .. })
+                .then(|| policy.window_deg_on(grid))
+                .flatten()
+                .and_then(|w| cert.rule("pose", Some(w)))
+        };
+        let Some(r) = cert.rule(&label, policy.window_deg()).or_else(same_as_pose) else {
             let certified: Vec<String> = cert
                 .rules
                 .iter()

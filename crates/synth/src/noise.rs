@@ -32,6 +32,10 @@ pub struct NoiseConfig {
     /// Depth-scale jitter: probability and σ of the relative scale.
     pub scale_p: f32,
     pub scale_sigma: f32,
+    /// A miscalibrated sensor: the relative scale's offset from 1 whenever it is applied
+    /// (0: none; 0.005 reads every depth 0.5 % too far).
+    #[serde(default)]
+    pub scale_bias: f32,
 }
 
 impl NoiseConfig {
@@ -52,6 +56,7 @@ impl NoiseConfig {
             half_plane_max_share: 0.0,
             scale_p: 0.0,
             scale_sigma: 0.0,
+            scale_bias: 0.0,
         }
     }
 
@@ -71,6 +76,50 @@ impl NoiseConfig {
 }
 
 impl NoiseConfig {
+    /// A sensor by name: `default` (Zivid-like), `none`, `xK` (the default sensor K times as
+    /// bad, 0 < K ≤ 10: [`Self::scaled`]) or `scale+P` / `scale-P` (the default sensor with
+    /// every depth read P % too far or too near, 0 < P ≤ 5: [`Self::scale_off`]).
+    pub fn from_name(name: &str) -> Result<Self, String> {
+        let bad = || {
+            format!(
+                "{name:?}: expected default, none, xK (the default sensor K times as bad, 0 < K ≤ 10) or scale+P / scale-P (every depth P % off, 0 < P ≤ 5)"
+            )
+        };
+        match name {
+            "default" => Ok(Self::default()),
+            "none" => Ok(Self::none()),
+            _ => {
+                if let Some(k) = name.strip_prefix('x') {
+                    let k: f32 = k.parse().map_err(|_| bad())?;
+                    return (k > 0.0 && k <= 10.0)
+                        .then(|| Self::default().scaled(k))
+                        .ok_or_else(bad);
+                }
+                let (sign, p) = match (name.strip_prefix("scale+"), name.strip_prefix("scale-")) {
+                    (Some(p), _) => (1.0, p),
+                    (_, Some(p)) => (-1.0, p),
+                    _ => return Err(bad()),
+                };
+                let p: f32 = p.trim_end_matches('%').parse().map_err(|_| bad())?;
+                (p > 0.0 && p <= 5.0)
+                    .then(|| Self::scale_off(sign * p / 100.0))
+                    .ok_or_else(bad)
+            }
+        }
+    }
+
+    /// The default sensor miscalibrated: every image's depth scale `1 + bias` (the jitter
+    /// replaced), so that every point lies `bias` of its depth off along its ray while the
+    /// annotated poses stay where the parts are (the shift suite's "depth scale off").
+    pub fn scale_off(bias: f32) -> Self {
+        Self {
+            scale_p: 1.0,
+            scale_sigma: 0.0,
+            scale_bias: bias,
+            ..Self::default()
+        }
+    }
+
     /// The sensor `k` times as bad (the shift suite's "sensor noise ×k"): the Gaussian σ, the
     /// share of edge pixels dropped (at most all) and the small-hole rate times `k`, large holes
     /// up to `k` times as many.
@@ -103,6 +152,7 @@ impl Default for NoiseConfig {
             half_plane_max_share: 0.3,
             scale_p: 0.5,
             scale_sigma: 0.002,
+            scale_bias: 0.0,
         }
     }
 }
@@ -122,7 +172,7 @@ pub fn apply_noise(
     let size = height as f32 / 1200.0;
     let mut factor = 1.0;
     if rng.random::<f32>() < cfg.scale_p {
-        let s = 1.0 + gaussian(rng, cfg.scale_sigma);
+        let s = 1.0 + cfg.scale_bias + gaussian(rng, cfg.scale_sigma);
         depth.iter_mut().filter(|z| **z > 0.0).for_each(|z| *z *= s);
         factor = s;
     }

@@ -142,3 +142,36 @@ fn a_sensor_k_times_as_bad_scales_sigma_edge_drop_and_holes_only() {
     assert_eq!(back, d);
     assert_eq!(d.scaled(1.0), d);
 }
+
+/// The shift suite's miscalibrated sensor (issue 27): `--noise scale+0.5` reads every image's
+/// depth 0.5 % too far (the jitter replaced by the bias), `scale-0.5` too near; names out of
+/// range are refused with what is accepted.
+#[test]
+fn a_depth_scale_off_by_half_a_percent_scales_every_image_by_exactly_that() {
+    let far = NoiseConfig::from_name("scale+0.5").expect("a name");
+    assert_eq!(far, NoiseConfig::scale_off(0.005));
+    assert_eq!(
+        NoiseConfig::from_name("scale-0.5%")
+            .expect("a name")
+            .scale_bias,
+        -0.005
+    );
+    assert_eq!(
+        NoiseConfig::from_name("x2").expect("a name"),
+        NoiseConfig::default().scaled(2.0)
+    );
+    assert_eq!(
+        NoiseConfig::from_name("none").expect("a name"),
+        NoiseConfig::none()
+    );
+    for bad in ["scale+0", "scale+9", "scale", "x0", "loud"] {
+        let e = NoiseConfig::from_name(bad).expect_err(bad);
+        assert!(e.contains("scale+P"), "{e}");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..5 {
+        let mut depth = vec![500.0f32; 64 * 48];
+        let factor = apply_noise(&mut depth, 64, 48, &far, &mut rng);
+        assert!((factor - 1.005).abs() < 1e-6, "{factor}");
+    }
+}

@@ -371,7 +371,7 @@ fn measures(p: &Prediction, rules: &[Rule], verdicts: &[Option<bool>]) -> String
     let fold = |f: fn(&opde_model::FitMeasure) -> f32| p.fits.iter().map(f).fold(0.0f32, f32::max);
     let best = rules
         .iter()
-        .find_map(|r| r.policy.window_deg())
+        .find_map(|r| r.policy.window_deg_on(d.grid()))
         .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
     let v = verdicts
         .iter()

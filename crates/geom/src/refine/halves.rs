@@ -100,17 +100,33 @@ impl AxisHalves {
         cam_from_obj_gt: &Pose,
         frame: &SymmetryFrame,
     ) -> Bin {
-        let base = |r: usize| {
-            let unflip = if r == 1 {
-                Isometry3::from_parts(Default::default(), flip().inverse())
-            } else {
-                Pose::identity()
-            };
-            self.cam_from_sym[r] * unflip * frame.sym_from_obj()
-        };
         let half = grid
-            .ground_truth_bin(&base(0), cam_from_obj_gt, frame)
+            .ground_truth_bin(&self.base(0, frame), cam_from_obj_gt, frame)
             .reflection as usize;
-        grid.ground_truth_bin(&base(half), cam_from_obj_gt, frame)
+        grid.ground_truth_bin(&self.base(half, frame), cam_from_obj_gt, frame)
+    }
+
+    /// The true reflection and revolution (degrees, not rounded to a bin) about these halves,
+    /// as [`Self::ground_truth_bin`] finds them.
+    pub fn ground_truth_twist(
+        &self,
+        grid: &CandidateGrid,
+        cam_from_obj_gt: &Pose,
+        frame: &SymmetryFrame,
+    ) -> (u8, f32) {
+        let half = grid
+            .ground_truth_bin(&self.base(0, frame), cam_from_obj_gt, frame)
+            .reflection as usize;
+        grid.ground_truth_twist(&self.base(half, frame), cam_from_obj_gt, frame)
+    }
+
+    /// Half `r` expressed as the pose whose half it is.
+    fn base(&self, r: usize, frame: &SymmetryFrame) -> Pose {
+        let unflip = if r == 1 {
+            Isometry3::from_parts(Default::default(), flip().inverse())
+        } else {
+            Pose::identity()
+        };
+        self.cam_from_sym[r] * unflip * frame.sym_from_obj()
     }
 }
