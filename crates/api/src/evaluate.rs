@@ -250,15 +250,26 @@ pub fn evaluate(
     }
     let n = s.pose_noise;
     let noise_warning = match &predictor.meta().certification {
-        Some(c) if c.pose_noise != n && s.rule.tau.is_none() => Some(format!(
-            "the thresholds were certified with initial-pose noise {} mm, {}° tilt, {}° twist, and this run draws {} mm, {}°, {}°: the certified precision holds for the noise it was certified under (certify with --pose-noise in opde calibrate)",
-            c.pose_noise.translation_mm,
-            c.pose_noise.tilt_deg,
-            c.pose_noise.twist_deg,
-            n.translation_mm,
-            n.tilt_deg,
-            n.twist_deg
-        )),
+        Some(c) if c.pose_noise != n && s.rule.tau.is_none() => {
+            let certified = c.pose_noise;
+            let gentler = n.translation_mm <= certified.translation_mm
+                && n.tilt_deg <= certified.tilt_deg
+                && n.twist_deg <= certified.twist_deg;
+            let consequence = if gentler {
+                "gentler than certified: the precision is expected to hold (a worse estimator's cases are harder), but it was proven for the certified noise"
+            } else {
+                "the certified precision holds for the noise it was certified under (certify with --pose-noise in opde calibrate)"
+            };
+            Some(format!(
+                "the thresholds were certified with initial-pose noise {} mm, {}° tilt, {}° twist, and this run draws {} mm, {}°, {}°: {consequence}",
+                certified.translation_mm,
+                certified.tilt_deg,
+                certified.twist_deg,
+                n.translation_mm,
+                n.tilt_deg,
+                n.twist_deg
+            ))
+        }
         _ => None,
     };
     if let Some(dir) = &s.dump_wrong {
