@@ -33,9 +33,14 @@ pub struct NoiseConfig {
     pub scale_p: f32,
     pub scale_sigma: f32,
     /// A miscalibrated sensor: the relative scale's offset from 1 whenever it is applied
-    /// (0: none; 0.005 reads every depth 0.5 % too far).
-    #[serde(default)]
+    /// (0: none; 0.005 reads every depth 0.5 % too far). Not written when 0, so a dataset's
+    /// `opde_synth.json` is byte for byte what it was before the setting existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub scale_bias: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl NoiseConfig {
