@@ -175,3 +175,16 @@ fn a_depth_scale_off_by_half_a_percent_scales_every_image_by_exactly_that() {
         assert!((factor - 1.005).abs() < 1e-6, "{factor}");
     }
 }
+
+/// Regression: adding `scale_bias` wrote `"scale_bias": 0.0` into every dataset's
+/// `opde_synth.json` and changed the seeded generator's bytes; a zero bias is not written, and a
+/// config without the key reads back with none.
+#[test]
+fn regression_a_zero_scale_bias_changed_every_datasets_bytes() {
+    let text = serde_json::to_string(&NoiseConfig::default()).expect("serialises");
+    assert!(!text.contains("scale_bias"), "{text}");
+    let back: NoiseConfig = serde_json::from_str(&text).expect("reads back");
+    assert_eq!(back, NoiseConfig::default());
+    let off = serde_json::to_string(&NoiseConfig::scale_off(0.005)).expect("serialises");
+    assert!(off.contains("\"scale_bias\":0.005"), "{off}");
+}
