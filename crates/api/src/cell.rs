@@ -219,26 +219,25 @@ impl CellPlan {
     /// The baseline's pose decision for the task: the estimator's pose as the decided window
     /// (`None`: the reflection task), and the task rule's tolerance.
     fn as_estimated(&self, rule: &Rule, predictor: &Predictor) -> Scorer<'static> {
-        let grid = *predictor.grid();
-        let tolerance_deg = match rule.policy {
-            Policy::Task { tolerance_deg, .. } => Some(tolerance_deg),
-            _ => None,
-        };
         Scorer::AsEstimated {
-            window_deg: (self.task != "reflection")
-                .then(|| rule.policy.window_deg_on(&grid))
-                .flatten(),
-            tolerance_deg,
-            grid,
+            window_deg: self.task_window(rule, predictor),
+            tolerance_deg: rule.policy.tolerance_deg(),
+            grid: *predictor.grid(),
         }
     }
 
     /// The estimator's wrong rate per task: what a pose taken as it is gets wrong.
     pub fn baseline_wrong_rate(&self, rule: &Rule, predictor: &Predictor) -> f64 {
-        let window = (self.task != "reflection")
+        self.config
+            .estimator
+            .wrong_rate(self.task_window(rule, predictor))
+    }
+
+    /// The window an insertion's revolution must fall in (`None`: the reflection task).
+    fn task_window(&self, rule: &Rule, predictor: &Predictor) -> Option<f32> {
+        (self.task != "reflection")
             .then(|| rule.policy.window_deg_on(predictor.grid()))
-            .flatten();
-        self.config.estimator.wrong_rate(window)
+            .flatten()
     }
 
     /// Runs every strategy over every bin; the first `pictures` bins of each are drawn as a

@@ -272,12 +272,6 @@ impl<'a> Cell<'a> {
             .collect()
     }
 
-    /// `world_from_obj` of the part behind a detection of the last observation (the truth; for
-    /// tests and diagnostics).
-    pub fn detection_truth(&self, detection: usize) -> Option<Pose> {
-        self.sources.get(detection).map(|&i| self.pile.pose(i))
-    }
-
     /// Moves every part in the bin to the given poses (the truth scrambled, for the test that
     /// the strategy never reads it).
     pub fn set_truth(&mut self, poses: &[Pose]) {

@@ -49,8 +49,7 @@ impl Belief {
             cam_from_obj: *cam_from_obj_init,
             reflection_mass: [0.5, 0.5],
             reflection_certain: None,
-            cam_from_obj_by_reflection: [0, 1]
-                .map(|r| halves.cam_from_sym[r] * frame.sym_from_obj()),
+            cam_from_obj_by_reflection: half_poses(&halves, frame),
             halves,
             tolerance_deg: None,
         }
@@ -121,8 +120,7 @@ impl Scorer<'_> {
                     cam_from_obj: *cam_from_obj_init,
                     reflection_mass: [1.0, 0.0],
                     reflection_certain: Some(0),
-                    cam_from_obj_by_reflection: [0, 1]
-                        .map(|r| halves.cam_from_sym[r] * frame.sym_from_obj()),
+                    cam_from_obj_by_reflection: half_poses(&halves, frame),
                     halves,
                     tolerance_deg: *tolerance_deg,
                 })
@@ -142,19 +140,9 @@ impl Scorer<'_> {
                 };
                 let outcome = rule.decide(&d)?;
                 let confidence = outcome.confidence();
-                let most_likely = |reflection: u8| {
-                    let half = d.half(reflection);
-                    let a = (0..half.len())
-                        .max_by(|&i, &j| half[i].total_cmp(&half[j]))
-                        .unwrap_or(0);
-                    Bin {
-                        reflection,
-                        revolution: a as u32,
-                    }
-                };
                 let bin = match &outcome {
                     Outcome::Certain(Decision::Reflection { reflection, .. }) => {
-                        most_likely(*reflection)
+                        d.most_likely_in(*reflection)
                     }
                     Outcome::Certain(Decision::Pose { window }) => {
                         window.centre_bin(grid.revolutions())
@@ -178,16 +166,19 @@ impl Scorer<'_> {
                     confidence,
                     reflection_mass: [d.reflection_mass(0), d.reflection_mass(1)],
                     reflection_certain,
-                    cam_from_obj_by_reflection: [0, 1].map(|r| pose_of(most_likely(r))),
-                    tolerance_deg: match rule.policy {
-                        opde_eval::Policy::Task { tolerance_deg, .. } => Some(tolerance_deg),
-                        _ => None,
-                    },
+                    cam_from_obj_by_reflection: [0, 1].map(|r| pose_of(d.most_likely_in(r))),
+                    tolerance_deg: rule.policy.tolerance_deg(),
                     halves,
                 })
             }
         }
     }
+}
+
+/// Each half's pose at revolution 0 (the part's pose if that end is the one its axis points
+/// out of).
+fn half_poses(halves: &AxisHalves, frame: &SymmetryFrame) -> [Pose; 2] {
+    [0, 1].map(|r| halves.cam_from_sym[r] * frame.sym_from_obj())
 }
 
 /// The grid's window of `window_deg` centred on revolution 0 of reflection 0: the

@@ -58,3 +58,27 @@ pub fn distribution(scorer: Scorer<'_>) -> Contender<'_> {
         scorer,
     }
 }
+
+/// A shipped model, on the CPU.
+pub fn shipped_predictor(name: &str) -> opde_model::Predictor {
+    let cpu = opde_model::device_by_name("cpu").expect("cpu");
+    opde_model::Predictor::load(&shipped(name), &cpu).expect("the shipped model")
+}
+
+/// A model's rule `label` at its certified threshold.
+pub fn certified_rule(predictor: &opde_model::Predictor, label: &str) -> opde_eval::Rule {
+    predictor
+        .meta()
+        .rules(&[label], 15.0, None)
+        .expect("rules")
+        .remove(0)
+}
+
+/// opde's beliefs with a model's certified `task` rule and reflection rule.
+pub fn opde_scorer<'a>(predictor: &'a opde_model::Predictor, task: &str) -> Scorer<'a> {
+    Scorer::Distribution {
+        predictor,
+        rule: certified_rule(predictor, task),
+        reflection_rule: certified_rule(predictor, "reflection"),
+    }
+}

@@ -6,10 +6,11 @@ use opde_cell::{
     StrategyKind, run_episode,
 };
 use opde_geom::CandidateGrid;
-use opde_model::{Predictor, device_by_name};
 use opde_synth::object::SynthObject;
 
-use crate::common::{distribution, paper, perfect, shipped, tiny};
+use crate::common::{
+    certified_rule, distribution, opde_scorer, paper, perfect, shipped_predictor, tiny,
+};
 
 fn baseline(window_deg: Option<f32>) -> Contender<'static> {
     paper(Scorer::AsEstimated {
@@ -80,25 +81,10 @@ fn a_certain_part_that_is_not_insertable_is_aligned_and_then_is() {
 #[test]
 fn a_policy_that_is_never_certain_flips_until_its_budget() {
     let object = SynthObject::load("builtin:object-1", 1).expect("built in");
-    let predictor = Predictor::load(&shipped("object-1"), &device_by_name("cpu").expect("cpu"))
-        .expect("the shipped model");
+    let predictor = shipped_predictor("object-1");
     // object-1's pose rule is not certified: it decides nothing.
-    let rule = predictor
-        .meta()
-        .rules(&["pose"], 15.0, None)
-        .expect("rules")
-        .remove(0);
-    assert!(!rule.decides());
-    let reflection_rule = predictor
-        .meta()
-        .rules(&["reflection"], 15.0, None)
-        .expect("rules")
-        .remove(0);
-    let scorer = paper(Scorer::Distribution {
-        predictor: &predictor,
-        rule,
-        reflection_rule,
-    });
+    assert!(!certified_rule(&predictor, "pose").decides());
+    let scorer = paper(opde_scorer(&predictor, "pose"));
     let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
     config.grasp_budget = 3;
     let ep = run_episode(&object, config, &scorer, 5, false, |_, _| {}).expect("runs");
@@ -312,20 +298,8 @@ fn a_part_lying_on_its_side_with_a_certain_reflection_is_stood_up_the_right_way(
 #[test]
 fn a_never_certain_policy_ends_within_its_budget_under_the_distribution_strategy() {
     let object = SynthObject::load("builtin:object-1", 1).expect("built in");
-    let predictor = Predictor::load(&shipped("object-1"), &device_by_name("cpu").expect("cpu"))
-        .expect("the shipped model");
-    let rules = |label| {
-        predictor
-            .meta()
-            .rules(&[label], 15.0, None)
-            .expect("rules")
-            .remove(0)
-    };
-    let contender = distribution(Scorer::Distribution {
-        predictor: &predictor,
-        rule: rules("pose"),
-        reflection_rule: rules("reflection"),
-    });
+    let predictor = shipped_predictor("object-1");
+    let contender = distribution(opde_scorer(&predictor, "pose"));
     let mut config = tiny(4, Insertability::Lying { max_deg: 30.0 });
     config.grasp_budget = 4;
     let ep = run_episode(&object, config, &contender, 5, false, |_, _| {}).expect("runs");
@@ -344,20 +318,8 @@ fn a_never_certain_policy_ends_within_its_budget_under_the_distribution_strategy
 #[test]
 fn the_distribution_strategy_runs_the_same_episode_for_the_same_seed() {
     let object = SynthObject::load("builtin:object-2", 1).expect("built in");
-    let predictor = Predictor::load(&shipped("object-2"), &device_by_name("cpu").expect("cpu"))
-        .expect("the shipped model");
-    let rules = |label| {
-        predictor
-            .meta()
-            .rules(&[label], 15.0, None)
-            .expect("rules")
-            .remove(0)
-    };
-    let contender = distribution(Scorer::Distribution {
-        predictor: &predictor,
-        rule: rules("pose"),
-        reflection_rule: rules("reflection"),
-    });
+    let predictor = shipped_predictor("object-2");
+    let contender = distribution(opde_scorer(&predictor, "pose"));
     let mut config = tiny(6, Insertability::Upright { max_deg: 20.0 });
     config.grasp_budget = 5;
     let run = || {

@@ -207,11 +207,7 @@ fn the_task_rules_judge_measures_the_true_revolution_against_the_tolerance() {
 /// same decisions, so the same threshold; another tolerance was not certified.
 #[test]
 fn the_task_rule_at_the_windows_tolerance_takes_the_window_rules_certificate() {
-    let predictor = opde_model::Predictor::load(
-        &crate::common::shipped("object-2"),
-        &opde_model::device_by_name("cpu").expect("cpu"),
-    )
-    .expect("the shipped model");
+    let predictor = crate::common::shipped_predictor("object-2");
     let rules = predictor
         .meta()
         .rules(&["pose", "task:7.5", "task:3"], 15.0, None)

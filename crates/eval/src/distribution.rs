@@ -136,6 +136,18 @@ impl PoseDistribution {
         self.grid.bin(i).expect("index within grid")
     }
 
+    /// The most probable bin within one reflection half (the first, on ties).
+    pub fn most_likely_in(&self, reflection: u8) -> Bin {
+        let half = self.half(reflection);
+        let a = (0..half.len())
+            .max_by(|&i, &j| half[i].total_cmp(&half[j]))
+            .unwrap_or(0);
+        Bin {
+            reflection,
+            revolution: a as u32,
+        }
+    }
+
     /// Mass of `len` consecutive bins from `start` in one half, wrapping.
     pub fn window_mass(&self, reflection: u8, start: u32, len: u32) -> f32 {
         let half = self.half(reflection);

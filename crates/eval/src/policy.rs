@@ -45,6 +45,19 @@ pub fn task_window_bins(grid: &opde_geom::CandidateGrid, tolerance_deg: f32) -> 
     (k >= 0.0).then(|| (2 * k as u32 + 1).min(grid.revolutions()))
 }
 
+/// A window rule's conclusion: certain when the window holds at least τ, else uncertain for
+/// the reason `why` gives.
+fn window_outcome(w: Window, tau: f32, why: impl FnOnce(&Window) -> String) -> Outcome {
+    if w.mass >= tau {
+        Outcome::Certain(Decision::Pose { window: w })
+    } else {
+        Outcome::Uncertain {
+            reason: why(&w),
+            best_mass: w.mass,
+        }
+    }
+}
+
 /// What a policy concludes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "kebab-case")]
@@ -232,19 +245,13 @@ impl Policy {
                 }
             }
             Policy::Pose { tau, window_deg } => {
-                let w = d.best_window(window_deg);
-                if w.mass >= tau {
-                    Outcome::Certain(Decision::Pose { window: w })
-                } else {
-                    Outcome::Uncertain {
-                        reason: format!(
-                            "the best {window_deg}° window holds only {:.1} % (τ = {:.1} %)",
-                            w.mass * 100.0,
-                            tau * 100.0
-                        ),
-                        best_mass: w.mass,
-                    }
-                }
+                window_outcome(d.best_window(window_deg), tau, |w| {
+                    format!(
+                        "the best {window_deg}° window holds only {:.1} % (τ = {:.1} %)",
+                        w.mass * 100.0,
+                        tau * 100.0
+                    )
+                })
             }
             Policy::Task { tolerance_deg, tau } => {
                 let Some(len) = task_window_bins(d.grid(), tolerance_deg) else {
@@ -254,20 +261,13 @@ impl Policy {
                         got: tolerance_deg,
                     });
                 };
-                let w = d.best_window_of(len);
-                let fail = 1.0 - w.mass;
-                if w.mass >= tau {
-                    Outcome::Certain(Decision::Pose { window: w })
-                } else {
-                    Outcome::Uncertain {
-                        reason: format!(
-                            "an insertion within ±{tolerance_deg}° would fail with probability {:.1} % (ε = {:.1} %)",
-                            fail * 100.0,
-                            (1.0 - tau) * 100.0
-                        ),
-                        best_mass: w.mass,
-                    }
-                }
+                window_outcome(d.best_window_of(len), tau, |w| {
+                    format!(
+                        "an insertion within ±{tolerance_deg}° would fail with probability {:.1} % (ε = {:.1} %)",
+                        (1.0 - w.mass) * 100.0,
+                        (1.0 - tau) * 100.0
+                    )
+                })
             }
             Policy::NFold {
                 n,

@@ -145,6 +145,14 @@ impl Policy {
         }
     }
 
+    /// The fixture tolerance of a task rule (±degrees of revolution; `None` for the others).
+    pub fn tolerance_deg(&self) -> Option<f32> {
+        match *self {
+            Policy::Task { tolerance_deg, .. } => Some(tolerance_deg),
+            _ => None,
+        }
+    }
+
     /// The window the rule decides on `grid`, degrees: a task rule's wholly-inside bins
     /// ([`crate::policy::task_window_bins`]), else [`Policy::window_deg`].
     pub fn window_deg_on(&self, grid: &opde_geom::CandidateGrid) -> Option<f32> {

@@ -2,20 +2,8 @@
 //! controls issue 12 asks for (a calibrated model's certified threshold meets its target on
 //! fresh data; an over-sharpened model's wrong decisions are not certified).
 
+use crate::common::Rng;
 use opde_eval::{ScoredCase, binomial_cdf, certify, clopper_pearson_lower, min_decisions};
-
-/// A small, seeded generator (SplitMix64), so the controls need no dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 /// Cases of a calibrated model: a confidence c, right with probability exactly c.
 fn calibrated(n: usize, rng: &mut Rng) -> Vec<ScoredCase> {

@@ -2,25 +2,9 @@
 //! rule when the tolerance is the window, and its certified threshold keeps the failure rate of
 //! the insertions it acts on within ε in at least 1 − α of seeded synthetic repeats.
 
+use crate::common::Rng;
 use opde_eval::{Decision, Outcome, Policy, PoseDistribution, ScoredCase, certify, score_case};
 use opde_geom::{Bin, CandidateGrid};
-
-/// A small, seeded generator (SplitMix64).
-struct Rng(u64);
-
-impl Rng {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next_f64() * n as f64) as usize).min(n - 1)
-    }
-}
 
 fn task(tolerance_deg: f32, tau: f32) -> Policy {
     Policy::from_name(&format!("task:{tolerance_deg}"), tau, 0.0).expect("a task rule")

@@ -1,5 +1,6 @@
 mod calibration;
 mod certify;
+mod common;
 mod plot;
 mod policies;
 mod rules;

@@ -127,6 +127,11 @@ impl CandidateGrid {
     ) -> Bin {
         let (reflection, twist_deg) =
             self.ground_truth_twist(cam_from_obj_init, cam_from_obj_gt, frame);
+        self.nearest_bin(reflection, twist_deg)
+    }
+
+    /// The bin of `reflection` nearest a revolution of `twist_deg` (wrapping at 360°).
+    pub fn nearest_bin(&self, reflection: u8, twist_deg: f32) -> Bin {
         let n = self.revolutions as i64;
         let a = ((twist_deg / self.step_deg).round() as i64).rem_euclid(n);
         Bin {

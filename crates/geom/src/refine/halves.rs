@@ -100,10 +100,8 @@ impl AxisHalves {
         cam_from_obj_gt: &Pose,
         frame: &SymmetryFrame,
     ) -> Bin {
-        let half = grid
-            .ground_truth_bin(&self.base(0, frame), cam_from_obj_gt, frame)
-            .reflection as usize;
-        grid.ground_truth_bin(&self.base(half, frame), cam_from_obj_gt, frame)
+        let (reflection, twist_deg) = self.ground_truth_twist(grid, cam_from_obj_gt, frame);
+        grid.nearest_bin(reflection, twist_deg)
     }
 
     /// The true reflection and revolution (degrees, not rounded to a bin) about these halves,
