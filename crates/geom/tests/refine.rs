@@ -442,3 +442,186 @@ fn the_depth_check_agrees_at_the_truth_and_sees_free_space_beside_the_part() {
     assert_eq!(nowhere.rays, 0);
     assert!(nowhere.median_abs_mm.is_infinite());
 }
+
+/// A pin (issue 27's object-1): a shaft of radius 3 mm and a head of radius 5 mm, symmetry
+/// frame, as (radius, z from, z to).
+const PIN: [(f32, f32, f32); 2] = [(3.0, -14.6, 11.4), (5.0, 11.4, 15.4)];
+
+/// The pin's body, its frame the symmetry frame.
+fn pin_body() -> RevolutionBody {
+    let profile = [
+        (0.0, PIN[0].1),
+        (PIN[0].0, PIN[0].1),
+        (PIN[0].0, PIN[0].2),
+        (PIN[1].0, PIN[1].1),
+        (PIN[1].0, PIN[1].2),
+        (0.0, PIN[1].2),
+    ];
+    let mesh = revolve_profile(&profile, 128);
+    RevolutionBody::new(&mesh, &SymmetryFrame::from_obj_from_sym(Pose::identity())).unwrap()
+}
+
+/// The exact view of coaxial cylinders `segments` (radius, z from, z to; symmetry frame) posed
+/// as `cam_from_sym` over a floor at [`FLOOR_MM`]: the first hit of any piece is the union's.
+fn render_segments(
+    cam_from_sym: &Pose,
+    segments: &[(f32, f32, f32)],
+) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>) {
+    let centre = PINHOLE.project(&(cam_from_sym * Point3::origin()));
+    let sym_from_cam = cam_from_sym.inverse();
+    let o = sym_from_cam * Point3::origin();
+    let (mut points, mut normals) = (Vec::new(), Vec::new());
+    for dv in -110..=110 {
+        for du in -110..=110 {
+            let (u, v) = (centre.x.round() + du as f32, centre.y.round() + dv as f32);
+            let ray = Vector3::new(
+                (u - PINHOLE.cx) / PINHOLE.fx,
+                (v - PINHOLE.cy) / PINHOLE.fy,
+                1.0,
+            );
+            let (mut best, mut normal) = (FLOOR_MM / ray.z, Vector3::new(0.0, 0.0, -1.0));
+            let d = sym_from_cam.rotation * ray;
+            for &(r, z0, z1) in segments {
+                let (a, b, c) = (
+                    d.x * d.x + d.y * d.y,
+                    2.0 * (o.x * d.x + o.y * d.y),
+                    o.x * o.x + o.y * o.y - r * r,
+                );
+                let disc = b * b - 4.0 * a * c;
+                if a > 1e-12 && disc >= 0.0 {
+                    let t = (-b - disc.sqrt()) / (2.0 * a);
+                    let p = o + d * t;
+                    if t > 0.0 && p.z >= z0 && p.z <= z1 && t < best {
+                        best = t;
+                        normal = cam_from_sym.rotation * Vector3::new(p.x, p.y, 0.0).normalize();
+                    }
+                }
+                for (cap, sign) in [(z0, -1.0f32), (z1, 1.0)] {
+                    let t = (cap - o.z) / d.z;
+                    let p = o + d * t;
+                    if d.z.abs() > 1e-9 && t > 0.0 && p.xy().coords.norm() <= r && t < best {
+                        best = t;
+                        normal = cam_from_sym.rotation * Vector3::new(0.0, 0.0, sign);
+                    }
+                }
+            }
+            let p = Point3::from(ray * best);
+            points.push(p);
+            normals.push(if normal.dot(&p.coords) > 0.0 {
+                -normal
+            } else {
+                normal
+            });
+        }
+    }
+    (points, normals)
+}
+
+/// The pin on its side, its axis across the view, off the optical axis.
+fn pin_on_its_side() -> Pose {
+    Isometry3::from_parts(
+        Translation3::new(-50.0, 30.0, FLOOR_MM - 5.0),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f32::consts::FRAC_PI_2),
+    )
+}
+
+/// Regression (issue 27, object-1's decoys beside a part): an initial pose on a pin's axis but
+/// 4 mm along it stayed about 2 mm off (the prior holds the axial position, and the shaft's
+/// surface fits at any), and the network then read the reflection confidently about a misplaced pin.
+/// The axial search slides the body to where the crop supports it, and the fit follows.
+#[test]
+fn regression_a_pin_slid_along_its_axis_stayed_slid() {
+    use opde_geom::refine::axial_slide;
+    let body = pin_body();
+    let truth = pin_on_its_side();
+    let (points, normals) = render_segments(&truth, &PIN);
+    let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
+    let init = truth * Translation3::new(0.0, 0.0, 4.0);
+    let without = RefineConfig {
+        axial_search_mm: 0.0,
+        ..RefineConfig::default()
+    };
+    let stayed = refine_axis(&view, &body, &init, &without).unwrap();
+    let (_, axial, _) = axis_error(&stayed.cam_from_sym, &truth);
+    assert!(
+        axial > 1.0,
+        "without the search the fit stays slid: {axial} mm"
+    );
+    let slide = axial_slide(&view, &body, &stayed.cam_from_sym, 6.0);
+    let at = slide
+        .better_at
+        .expect("the crop supports the pin elsewhere");
+    assert!(
+        (at + axial).abs() <= 1.0 || (at - axial).abs() <= 1.0,
+        "{slide:?}, {axial}"
+    );
+    assert!(slide.best > slide.support, "{slide:?}");
+    let fit = refine_axis(&view, &body, &init, &RefineConfig::default()).unwrap();
+    let (lateral, axial, tilt) = axis_error(&fit.cam_from_sym, &truth);
+    assert!(
+        axial < 0.2 && lateral < 0.1 && tilt < 0.5,
+        "{axial} mm along, {lateral} mm across, {tilt}°"
+    );
+    assert!(
+        fit.support >= slide.best,
+        "{} < {}",
+        fit.support,
+        slide.best
+    );
+    // At the truth there is nothing better to slide to.
+    assert_eq!(axial_slide(&view, &body, &truth, 6.0).better_at, None);
+}
+
+/// An initial pose 9 mm along the pin's axis from the pin: the crop supports the body farther
+/// from the initial pose than it can be off, so both halves are refused as not on this part
+/// ("the view shows the part's body … along its axis"), not fitted about a misplaced axis.
+#[test]
+fn a_pose_the_view_puts_far_along_the_axis_is_refused_as_slid() {
+    use opde_geom::refine::RefineError;
+    let body = pin_body();
+    let truth = pin_on_its_side();
+    let (points, normals) = render_segments(&truth, &PIN);
+    let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
+    let init = truth * Translation3::new(0.0, 0.0, -9.0);
+    let e = refine_axis(&view, &body, &init, &RefineConfig::default()).unwrap_err();
+    assert!(matches!(e, RefineError::Slid { .. }), "{e}");
+    assert!(e.to_string().contains("along its axis"), "{e}");
+    let frame = SymmetryFrame::from_obj_from_sym(Pose::identity());
+    let e = AxisHalves::refined(&view, &body, false, &init, &frame, &RefineConfig::default())
+        .unwrap_err();
+    assert!(matches!(e, RefineError::Slid { .. }), "{e}");
+}
+
+/// A fit the view's edges do not outline fails (issue 27: under three times the paper's noise,
+/// fits on a neighbour with 0 or 1 contour points matched were decided, and wrong); the exact
+/// view of the cylinder is outlined by far more than the default floor.
+#[test]
+fn a_fit_the_edges_do_not_outline_fails() {
+    use opde_geom::refine::RefineError;
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    for upright in [true, false] {
+        let truth = cam_from_sym_true(upright, 0.0);
+        let (points, normals) = render(&truth);
+        let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
+        let init = perturbed(
+            &truth,
+            Vector3::new(0.5, -0.5, 0.3),
+            Vector3::new(1.0, -1.0, 0.0),
+        );
+        let cfg = RefineConfig::default();
+        let fit = refine_axis(&view, &body, &init, &cfg).unwrap();
+        assert!(
+            fit.contour_points >= 3 * cfg.min_contour_points,
+            "upright {upright}: {} contour points",
+            fit.contour_points
+        );
+        let strict = RefineConfig {
+            min_contour_points: fit.contour_points + 1,
+            ..cfg
+        };
+        let e = refine_axis(&view, &body, &init, &strict).unwrap_err();
+        assert!(matches!(e, RefineError::Unoutlined { .. }), "{e}");
+        assert!(e.to_string().contains("outline"), "{e}");
+    }
+}

@@ -187,7 +187,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,reflection_mass,best_window_mass,{head}")
+            writeln!(f, "condition,scene,image,instance,draw,scored,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,{head}")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -294,7 +294,7 @@ pub fn run_shifts(
                     };
                     let row = format!(
                         "{row},1,{init_error:.3},{}",
-                        measures(&p, &rules, &verdicts)
+                        measures(&p, &rules, &verdicts, &image.parts, &frame)
                     );
                     Ok(Some(Judged {
                         verdicts: Some(verdicts),
@@ -365,9 +365,25 @@ fn row(
     }
 }
 
-/// A scored case's measures and verdicts, CSV.
-fn measures(p: &Prediction, rules: &[Rule], verdicts: &[Option<bool>]) -> String {
+/// A scored case's measures and verdicts, CSV; the gap is the likelier half's fitted axis to the
+/// nearest annotated part (centre mm, axis degrees with 180 for the other end).
+fn measures(
+    p: &Prediction,
+    rules: &[Rule],
+    verdicts: &[Option<bool>],
+    parts: &[opde_geom::Pose],
+    frame: &opde_geom::SymmetryFrame,
+) -> String {
     let d = &p.distribution;
+    let likelier = usize::from(d.reflection_mass(1) > d.reflection_mass(0));
+    let fitted = p.halves.cam_from_sym[likelier];
+    let (gap_mm, along_mm, gap_deg) =
+        judge::nearest_part(&fitted, parts, frame).map_or((f32::NAN, f32::NAN, f32::NAN), |part| {
+            let g = PoseGap::between(&fitted, &part);
+            let along = (fitted.translation.vector - part.translation.vector)
+                .dot(&(part.rotation * opde_geom::nalgebra::Vector3::z()));
+            (g.centre_mm, along.abs(), g.axis_deg)
+        });
     let fold = |f: fn(&opde_model::FitMeasure) -> f32| p.fits.iter().map(f).fold(0.0f32, f32::max);
     let best = rules
         .iter()
@@ -382,7 +398,7 @@ fn measures(p: &Prediction, rules: &[Rule], verdicts: &[Option<bool>]) -> String
         .collect::<Vec<_>>()
         .join(",");
     format!(
-        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.6},{:.6},{v}",
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{v}",
         p.points_in_crop,
         p.fits.len(),
         fold(|f| f.shift_mm),

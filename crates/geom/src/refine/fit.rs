@@ -36,12 +36,21 @@ pub struct RefineConfig {
     pub max_surface_points: usize,
     /// Fewer surface points than this near the body: the fit fails.
     pub min_surface_points: usize,
+    /// Fewer of the body's contour points than this meeting the view's occluding edges: the fit
+    /// fails (the view does not outline the part there; at the paper's noise every fit of the
+    /// built-in parts has 27 or more).
+    pub min_contour_points: usize,
     /// A fit that moves the axis farther (mm, degrees) from the initial pose has failed.
     pub max_shift_mm: f32,
     pub max_tilt_deg: f32,
     /// A fit whose surface residuals stay above this (mm, root mean square) has not found the
     /// part (typically 0.1–0.16 mm with the simulated Zivid's noise).
     pub max_rms_mm: f32,
+    /// After the fit, the body is slid along its axis up to this far each way (mm, 0: not at
+    /// all), and fitted again from where the crop's surface supports it best ([`axial_slide`]):
+    /// the prior holds the axial position where the initial pose put it, which on a stepped or
+    /// long part the surface fit alone does not correct.
+    pub axial_search_mm: f32,
 }
 
 impl Default for RefineConfig {
@@ -54,9 +63,11 @@ impl Default for RefineConfig {
             prior_deg: 3.0,
             max_surface_points: 2000,
             min_surface_points: 40,
+            min_contour_points: 10,
             max_shift_mm: 5.0,
             max_tilt_deg: 12.0,
             max_rms_mm: 0.25,
+            axial_search_mm: 6.0,
         }
     }
 }
@@ -70,6 +81,21 @@ pub enum RefineError {
         "the fit moved the axis {shift_mm:.1} mm and {tilt_deg:.1}° from the initial pose: more than an initial pose can be off"
     )]
     Diverged { shift_mm: f32, tilt_deg: f32 },
+    /// The crop's surface supports the body elsewhere along its axis, farther from the initial
+    /// pose than an initial pose can be off: the pose is not on this part as given.
+    #[error(
+        "the view shows the part's body {slid_mm:+.1} mm along its axis from where the fit put it, {shift_mm:.1} mm from the initial pose: more than an initial pose can be off"
+    )]
+    Slid {
+        slid_mm: f32,
+        shift_mm: f32,
+        /// The crop points supporting the body there ([`AxisFit::support`]).
+        support: usize,
+    },
+    #[error(
+        "only {found} points of the part's outline meet the view's edges (at least {needed} needed): the view does not outline the part where the fit puts it"
+    )]
+    Unoutlined { found: usize, needed: usize },
     #[error("the fit's equations are singular")]
     Singular,
     #[error(
@@ -102,6 +128,9 @@ pub struct AxisFit {
     pub iterations: usize,
     /// Root mean square of the surface residuals of the points used (mm).
     pub surface_rms_mm: f32,
+    /// Crop points on the body's surface, facing like it, at the fitted pose ([`axial_slide`]; 0
+    /// without the axial search).
+    pub support: usize,
     /// The information of the data alone (Gauss–Newton JᵀWJ, order x, y, z in mm, swing x, y in
     /// radians; symmetry frame), whose inverse is the fit's covariance.
     pub information: [[f32; 5]; 5],
@@ -125,8 +154,141 @@ fn schedule(range: [f32; 2], it: usize, iterations: usize) -> f32 {
     range[0] + (range[1] - range[0]) * t
 }
 
-/// Refines `cam_from_sym_init` (the initial pose's symmetry frame, for one reflection half).
+/// Refines `cam_from_sym_init` (the initial pose's symmetry frame, for one reflection half):
+/// the fit, then (with `cfg.axial_search_mm`) the fit again from the axial position the crop's
+/// surface supports best when that is elsewhere; the shift and tilt limits are measured from the
+/// initial pose.
 pub fn refine_axis(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym_init: &Pose,
+    cfg: &RefineConfig,
+) -> Result<AxisFit, RefineError> {
+    let mut fit = fit_from(view, body, cam_from_sym_init, cfg)?;
+    let mut slid_mm = None;
+    let slide = axial_slide(view, body, &fit.cam_from_sym, cfg.axial_search_mm);
+    fit.support = slide.support;
+    if let Some(delta) = slide.better_at {
+        let start = fit.cam_from_sym * Translation3::new(0.0, 0.0, delta);
+        fit = fit_from(view, body, &start, cfg)?;
+        fit.support = slide.best;
+        slid_mm = Some(delta);
+    }
+    // No twist: the revolution stays the initial pose's.
+    let d = cam_from_sym_init.inverse() * fit.cam_from_sym;
+    let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_about_z(&d.rotation));
+    let d = Isometry3::from_parts(d.translation, d.rotation * twist.inverse());
+    fit.cam_from_sym = cam_from_sym_init * d;
+    let shift_mm = d.translation.vector.norm();
+    let tilt_deg = d.rotation.angle().to_degrees();
+    if shift_mm > cfg.max_shift_mm || tilt_deg > cfg.max_tilt_deg {
+        return Err(match slid_mm {
+            Some(slid_mm) => RefineError::Slid {
+                slid_mm,
+                shift_mm,
+                support: fit.support,
+            },
+            None => RefineError::Diverged { shift_mm, tilt_deg },
+        });
+    }
+    Ok(fit)
+}
+
+/// Axial offsets tried by [`axial_slide`] are this far apart (mm).
+const AXIAL_STEP_MM: f32 = 0.5;
+/// A crop point supports the body at an offset when it lies this close to its surface (mm)
+/// and faces like it.
+const AXIAL_SUPPORT_MM: f32 = 0.5;
+/// An offset is taken only when it gains this share of the fitted pose's support, and at least
+/// [`AXIAL_MIN_GAIN`] points.
+const AXIAL_GAIN: f32 = 0.15;
+const AXIAL_MIN_GAIN: usize = 20;
+
+/// What sliding the body along its axis found ([`axial_slide`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxialSlide {
+    /// Crop points on the body's surface, facing like it, at the pose given.
+    pub support: usize,
+    /// The most of them at any offset, and that offset when it beats the pose given by a clear
+    /// margin ([`AXIAL_GAIN`], [`AXIAL_MIN_GAIN`]).
+    pub best: usize,
+    pub better_at: Option<f32>,
+}
+
+/// The offset along the axis (mm, within ±`reach_mm`) at which the most crop points lie on the
+/// body's surface and face like it; `better_at` only when it is elsewhere than `cam_from_sym` by
+/// a clear margin (never for `reach_mm` below one step).
+pub fn axial_slide(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym: &Pose,
+    reach_mm: f32,
+) -> AxialSlide {
+    let steps = (reach_mm / AXIAL_STEP_MM).floor() as i32;
+    if steps <= 0 {
+        return AxialSlide {
+            support: 0,
+            best: 0,
+            better_at: None,
+        };
+    }
+    let sym_from_cam = cam_from_sym.inverse();
+    // The crop points (symmetry frame) with their normals, in the image box of the body slid
+    // either way.
+    let local: Vec<_> = candidates_within(view, body, cam_from_sym, reach_mm)
+        .into_iter()
+        .map(|i| {
+            (
+                sym_from_cam * view.points[i],
+                sym_from_cam.rotation * view.normals[i],
+            )
+        })
+        .collect();
+    let support = |delta: f32| -> usize {
+        local
+            .iter()
+            .filter(|(q, n_obs)| {
+                let rho = q.xy().coords.norm();
+                let z = q.z - delta;
+                let Some(b) = body.nearest(rho, z) else {
+                    return false;
+                };
+                let (c, s) = if rho > 1e-6 {
+                    (q.x / rho, q.y / rho)
+                } else {
+                    (1.0, 0.0)
+                };
+                let d = Vector2::new(rho - b.rho, z - b.z);
+                let faces = |n: &Vector2<f32>| {
+                    ProfilePoint::normal_turned(n, c, s).dot(n_obs) >= NORMAL_COS
+                };
+                match b.crease {
+                    Some(nb) => d.norm() <= AXIAL_SUPPORT_MM && (faces(&b.normal) || faces(&nb)),
+                    None => d.dot(&b.normal).abs() <= AXIAL_SUPPORT_MM && faces(&b.normal),
+                }
+            })
+            .count()
+    };
+    let here = support(0.0);
+    let (best, at) = (-steps..=steps)
+        .map(|k| {
+            let delta = k as f32 * AXIAL_STEP_MM;
+            (support(delta), delta)
+        })
+        // The largest support; of equal ones the smallest offset.
+        .max_by(|a, b| a.0.cmp(&b.0).then(b.1.abs().total_cmp(&a.1.abs())))
+        .unwrap_or((here, 0.0));
+    let needed = here + ((here as f32 * AXIAL_GAIN).ceil() as usize).max(AXIAL_MIN_GAIN);
+    AxialSlide {
+        support: here,
+        best,
+        better_at: (best >= needed).then_some(at),
+    }
+}
+
+/// The fit from `cam_from_sym_init` (the prior centred there), its twist kept; no limit on how
+/// far it moved.
+fn fit_from(
     view: &ObservedView,
     body: &RevolutionBody,
     cam_from_sym_init: &Pose,
@@ -206,22 +368,24 @@ pub fn refine_axis(
             limit_mm: cfg.max_rms_mm,
         });
     }
+    if contour_points < cfg.min_contour_points {
+        return Err(RefineError::Unoutlined {
+            found: contour_points,
+            needed: cfg.min_contour_points,
+        });
+    }
     // No twist: the revolution stays the initial pose's.
     let d = cam_from_sym_init.inverse() * cam_from_sym;
     let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_about_z(&d.rotation));
     let d = Isometry3::from_parts(d.translation, d.rotation * twist.inverse());
     let cam_from_sym = cam_from_sym_init * d;
-    let shift_mm = d.translation.vector.norm();
-    let tilt_deg = d.rotation.angle().to_degrees();
-    if shift_mm > cfg.max_shift_mm || tilt_deg > cfg.max_tilt_deg {
-        return Err(RefineError::Diverged { shift_mm, tilt_deg });
-    }
     Ok(AxisFit {
         cam_from_sym,
         surface_points,
         contour_points,
         iterations,
         surface_rms_mm,
+        support: 0,
         information: std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)] as f32)),
     })
 }
@@ -229,8 +393,19 @@ pub fn refine_axis(
 /// The view's points whose pixels fall in the image box of the body's bounding cylinder at the
 /// initial pose, grown by [`NEAR_BODY_MM`] (a box: cheaper than testing every crop point).
 fn candidate_points(view: &ObservedView, body: &RevolutionBody, cam_from_sym: &Pose) -> Vec<usize> {
+    candidates_within(view, body, cam_from_sym, 0.0)
+}
+
+/// [`candidate_points`] with the cylinder also grown by `axial_mm` along the axis each way.
+fn candidates_within(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym: &Pose,
+    axial_mm: f32,
+) -> Vec<usize> {
     let r = body.rho_max + NEAR_BODY_MM;
-    let (z0, z1) = (body.z_range.0 - NEAR_BODY_MM, body.z_range.1 + NEAR_BODY_MM);
+    let grow = NEAR_BODY_MM + axial_mm;
+    let (z0, z1) = (body.z_range.0 - grow, body.z_range.1 + grow);
     let mut lo = nalgebra::Point2::new(f32::INFINITY, f32::INFINITY);
     let mut hi = nalgebra::Point2::new(f32::NEG_INFINITY, f32::NEG_INFINITY);
     for (x, y, z) in box_corners(r, z0, z1) {

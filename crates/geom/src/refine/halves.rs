@@ -55,6 +55,18 @@ impl AxisHalves {
         }
         // The two fits are independent: side by side where a second thread is free.
         let (first, second) = rayon::join(|| fit(0), || fit(1));
+        // A half whose body the view supports better beyond the limits along the axis than
+        // the other half's body at its fit says the pose is not on this part as given,
+        // whichever end is which. (A wrong end's body slid to where its larger end meets the
+        // part's is supported less than the right end's, and only costs that half.)
+        let support = |r: &Result<AxisFit, RefineError>| r.as_ref().map_or(0, |f| f.support);
+        for (r, other) in [(&first, &second), (&second, &first)] {
+            if let Err(e @ RefineError::Slid { support: s, .. }) = r
+                && *s > support(other)
+            {
+                return Err(e.clone());
+            }
+        }
         // The axis is one line whichever end is which: when one half's body cannot be fitted
         // (the wrong end's body often fits poorly — itself evidence against that reflection),
         // it revolves about the other half's refined axis turned end for end.
