@@ -3,3 +3,4 @@
 mod grid;
 mod scene;
 mod shift;
+mod shift_suite;
