@@ -71,9 +71,14 @@ fn every_condition_of_the_shift_suite_stays_right_on_small_bins() {
     let plain = bin("shift-plain", 27_101, |_| {});
     let clutter = bin("shift-clutter", 27_102, |c| c.distractors = (6, 6));
     let scale = bin("shift-scale", 27_103, |c| {
-        c.test_noise = opde_synth::noise::NoiseConfig::from_name("scale+0.5").expect("a noise setting")
+        c.test_noise =
+            opde_synth::noise::NoiseConfig::from_name("scale+0.5").expect("a noise setting")
     });
-    for (name, data) in [("as made", &plain), ("clutter", &clutter), ("scale", &scale)] {
+    for (name, data) in [
+        ("as made", &plain),
+        ("clutter", &clutter),
+        ("scale", &scale),
+    ] {
         let decided = suite_holds(&model, data);
         assert!(
             decided >= 3,

@@ -128,8 +128,8 @@ pub struct AxisFit {
     pub iterations: usize,
     /// Root mean square of the surface residuals of the points used (mm).
     pub surface_rms_mm: f32,
-    /// Crop points on the body's surface, facing like it, at the fitted pose ([`axial_slide`]; 0
-    /// without the axial search).
+    /// Crop points on the body's surface, facing like it ([`axial_slide`]): at the fitted pose,
+    /// or, when the fit ran again from a slid pose, at that pose; 0 without the axial search.
     pub support: usize,
     /// The information of the data alone (Gauss–Newton JᵀWJ, order x, y, z in mm, swing x, y in
     /// radians; symmetry frame), whose inverse is the fit's covariance.
