@@ -84,56 +84,7 @@ pub(crate) fn cuboid(lo: Point3<f32>, hi: Point3<f32>) -> TriMesh {
 /// The exact view of the cylinder (pose `cam_from_sym`) on a floor at [`FLOOR_MM`], ray-cast
 /// pixel by pixel over the part's neighbourhood, with exact normals toward the camera.
 fn render(cam_from_sym: &Pose) -> (Vec<Point3<f32>>, Vec<Vector3<f32>>) {
-    let centre = PINHOLE.project(&(cam_from_sym * Point3::origin()));
-    let sym_from_cam = cam_from_sym.inverse();
-    let reach = 110;
-    let (mut points, mut normals) = (Vec::new(), Vec::new());
-    for dv in -reach..=reach {
-        for du in -reach..=reach {
-            let (u, v) = (centre.x.round() + du as f32, centre.y.round() + dv as f32);
-            let ray = Vector3::new(
-                (u - PINHOLE.cx) / PINHOLE.fx,
-                (v - PINHOLE.cy) / PINHOLE.fy,
-                1.0,
-            );
-            let (mut best, mut normal) = (FLOOR_MM / ray.z, Vector3::new(0.0, 0.0, -1.0));
-            let o = sym_from_cam * Point3::origin();
-            let d = sym_from_cam.rotation * ray;
-            // Side wall: |o.xy + t d.xy| = R.
-            let (a, b, c) = (
-                d.x * d.x + d.y * d.y,
-                2.0 * (o.x * d.x + o.y * d.y),
-                o.x * o.x + o.y * o.y - RADIUS * RADIUS,
-            );
-            let disc = b * b - 4.0 * a * c;
-            if a > 1e-12 && disc >= 0.0 {
-                let t = (-b - disc.sqrt()) / (2.0 * a);
-                let p = o + d * t;
-                if t > 0.0 && p.z.abs() <= HALF_HEIGHT && t < best {
-                    best = t;
-                    normal = cam_from_sym.rotation * Vector3::new(p.x, p.y, 0.0).normalize();
-                }
-            }
-            for cap in [-HALF_HEIGHT, HALF_HEIGHT] {
-                if d.z.abs() > 1e-9 {
-                    let t = (cap - o.z) / d.z;
-                    let p = o + d * t;
-                    if t > 0.0 && p.xy().coords.norm() <= RADIUS && t < best {
-                        best = t;
-                        normal = cam_from_sym.rotation * Vector3::new(0.0, 0.0, cap.signum());
-                    }
-                }
-            }
-            let p = Point3::from(ray * best);
-            points.push(p);
-            normals.push(if normal.dot(&p.coords) > 0.0 {
-                -normal
-            } else {
-                normal
-            });
-        }
-    }
-    (points, normals)
+    render_segments(cam_from_sym, &[(RADIUS, -HALF_HEIGHT, HALF_HEIGHT)])
 }
 
 /// The cylinder upright (axis toward the camera) or on its side, resting on the floor, off the
