@@ -28,6 +28,7 @@ pub mod cell;
 pub mod demo;
 mod error;
 pub mod evaluate;
+pub mod geometry_model;
 pub mod info;
 mod model;
 pub mod object;

@@ -73,7 +73,8 @@ impl std::fmt::Display for TableNote {
 }
 
 impl Model {
-    /// Loads `dir` (`model.json`, `model.safetensors`, the evidence files) onto `device`.
+    /// Loads `dir` (`model.json`, `model.safetensors` unless the model scores by the geometry
+    /// alone, the evidence files) onto `device`.
     pub fn load(dir: &Path, device: &Device) -> Result<Self> {
         Ok(Self {
             dir: dir.to_path_buf(),

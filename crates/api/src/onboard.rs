@@ -4,6 +4,12 @@
 //! records the settings and the finished stages, so the same settings continue where a run
 //! stopped.
 //!
+//! Two scorers compete (docs/onboarding.md): the part's geometry alone (the evidence about
+//! refined axes; no training, made in seconds) and, with a training budget, the network trained
+//! with refined axes plus the evidence at its fitted weight. Each is calibrated and certified on
+//! the same cal scenes in `DIR/candidates/NAME`; the one whose certified rules decide more cal
+//! cases is copied to `DIR/model`. The test scenes are read after that, for both.
+//!
 //! ```no_run
 //! use opde_api::{Onboard, OnboardSettings, Stage};
 //! # fn main() -> Result<(), opde_api::ApiError> {
@@ -26,8 +32,10 @@ use opde_synth::SynthConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::calibrate::CalibrateSettings;
+use crate::calibrate::EvidenceMode;
 use crate::error::{ApiError, Result};
 use crate::evaluate::{EvalReport, EvalSettings};
+use crate::geometry_model::GeometryModelSettings;
 use crate::object::ObjectSettings;
 use crate::train::{TrainSettings, TrainSummary, trained};
 
@@ -83,9 +91,11 @@ impl OnboardSettings {
     }
 
     pub fn validate(&self) -> Result<()> {
-        if !(self.minutes.is_finite() && (0.1..=10_000.0).contains(&self.minutes)) {
+        if !(self.minutes == 0.0
+            || self.minutes.is_finite() && (0.1..=10_000.0).contains(&self.minutes))
+        {
             return Err(ApiError::Settings(format!(
-                "--minutes must be within 0.1..=10000, got {}",
+                "--minutes must be 0 (no training: the part's geometry alone) or within 0.1..=10000, got {}",
                 self.minutes
             )));
         }
@@ -97,6 +107,71 @@ impl OnboardSettings {
         }
         Ok(())
     }
+
+    /// Whether a network is trained (a budget above 0).
+    pub fn trains(&self) -> bool {
+        self.minutes > 0.0
+    }
+
+    /// The train scenes made: none without training (the geometry alone needs none).
+    pub fn train_scenes(&self) -> u32 {
+        if self.trains() { self.scenes } else { 0 }
+    }
+
+    /// The scorers that compete: the geometry alone, and the network with a budget.
+    pub fn scorers(&self) -> Vec<Scorer> {
+        let mut s = vec![Scorer::Geometry];
+        if self.trains() {
+            s.push(Scorer::Network);
+        }
+        s
+    }
+}
+
+/// What a candidate model scores with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scorer {
+    /// The part's geometry alone: the evidence about refined axes, no network.
+    Geometry,
+    /// The network trained with refined axes, plus the evidence at its fitted weight.
+    Network,
+}
+
+impl Scorer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Scorer::Geometry => "geometry",
+            Scorer::Network => "network",
+        }
+    }
+
+    /// What `model.json` says the model scores with.
+    pub fn of(meta: &ModelMeta) -> Self {
+        if meta.geometry_only() {
+            Scorer::Geometry
+        } else {
+            Scorer::Network
+        }
+    }
+
+    fn evidence(self) -> (EvidenceMode, &'static str) {
+        match self {
+            Scorer::Geometry => (EvidenceMode::Only, "only"),
+            Scorer::Network => (EvidenceMode::With, "with"),
+        }
+    }
+}
+
+/// The cal cases a calibrated model's certified rules decide, summed over the rules (an
+/// uncertified rule decides none): the measure the shipped scorer is chosen by.
+pub fn certified_decisions(meta: &ModelMeta) -> usize {
+    meta.certification.as_ref().map_or(0, |c| {
+        c.rules
+            .iter()
+            .filter(|r| r.certificate.threshold.is_some())
+            .map(|r| r.certificate.decisions)
+            .sum()
+    })
 }
 
 /// The stages, in order.
@@ -222,8 +297,23 @@ impl Onboard {
         }
     }
 
-    /// Writes the object stage's spec where the next stages read it.
+    /// Writes the object stage's spec where the next stages read it, with the mesh copied beside
+    /// it and named by its file name alone: no absolute path goes into the dataset or the model.
     pub fn save_object(&self, spec: &ObjectSpec) -> Result<()> {
+        let mut spec = spec.clone();
+        let source = Path::new(&spec.mesh.source);
+        if !spec
+            .mesh
+            .source
+            .starts_with(opde_synth::parts::BUILTIN_PREFIX)
+            && let Some(name) = source.file_name()
+        {
+            let copy = self.dir.join(name);
+            if std::fs::canonicalize(source).ok() != std::fs::canonicalize(&copy).ok() {
+                std::fs::copy(source, &copy).map_err(|e| ApiError::write(&copy, e))?;
+            }
+            spec.mesh.source = name.to_string_lossy().into_owned();
+        }
         Ok(spec.write(&self.path("object.json"))?)
     }
 
@@ -235,7 +325,7 @@ impl Onboard {
     pub fn synth_config(&self) -> Result<(SynthConfig, PathBuf)> {
         let s = &self.settings;
         let mut cfg = SynthConfig::new(&self.object_ref());
-        cfg.scenes = s.scenes;
+        cfg.scenes = s.train_scenes();
         cfg.test_fraction = 0.0;
         cfg.val_scenes = s.val_scenes;
         cfg.cal_scenes = s.cal_scenes;
@@ -257,11 +347,18 @@ impl Onboard {
         Ok((cfg, out))
     }
 
-    /// The training for what is left of the budget (a new run, or the interrupted one resumed).
+    /// The model that scores by the part's geometry alone (made in the train stage, always).
+    pub fn geometry_settings(&self) -> GeometryModelSettings {
+        GeometryModelSettings::new(&self.path("data"), &self.path("geometry"))
+    }
+
+    /// The training for what is left of the budget (a new run, or the interrupted one resumed):
+    /// refined axes, as the shipped models.
     pub fn train_settings(&self, git_revision: &str) -> Result<TrainSettings> {
         let s = &self.settings;
         let run = self.path("run");
         let mut t = TrainSettings::new(&self.path("data"), &run);
+        t.refine_axis = true;
         t.seed = s.seed;
         t.lr = LEARNING_RATE;
         t.warmup = WARMUP_STEPS;
@@ -290,17 +387,93 @@ impl Onboard {
         Ok(())
     }
 
-    /// The model to calibrate: the run's best checkpoint copied to `DIR/model`; and how.
-    pub fn calibrate_settings(&self) -> Result<(PathBuf, CalibrateSettings)> {
-        let model = self.path("model");
+    /// A candidate's folder, `DIR/candidates/NAME`.
+    pub fn candidate(&self, scorer: Scorer) -> PathBuf {
+        self.path("candidates").join(scorer.name())
+    }
+
+    /// The candidate to calibrate: the geometry model, or the run's best checkpoint, copied to
+    /// its folder; and how (the evidence alone, or with the network at a fitted weight).
+    pub fn calibrate_settings(&self, scorer: Scorer) -> Result<(PathBuf, CalibrateSettings)> {
+        let model = self.candidate(scorer);
         remove(&model)?;
-        copy_dir(&self.path("run").join("best"), &model)?;
+        let from = match scorer {
+            Scorer::Geometry => self.path("geometry"),
+            Scorer::Network => self.path("run").join("best"),
+        };
+        copy_dir(&from, &model)?;
         let s = &self.settings;
         let mut c = CalibrateSettings::new(&self.path("data"));
         c.rules = s.rules.clone();
         c.target = s.target;
         c.seed = s.seed;
+        c.evidence = Some(scorer.evidence().0);
         Ok((model, c))
+    }
+
+    /// Ships the calibrated candidate whose certified rules decide more cal cases (the geometry
+    /// on a tie: no network to run) as `DIR/model`; returns it and a line saying so.
+    pub fn ship(&self, calibrated: &[(Scorer, ModelMeta)]) -> Result<(Scorer, String)> {
+        let Some((best, _)) = calibrated
+            .iter()
+            .rev()
+            .max_by_key(|(_, m)| certified_decisions(m))
+        else {
+            return Err(ApiError::settings("no candidate was calibrated"));
+        };
+        let model = self.path("model");
+        remove(&model)?;
+        copy_dir(&self.candidate(*best), &model)?;
+        let counts: Vec<String> = calibrated
+            .iter()
+            .map(|(s, m)| format!("{} {}", s.name(), certified_decisions(m)))
+            .collect();
+        let line = format!(
+            "shipped as {}: the {} scorer ({} certified cal decisions over the rules)",
+            model.display(),
+            best.name(),
+            counts.join(", ")
+        );
+        Ok((*best, line))
+    }
+
+    /// What the shipped model (`DIR/model`) scores with.
+    pub fn shipped(&self) -> Result<Scorer> {
+        let path = self.path("model").join(opde_model::checkpoint::META_FILE);
+        let meta: ModelMeta = opde_model::train::run::read_json(&path)?;
+        Ok(Scorer::of(&meta))
+    }
+
+    /// The evaluations of the eval stage: every scorer on the fresh test scenes, the shipped
+    /// one as `DIR/model` (its wrong decisions dumped), the others from their candidate folders.
+    pub fn eval_runs(&self) -> Result<Vec<(Scorer, PathBuf, EvalSettings)>> {
+        let shipped = self.shipped()?;
+        Ok(self
+            .settings
+            .scorers()
+            .into_iter()
+            .map(|scorer| {
+                let mut s = self.eval_settings();
+                if scorer == shipped {
+                    (scorer, self.path("model"), s)
+                } else {
+                    s.dump_wrong = None;
+                    (scorer, self.candidate(scorer), s)
+                }
+            })
+            .collect())
+    }
+
+    /// Writes the shipped scorer's `test-report.md` and `report.md` from the eval stage's
+    /// results (each scorer's calibrated metadata and test report); returns `report.md`.
+    pub fn write_reports(&self, scorers: &[(Scorer, ModelMeta, EvalReport)]) -> Result<PathBuf> {
+        let model = self.path("model");
+        let shipped = self.shipped()?;
+        let Some((_, meta, test)) = scorers.iter().find(|(s, ..)| *s == shipped) else {
+            return Err(ApiError::settings("the shipped scorer was not evaluated"));
+        };
+        test.write_report(&self.path("test-report.md"), &model, &self.eval_settings())?;
+        self.write_report(meta, test, scorers)
     }
 
     /// The evaluation on the fresh test scenes, every rule the part was certified for.
@@ -324,11 +497,24 @@ impl Onboard {
             Stage::Object => "find the symmetry axis, radius and keypoints".into(),
             Stage::Synth => format!(
                 "{} train, {} val and {} cal scenes",
-                s.scenes, s.val_scenes, s.cal_scenes
+                s.train_scenes(),
+                s.val_scenes,
+                s.cal_scenes
             ),
-            Stage::Train => format!("{} minutes of training", s.minutes),
+            Stage::Train if s.trains() => format!(
+                "the geometry-alone model, then {} minutes of training with refined axes",
+                s.minutes
+            ),
+            Stage::Train => {
+                "no training: the model that scores by the part's geometry alone".into()
+            }
             Stage::Calibrate => format!(
-                "temperatures on val, thresholds certified on cal ({}, precision ≥ {} %)",
+                "per scorer ({}): temperatures on val, thresholds certified on cal ({}, precision ≥ {} %); the one deciding more cal cases becomes model/",
+                s.scorers()
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 s.rules.join(","),
                 s.target * 100.0
             ),
@@ -360,13 +546,21 @@ impl Onboard {
             Stage::Synth => format!(
                 "synth --object {} --scenes {} --test-fraction 0 --val-scenes {} --cal-scenes {} --seed {} --out {}",
                 d("object.json"),
-                s.scenes,
+                s.train_scenes(),
                 s.val_scenes,
                 s.cal_scenes,
                 s.seed,
                 d("data")
             ),
             Stage::Train => {
+                let geometry = format!(
+                    "train --data {} --out {} --geometry-only",
+                    d("data"),
+                    d("geometry")
+                );
+                if !s.trains() {
+                    return geometry;
+                }
                 let budget = match self.train_settings("") {
                     Ok(t) if t.resume => {
                         format!("--resume --minutes {:.3}", t.minutes.unwrap_or(0.0))
@@ -374,21 +568,29 @@ impl Onboard {
                     _ => format!("--minutes {}", s.minutes),
                 };
                 format!(
-                    "train --data {} --out {} --seed {} --lr {LEARNING_RATE:e} --warmup {WARMUP_STEPS} --decay-steps {} --candidates {CANDIDATES} {budget}",
+                    "{geometry} && opde train --data {} --out {} --refine-axis --seed {} --lr {LEARNING_RATE:e} --warmup {WARMUP_STEPS} --decay-steps {} --candidates {CANDIDATES} {budget}",
                     d("data"),
                     d("run"),
                     s.seed,
                     (s.minutes * 60.0 / SECONDS_PER_STEP).round() as u64
                 )
             }
-            Stage::Calibrate => format!(
-                "calibrate --model {} --data {} --rules {} --target {} --seed {}",
-                d("model"),
-                d("data"),
-                s.rules.join(","),
-                s.target,
-                s.seed
-            ),
+            Stage::Calibrate => s
+                .scorers()
+                .iter()
+                .map(|&scorer| {
+                    format!(
+                        "calibrate --model {} --data {} --rules {} --target {} --seed {} --evidence {}",
+                        self.candidate(scorer).display(),
+                        d("data"),
+                        s.rules.join(","),
+                        s.target,
+                        s.seed,
+                        scorer.evidence().1
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(" && opde "),
             Stage::TestData => format!(
                 "synth --object {} --scenes {} --test-fraction 1 --seed {} --out {}",
                 d("object.json"),
@@ -414,12 +616,18 @@ impl Onboard {
         }
     }
 
-    /// `report.md`: what was made, the certificates, the test table (from the eval stage's
-    /// report) and where the plots are.
-    pub fn write_report(&self, meta: &ModelMeta, test: &EvalReport) -> Result<PathBuf> {
+    /// `report.md`: what was made, the certificates, the test table of the shipped model (from
+    /// the eval stage's report), every scorer on the test scenes, and where the plots are.
+    /// `scorers` holds each candidate's calibrated metadata and test report, the shipped one
+    /// among them.
+    pub fn write_report(
+        &self,
+        meta: &ModelMeta,
+        test: &EvalReport,
+        scorers: &[(Scorer, ModelMeta, EvalReport)],
+    ) -> Result<PathBuf> {
         let s = &self.settings;
         let o = &meta.object;
-        let (steps, seconds) = trained(&self.path("run"))?;
         let mut r = format!(
             "# opde onboard: {}\n\nmesh `{}` (sha256 {}…), axis {:?}, radius {:.2} mm, revolution residual {:.2} mm, flip residual {:.2} mm, {} keypoints ({} on the cue)\n\n",
             o.name,
@@ -433,15 +641,24 @@ impl Onboard {
             o.cue_keypoints
         );
         r.push_str(&format!(
-            "data: {} train, {} val, {} cal scenes (seed {}); {} fresh test scenes (seed {})\n\ntraining: {:.1} min, {steps} steps, `cpu` config, lr {LEARNING_RATE:e} with {WARMUP_STEPS} warm-up steps and cosine decay, {CANDIDATES} candidates\n\n",
-            s.scenes,
+            "data: {} train, {} val, {} cal scenes (seed {}); {} fresh test scenes (seed {})\n\n",
+            s.train_scenes(),
             s.val_scenes,
             s.cal_scenes,
             s.seed,
             s.test_scenes,
             s.seed + TEST_SEED_OFFSET,
-            seconds / 60.0,
         ));
+        if s.trains() {
+            let (steps, seconds) = trained(&self.path("run"))?;
+            r.push_str(&format!(
+                "training: {:.1} min, {steps} steps, `cpu` config, refined axes, lr {LEARNING_RATE:e} with {WARMUP_STEPS} warm-up steps and cosine decay, {CANDIDATES} candidates\n\n",
+                seconds / 60.0,
+            ));
+        } else {
+            r.push_str("training: none (`--minutes 0`): the part's geometry alone scores\n\n");
+        }
+        r.push_str(&scorer_table(scorers, Scorer::of(meta)));
         r.push_str(&format!("{}\n\n", meta.calibration_note()));
         if let Some(c) = &meta.certification {
             r.push_str(&format!(
@@ -474,13 +691,54 @@ impl Onboard {
         r.push_str("## On the fresh test scenes\n\n");
         r.push_str(&test.report_body(&self.path("model"), &self.eval_settings()));
         r.push_str(&format!(
-            "\n## Plots\n\n- `model/reliability.png`: reliability before and after the temperatures, on cal\n- `run/loss.png`: the training and validation loss\n- `wrong/`: {} wrong certain decisions on test (Fig. 1 plot, crop, case each)\n",
+            "\n## Plots\n\n- `model/reliability.png`: reliability before and after the temperatures, on cal (each candidate's in `candidates/NAME/`)\n{}- `wrong/`: {} wrong certain decisions of the shipped model on test (Fig. 1 plot, crop, case each)\n",
+            if s.trains() {
+                "- `run/loss.png`: the training and validation loss\n"
+            } else {
+                ""
+            },
             test.dumped
         ));
         let path = self.path("report.md");
         std::fs::write(&path, r).map_err(|e| ApiError::write(&path, e))?;
         Ok(path)
     }
+}
+
+/// Each scorer on cal (certified decisions) and on the fresh test scenes (per rule: decided,
+/// wrong, coverage, precision with its 95 % interval), the shipped one marked.
+fn scorer_table(scorers: &[(Scorer, ModelMeta, EvalReport)], shipped: Scorer) -> String {
+    let mut r = String::from(
+        "## The scorers\n\nEach scorer was calibrated and certified on the same cal scenes; the one whose certified rules decide more cal cases is shipped as `model/`. The test scenes were read after that choice.\n\n| scorer | rule | τ | cal decisions | test instances | decided | wrong | coverage % | precision % (95 % CI) |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for (scorer, meta, test) in scorers {
+        let mark = if *scorer == shipped { " (shipped)" } else { "" };
+        for row in test.eval.rows() {
+            let cal = meta
+                .certification
+                .as_ref()
+                .and_then(|c| c.rules.iter().find(|r| r.rule == row.task))
+                .filter(|r| r.certificate.threshold.is_some())
+                .map_or("–".to_string(), |r| r.certificate.decisions.to_string());
+            let precision = match (row.precision_pct, row.precision_interval_pct) {
+                (Some(p), Some((lo, hi))) => format!("{p:.1} ({lo:.1}–{hi:.1})"),
+                _ => "–".into(),
+            };
+            r.push_str(&format!(
+                "| {}{mark} | {} | {} | {cal} | {} | {} | {} | {:.1} | {precision} |\n",
+                scorer.name(),
+                row.task,
+                row.tau
+                    .map_or("not certified".to_string(), |t| format!("{t:.4}")),
+                row.instances,
+                row.decisions,
+                row.wrong,
+                row.coverage_pct
+            ));
+        }
+    }
+    r.push('\n');
+    r
 }
 
 fn read_state(path: &Path) -> Result<Option<State>> {

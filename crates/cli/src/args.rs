@@ -186,7 +186,9 @@ pub struct OnboardArgs {
     /// Folder for everything: object.json, data/, run/, model/, test-data/, report.md.
     #[arg(long)]
     pub out: PathBuf,
-    /// Minutes of training (wall clock, one process).
+    /// Minutes of training (wall clock, one process); 0: no training, the part's geometry alone
+    /// scores (certified decisions in minutes). With a budget both scorers are certified and the
+    /// one deciding more cal cases is shipped.
     #[arg(long, default_value_t = 30.0)]
     pub minutes: f64,
     /// Training scenes (one bin drop and depth image each).
@@ -278,6 +280,11 @@ pub struct TrainArgs {
     /// model's network, now refining.
     #[arg(long)]
     pub refine_axis: bool,
+    /// No training: --out becomes a model folder that scores by the part's geometry alone
+    /// (refined axes, the evidence; no network, no weights), made in seconds. Calibrate and
+    /// certify it with `opde calibrate --model OUT --data DATA` (docs/onboarding.md).
+    #[arg(long)]
+    pub geometry_only: bool,
     /// Initial poses refined per training view (with --refine-axis); each sample turns one by a
     /// random flip and revolution.
     #[arg(long, default_value_t = 8)]
@@ -383,7 +390,7 @@ pub struct PolicyArgs {
 
 #[derive(Debug, Args)]
 pub struct PredictArgs {
-    /// Model folder (model.safetensors + model.json), as written by training; e.g. models/object-2.
+    /// Model folder (model.json + model.safetensors; no weights for a geometry-only model), as written by training or onboarding; e.g. models/object-2.
     #[arg(long)]
     pub model: PathBuf,
     /// The scene cloud in the camera frame, mm (.ply, .pcd, .npy, or a depth .png with --intrinsics).
@@ -426,7 +433,7 @@ pub struct PredictArgs {
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Model folder (model.safetensors + model.json).
+    /// Model folder (model.json + model.safetensors; no weights for a geometry-only model).
     #[arg(long)]
     pub model: PathBuf,
     /// BOP dataset folder (models/, train/, test/), e.g. as written by `opde synth`.
@@ -499,7 +506,7 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// Model folder (model.safetensors + model.json); its model.json gets the temperatures and
+    /// Model folder (model.json + model.safetensors, or a geometry-only one); its model.json gets the temperatures and
     /// the certified thresholds.
     #[arg(long)]
     pub model: PathBuf,

@@ -5,8 +5,9 @@
 //! command continues where it stopped.
 
 use anyhow::{Context, Result};
+use opde_api::geometry_model::geometry_model;
 use opde_api::object::{load_part, make_spec};
-use opde_api::{Model, Onboard, OnboardSettings, Stage};
+use opde_api::{Onboard, OnboardSettings, Stage};
 
 use crate::args::OnboardArgs;
 use crate::out::outln;
@@ -46,24 +47,35 @@ fn run_stage(o: &Onboard, stage: Stage) -> Result<()> {
             crate::synth_cmd::generate_with_bar(&cfg, &out)?;
         }
         Stage::Train => {
-            let s = o.train_settings(crate::train_cmd::GIT_REVISION)?;
-            let summary = crate::train_cmd::train_with_bars(&s, "cpu")?;
-            o.check_trained(&summary)?;
+            geometry_model(&o.geometry_settings())?;
+            if o.settings.trains() {
+                let s = o.train_settings(crate::train_cmd::GIT_REVISION)?;
+                let summary = crate::train_cmd::train_with_bars(&s, "cpu")?;
+                o.check_trained(&summary)?;
+            }
         }
         Stage::Calibrate => {
-            let (dir, s) = o.calibrate_settings()?;
-            let model = crate::predict_cmd::load_model(&dir, "cpu")?;
-            let run = crate::calibrate_cmd::calibrate_with_bar(model, &s)?;
-            crate::calibrate_cmd::print(&dir, &run);
+            let mut calibrated = Vec::new();
+            for scorer in o.settings.scorers() {
+                outln!("scorer {}:", scorer.name());
+                let (dir, s) = o.calibrate_settings(scorer)?;
+                let model = crate::predict_cmd::load_model(&dir, "cpu")?;
+                let run = crate::calibrate_cmd::calibrate_with_bar(model, &s)?;
+                crate::calibrate_cmd::print(&dir, &run);
+                calibrated.push((scorer, run.meta));
+            }
+            outln!("{}", o.ship(&calibrated)?.1);
         }
         Stage::Eval => {
-            let s = o.eval_settings();
-            let model: Model = crate::predict_cmd::load_model(&o.path("model"), "cpu")?;
-            let report = crate::eval_cmd::evaluate_with_bar(&model, &s)?;
-            crate::out::write_out(format_args!("{}", report.printed(model.dir(), &s)));
-            report.write_report(&o.path("test-report.md"), model.dir(), &s)?;
-            outln!("report: {}", o.path("test-report.md").display());
-            o.write_report(model.meta(), &report)?;
+            let mut scorers = Vec::new();
+            for (scorer, dir, s) in o.eval_runs()? {
+                outln!("scorer {} on the test scenes:", scorer.name());
+                let m = crate::predict_cmd::load_model(&dir, "cpu")?;
+                let report = crate::eval_cmd::evaluate_with_bar(&m, &s)?;
+                crate::out::write_out(format_args!("{}", report.printed(&dir, &s)));
+                scorers.push((scorer, m.meta().clone(), report));
+            }
+            outln!("report: {}", o.write_reports(&scorers)?.display());
         }
     }
     Ok(())

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use opde_api::geometry_model::{GeometryModelSettings, geometry_model};
 use opde_api::{TrainEvent, TrainSettings, TrainSummary, train};
 use opde_model::device_by_name;
 
@@ -172,6 +173,17 @@ pub fn run(a: TrainArgs) -> Result<()> {
             .num_threads(n)
             .build_global()
             .map_err(|e| anyhow::anyhow!("cannot set up {n} threads: {e}"))?;
+    }
+    if a.geometry_only {
+        let mut s = GeometryModelSettings::new(&a.data, &a.out);
+        (s.obj_id, s.config) = (a.obj_id, a.config.clone());
+        let meta = geometry_model(&s)?;
+        let (out, data) = (a.out.display(), a.data.display());
+        let name = &meta.object.name;
+        outln!(
+            "{out}: {name} scored by its geometry alone; next: opde calibrate --model {out} --data {data}"
+        );
+        return Ok(());
     }
     train_with_bars(&settings(&a), &a.device)?;
     Ok(())

@@ -951,6 +951,91 @@ fn onboard_runs_every_stage_resumes_and_refuses_other_settings() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
+/// `opde onboard --minutes 0`, small: no train scenes, no training; the geometry-alone model
+/// is calibrated, shipped without weights, evaluated, and loads where any model does.
+#[test]
+fn onboard_without_training_ships_the_geometry_alone_model() {
+    let root = scratch("onboard-geometry");
+    let dir = root.join("part");
+    let mesh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/test-parts/pin-key.stl");
+    let o = opde(&[
+        "onboard",
+        mesh.to_str().expect("utf-8"),
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--minutes",
+        "0",
+        "--val-scenes",
+        "2",
+        "--cal-scenes",
+        "2",
+        "--test-scenes",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.contains("train --data") && out.contains("--geometry-only"),
+        "{out}"
+    );
+    assert!(out.contains("--evidence only"), "{out}");
+    assert!(
+        out.contains("shipped as") && out.contains("the geometry scorer"),
+        "{out}"
+    );
+    assert!(!dir.join("data/train").exists(), "no train scenes");
+    assert!(!dir.join("run").exists(), "no training run");
+    let model = dir.join("model");
+    assert!(!model.join("model.safetensors").exists(), "no weights");
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("model.json")).expect("written"))
+            .expect("JSON");
+    assert_eq!(meta["evidence"]["network"], false);
+    assert_eq!(meta["config"]["refine_axis"], true);
+    assert!(meta["calibration"].is_object() && meta["certification"].is_object());
+    let text = meta.to_string();
+    assert!(
+        !text.contains(root.to_str().expect("utf-8")),
+        "an absolute path in model.json"
+    );
+    let report = std::fs::read_to_string(dir.join("report.md")).expect("written");
+    assert!(
+        report.contains("| geometry (shipped) | reflection |"),
+        "{report}"
+    );
+    assert!(report.contains("training: none"), "{report}");
+    // It predicts like any model, and refuses a calibration with a network it has not.
+    let scene = dir.join("test-data/test/000000");
+    let m = model.to_str().expect("utf-8");
+    let o = opde(&[
+        "predict",
+        "--model",
+        m,
+        "--bop",
+        scene.to_str().expect("utf-8"),
+        "--image",
+        "0",
+        "--poses",
+        scene.join("scene_gt.json").to_str().expect("utf-8"),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("reflection_mass"), "{}", stdout(&o));
+    let data = dir.join("data");
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        m,
+        "--data",
+        data.to_str().expect("utf-8"),
+        "--evidence",
+        "with",
+        "--dry-run",
+    ]);
+    assert_one_line_error(&o, &["no network", "--evidence only"]);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
 /// The README's first command, smaller: the shipped object-2 model on a fresh bin.
 #[test]
 fn demo_runs_the_shipped_model_on_a_fresh_bin() {

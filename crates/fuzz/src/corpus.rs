@@ -89,6 +89,18 @@ pub fn seeds(target: Target) -> Result<Vec<(String, Vec<u8>)>> {
                 let meta: serde_json::Value = serde_json::from_slice(&bytes)?;
                 let spec = serde_json::to_vec_pretty(&meta["object"])?;
                 named(vec![("object.json", spec)])
+            } else if target == Target::ModelJson {
+                // And the same part scored by its geometry alone: the target then also loads it
+                // without the weights, as `opde onboard --minutes 0` ships it.
+                let mut meta: serde_json::Value = serde_json::from_slice(&bytes)?;
+                meta["evidence"]["network"] = serde_json::Value::Bool(false);
+                vec![
+                    (file.to_string(), bytes),
+                    (
+                        "model-geometry.json".to_string(),
+                        serde_json::to_vec_pretty(&meta)?,
+                    ),
+                ]
             } else {
                 vec![(file.to_string(), bytes)]
             }

@@ -277,7 +277,17 @@ fn exec(target: Target, file: &Path) -> Outcome {
                     std::fs::copy(seed.join(name), scratch.0.join(name)).map_err(s)?;
                 }
             }
-            predict_on(&seeds::seed_cloud(), &[seeds::seed_pose()], &scratch.0)
+            predict_on(&seeds::seed_cloud(), &[seeds::seed_pose()], &scratch.0)?;
+            // A model.json that scores by the geometry alone must also load without weights.
+            let geometry_only = serde_json::from_slice::<opde_model::ModelMeta>(
+                &std::fs::read(scratch.0.join("model.json")).map_err(s)?,
+            )
+            .is_ok_and(|m| m.geometry_only());
+            if geometry_only {
+                let _ = std::fs::remove_file(scratch.0.join("model.safetensors"));
+                predict_on(&seeds::seed_cloud(), &[seeds::seed_pose()], &scratch.0)?;
+            }
+            Ok(())
         }
         Target::ServeRequest => {
             let body = std::fs::read(file).map_err(s)?;

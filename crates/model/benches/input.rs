@@ -205,7 +205,8 @@ fn refinement(c: &mut Criterion) {
         let net = cfg
             .init(object.spec.keypoints_obj.len(), &device)
             .expect("valid");
-        let mut predictor = opde_model::Predictor::new(net, meta, &device).expect("a predictor");
+        let mut predictor =
+            opde_model::Predictor::new(Some(net), meta, &device).expect("a predictor");
         predictor.set_evidence(Some((opde_model::EvidenceTerm::new(true, 0.1), evidence)));
         g.bench_function(format!("pipeline_cpu_{part}"), |b| {
             b.iter(|| black_box(predictor.predict(&scene, &init, 1).expect("predicts")))

@@ -71,6 +71,12 @@ impl ModelMeta {
             })
     }
 
+    /// Whether the model scores by the part's geometry alone (the evidence term without the
+    /// network): such a folder needs no weights.
+    pub fn geometry_only(&self) -> bool {
+        matches!(self.evidence, Some(t) if !t.network)
+    }
+
     /// One line on the calibration, for output headers.
     pub fn calibration_note(&self) -> String {
         match &self.calibration {
@@ -137,7 +143,9 @@ fn sorted_header(path: &Path, mut bytes: Vec<u8>) -> Result<Vec<u8>, ModelError>
 }
 
 /// Reads a model folder: rebuilds the network from `model.json`'s config and loads the weights.
-pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), ModelError> {
+/// A model that scores by the part's geometry alone ([`ModelMeta::geometry_only`]) may come
+/// without weights (`opde onboard --minutes 0` makes one): then no network.
+pub fn load_model(dir: &Path, device: &Device) -> Result<(Option<PoseNet>, ModelMeta), ModelError> {
     let meta_path = dir.join(META_FILE);
     let text = std::fs::read(&meta_path).map_err(|e| {
         err(
@@ -184,11 +192,17 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
     meta.object
         .validate()
         .map_err(|m| err(&meta_path, format!("object: {m}")))?;
-    let mut net = meta.config.init(meta.object.keypoints_obj.len(), device)?;
     let weights = dir.join(WEIGHTS_FILE);
     if !weights.exists() {
-        return Err(err(&weights, "the weights file is missing"));
+        if meta.geometry_only() {
+            return Ok((None, meta));
+        }
+        return Err(err(
+            &weights,
+            "the weights file is missing (the model scores with its network, model.json's evidence says so)",
+        ));
     }
+    let mut net = meta.config.init(meta.object.keypoints_obj.len(), device)?;
     // Read once: checked here, then handed to burn.
     let bytes = std::fs::read(&weights)
         .map_err(|e| err(&weights, format!("cannot read the weights: {e}")))?;
@@ -215,7 +229,7 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(PoseNet, ModelMeta), M
         ));
     }
     Ok((
-        net.ablated(meta.config.use_offsets, meta.config.use_features),
+        Some(net.ablated(meta.config.use_offsets, meta.config.use_features)),
         meta,
     ))
 }

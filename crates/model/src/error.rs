@@ -39,6 +39,11 @@ pub enum ModelError {
     /// A model folder whose files disagree with each other (the message says which).
     #[error("the model folder is damaged: {0}")]
     DamagedModel(String),
+    /// A network's scores asked of a model that scores by the geometry alone and has none.
+    #[error(
+        "this model has no network: it scores by the part's geometry alone (made by `opde onboard --minutes 0`); score it with its evidence, or train a network (`opde onboard --minutes N`)"
+    )]
+    NoNetwork,
     #[error("invalid training settings: {0}")]
     Training(String),
     /// A dataset file could not be used (the message names it).

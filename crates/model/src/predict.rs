@@ -78,7 +78,8 @@ impl Prediction {
 
 /// A model ready to score: weights, metadata and the device they live on.
 pub struct Predictor {
-    net: PoseNet,
+    /// None for a model that scores by the geometry alone and was saved without weights.
+    net: Option<PoseNet>,
     /// The plain-Rust forward pass of the same weights, on the CPU device (`network::cpu`).
     cpu_net: Option<CpuNet>,
     meta: ModelMeta,
@@ -89,7 +90,8 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Loads a model folder (`model.safetensors` + `model.json`).
+    /// Loads a model folder (`model.safetensors` + `model.json`; a geometry-only model may
+    /// come without the weights).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, ModelError> {
         let (net, meta) = load_model(dir, device)?;
         let evidence = match &meta.evidence {
@@ -121,7 +123,14 @@ impl Predictor {
         self.evidence = evidence;
     }
 
-    pub fn new(net: PoseNet, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
+    /// A predictor of `net` (none: the model must score by the geometry alone, and its
+    /// evidence must be set before it predicts) for the part and config in `meta`.
+    pub fn new(net: Option<PoseNet>, meta: ModelMeta, device: &Device) -> Result<Self, ModelError> {
+        if net.is_none() && !meta.geometry_only() {
+            return Err(ModelError::DamagedModel(
+                "a model without a network must score by the geometry alone (model.json's evidence with \"network\": false)".into(),
+            ));
+        }
         let grid = CandidateGrid::new(meta.config.grid_step_deg)?;
         let mut refiner = match (&meta.config.refine_axis, &meta.revolution_body) {
             (false, _) => None,
@@ -135,10 +144,9 @@ impl Predictor {
         if let Some(r) = &mut refiner {
             r.envelope = meta.certification.as_ref().and_then(|c| c.envelope.clone());
         }
-        let cpu_net = if *device == Device::flex() {
-            Some(CpuNet::of(&net)?)
-        } else {
-            None
+        let cpu_net = match &net {
+            Some(net) if *device == Device::flex() => Some(CpuNet::of(net)?),
+            _ => None,
         };
         Ok(Self {
             net,
@@ -153,6 +161,11 @@ impl Predictor {
 
     pub fn meta(&self) -> &ModelMeta {
         &self.meta
+    }
+
+    /// Whether the model holds a network (a geometry-only model may not).
+    pub fn has_network(&self) -> bool {
+        self.net.is_some()
     }
 
     /// Gates fits by `envelope` from now on (none: every fit the refinement accepts);
@@ -268,8 +281,11 @@ impl Predictor {
         if let Some(net) = &self.cpu_net {
             return net.forward(x);
         }
+        let Some(net) = &self.net else {
+            return Err(ModelError::NoNetwork);
+        };
         let tensors = InputTensors::new(x, &self.device);
-        let (logits, net_times) = self.net.forward_timed(&tensors);
+        let (logits, net_times) = net.forward_timed(&tensors);
         let logits = logits
             .into_data()
             .try_to_vec::<f32>()

@@ -70,7 +70,9 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     };
     let dir = std::env::temp_dir().join(format!("opde-model-ckpt-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
-    let (loaded, back) = load_model(&dir, &device).expect("loads");
+    let (Some(loaded), back) = load_model(&dir, &device).expect("loads") else {
+        panic!("saved with weights")
+    };
     assert_eq!(back, meta);
     assert_eq!(
         to_vec(loaded.forward(&t)),
@@ -109,6 +111,45 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     assert!(e.to_string().contains("temperatures"), "{e}");
     // Not a model folder.
     assert!(load_model(&dir.join("nope"), &device).is_err());
+}
+
+/// A model that scores by the geometry alone loads without weights and has no network to ask;
+/// one that scores with its network and lost its weights is refused, naming the file.
+#[test]
+fn a_geometry_only_model_needs_no_weights() {
+    use opde_model::{EvidenceTerm, ModelError, ModelMeta, Predictor, load_model, save_model};
+    let cfg = ModelConfig::cpu();
+    let device = Device::flex();
+    let spec = spec_of(&stepped_shaft());
+    let net = cfg.init(spec.keypoints_obj.len(), &device).expect("valid");
+    let mut meta = ModelMeta {
+        format: opde_model::checkpoint::MODEL_FORMAT.into(),
+        config: cfg.clone(),
+        object: spec,
+        obj_id: Some(1),
+        calibration: None,
+        certification: None,
+        revolution_body: None,
+        evidence: Some(EvidenceTerm::new(false, 1.0)),
+    };
+    let dir = std::env::temp_dir().join(format!("opde-model-geometry-{}", std::process::id()));
+    save_model(&dir, &net, &meta).expect("saves");
+    std::fs::remove_file(dir.join("model.safetensors")).expect("removable");
+    assert!(meta.geometry_only());
+    let (none, back) = load_model(&dir, &device).expect("loads without weights");
+    assert!(none.is_none());
+    assert_eq!(back, meta);
+    let p = Predictor::new(None, back, &device).expect("a predictor without a network");
+    assert!(!p.has_network());
+    let (x, _) = input(&cfg);
+    assert!(matches!(p.network_logits(&x), Err(ModelError::NoNetwork)));
+    // With the network in its scoring, the missing weights are an error, not a silent fallback.
+    meta.evidence = Some(EvidenceTerm::new(true, 1.0));
+    meta.write(&dir).expect("writable");
+    let e = load_model(&dir, &device).expect_err("weights missing");
+    assert!(e.to_string().contains("model.safetensors"), "{e}");
+    assert!(Predictor::new(None, meta, &device).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Regression (issue 14, causes 1 and 4): a model folder was not validated on load. A non-rigid
@@ -236,6 +277,7 @@ fn cpu_forward_matches(net: opde_model::PoseNet, x: &opde_model::PreparedInput) 
 fn the_cpu_forward_matches_burn_for_the_shipped_model() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2");
     let (net, meta) = opde_model::load_model(&dir, &Device::flex()).expect("shipped model");
+    let net = net.expect("the shipped model has weights");
     let object = crate::fixture::builtin("object-2");
     let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
     let inst = &scene.instances[0];

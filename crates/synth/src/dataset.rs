@@ -91,9 +91,11 @@ impl SynthConfig {
     }
 
     pub fn validate(&self) -> Result<(), SynthError> {
-        if self.scenes == 0 {
+        // No train or test scenes is fine when val or cal ones are made (a model that needs no
+        // training is calibrated on them: `opde onboard --minutes 0`).
+        if self.total_scenes() == 0 {
             return Err(SynthError::TooFew {
-                what: "the number of scenes",
+                what: "the number of scenes (train and test, val and cal together)",
                 min: 1,
                 got: 0,
             });

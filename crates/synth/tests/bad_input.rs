@@ -31,6 +31,9 @@ fn zero_instances_or_scenes() {
         generate(&cfg, &scratch("zero-s"), &|_| {}),
         Err(SynthError::TooFew { .. })
     ));
+    // No train or test scenes is fine with cal scenes (a model that needs no training).
+    cfg.cal_scenes = 1;
+    cfg.validate().expect("cal scenes alone");
     let mut cfg = tiny("builtin:object-2", 1);
     cfg.instances = (9, 3);
     assert!(matches!(

@@ -419,6 +419,15 @@ fn set_evidence(
         Some(_) => EvidenceMode::Only,
     };
     let mode = s.evidence.unwrap_or(now);
+    if mode != EvidenceMode::Only && !predictor.has_network() {
+        return Err(ApiError::Settings(format!(
+            "--evidence {}: this model has no network (it scores by the part's geometry alone, made without training); calibrate it with --evidence only",
+            match mode {
+                EvidenceMode::None => "none",
+                _ => "with",
+            }
+        )));
+    }
     if s.keep_temperatures && mode != now {
         return Err(ApiError::Settings(format!(
             "--keep-temperatures keeps the model's scoring too: its temperatures were fitted with evidence {now:?}, not {mode:?}; refit them (drop --keep-temperatures)"

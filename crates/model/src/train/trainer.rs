@@ -344,7 +344,12 @@ impl Trainer {
         dir: &std::path::Path,
         spec: &ObjectSpec,
     ) -> Result<(), ModelError> {
-        let (net, meta) = crate::load_model(dir, &self.device)?;
+        let (Some(net), meta) = crate::load_model(dir, &self.device)? else {
+            return Err(ModelError::Training(format!(
+                "{}: the model has no network to start from (it scores by the geometry alone); train from scratch (drop --init-from)",
+                dir.display()
+            )));
+        };
         let network = |c: &ModelConfig| ModelConfig {
             refine_axis: false,
             ..c.clone()
