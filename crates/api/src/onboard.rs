@@ -65,6 +65,9 @@ pub struct OnboardSettings {
     pub test_scenes: u32,
     pub rules: Vec<String>,
     pub target: f64,
+    /// Per-rule targets (`--target pose=0.995`), by rule name; the rest at `target`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rule_targets: Vec<(String, f64)>,
     pub axis: String,
     pub cue_keypoints: usize,
     pub scale: f32,
@@ -83,6 +86,7 @@ impl OnboardSettings {
             test_scenes: 100,
             rules: vec!["reflection".into(), "pose".into()],
             target: 0.99,
+            rule_targets: Vec::new(),
             axis: "auto".into(),
             cue_keypoints: 0,
             scale: 1.0,
@@ -105,7 +109,20 @@ impl OnboardSettings {
                 "--scenes, --val-scenes, --cal-scenes and --test-scenes must each be at least 1",
             ));
         }
+        // The targets as calibrate checks them, before any scene is made.
+        let mut c = CalibrateSettings::new(Path::new("."));
+        (c.rules, c.target, c.rule_targets) =
+            (self.rules.clone(), self.target, self.rule_targets.clone());
+        c.validate()?;
         Ok(())
+    }
+
+    /// `--target` as typed: `0.99`, or `0.99,pose=0.995` with per-rule targets.
+    pub fn target_text(&self) -> String {
+        std::iter::once(self.target.to_string())
+            .chain(self.rule_targets.iter().map(|(r, t)| format!("{r}={t}")))
+            .collect::<Vec<_>>()
+            .join(",")
     }
 
     /// Whether a network is trained (a budget above 0).
@@ -406,6 +423,7 @@ impl Onboard {
         let mut c = CalibrateSettings::new(&self.path("data"));
         c.rules = s.rules.clone();
         c.target = s.target;
+        c.rule_targets = s.rule_targets.clone();
         c.seed = s.seed;
         c.evidence = Some(scorer.evidence().0);
         Ok((model, c))
@@ -509,14 +527,14 @@ impl Onboard {
                 "no training: the model that scores by the part's geometry alone".into()
             }
             Stage::Calibrate => format!(
-                "per scorer ({}): temperatures on val, thresholds certified on cal ({}, precision ≥ {} %); the one deciding more cal cases becomes model/",
+                "per scorer ({}): temperatures on val, thresholds certified on cal ({}, precision ≥ {}); the one deciding more cal cases becomes model/",
                 s.scorers()
                     .iter()
                     .map(|s| s.name())
                     .collect::<Vec<_>>()
                     .join(", "),
                 s.rules.join(","),
-                s.target * 100.0
+                s.target_text()
             ),
             Stage::TestData => format!(
                 "{} fresh test scenes (seed {})",
@@ -584,7 +602,7 @@ impl Onboard {
                         self.candidate(scorer).display(),
                         d("data"),
                         s.rules.join(","),
-                        s.target,
+                        s.target_text(),
                         s.seed,
                         scorer.evidence().1
                     )

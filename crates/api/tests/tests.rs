@@ -1,6 +1,7 @@
 //! opde-api's tests: one module per concern.
 
 mod grid;
+mod onboard;
 mod scene;
 mod shift;
 mod shift_suite;

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use opde_api::calibrate::Targets;
 use opde_geom::PoseNoise;
 
 #[derive(Debug, Parser)]
@@ -207,9 +208,10 @@ pub struct OnboardArgs {
     /// Rules to certify and evaluate: reflection, pose, N-fold, N-fold+reflection.
     #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
     pub rules: Vec<String>,
-    /// Precision the certified rules must reach (95 % confidence).
-    #[arg(long, default_value_t = 0.99)]
-    pub target: f64,
+    /// Precision the certified rules must reach (95 % confidence); per rule as for calibrate,
+    /// e.g. `pose=0.995,reflection=0.99`.
+    #[arg(long, default_value = "0.99")]
+    pub target: Targets,
     /// Symmetry axis, as for opde object: auto, x, y, z or X,Y,Z.
     #[arg(long, default_value = "auto")]
     pub axis: String,
@@ -539,9 +541,10 @@ pub struct CalibrateArgs {
     #[arg(long, value_enum, default_value_t = ReflectionEvidence::None)]
     pub reflection_evidence: ReflectionEvidence,
     /// Precision the certified rules must reach, with confidence 1 − α; 0.995 for the stricter
-    /// cells (zero errors then need ≥ 598 decisions, 299 at 0.99).
-    #[arg(long, default_value_t = 0.99)]
-    pub target: f64,
+    /// cells (zero errors then need ≥ 598 decisions, 299 at 0.99). Per rule too:
+    /// `pose=0.995,reflection=0.99`, or `0.99,pose=0.995` (the rest at the plain number).
+    #[arg(long, default_value = "0.99")]
+    pub target: Targets,
     /// Error level of the guarantee: the certified precision holds with probability ≥ 1 − α.
     #[arg(long, default_value_t = 0.05)]
     pub alpha: f64,

@@ -1400,6 +1400,21 @@ fn catalogue() -> Vec<Case> {
             &["--target (1)", "strictly between 0 and 1"],
         ),
         case(
+            "calibrate_target_of_a_rule_not_certified",
+            vec![],
+            &[
+                "calibrate",
+                "--model",
+                "{model}",
+                "--data",
+                "{dir}/nothing",
+                "--target",
+                "4-fold=0.995",
+            ],
+            Refused,
+            &["--target 4-fold=0.995", "not among the rules certified"],
+        ),
+        case(
             "calibrate_floor_out_of_range",
             vec![],
             &[

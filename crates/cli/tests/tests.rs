@@ -760,6 +760,22 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert_eq!(files("json"), wrong_count, "{v}");
     assert_eq!(files("png"), wrong_count);
     assert_eq!(files("ply"), wrong_count);
+    // A rule's own target: certified (and printed) at it, the others at the plain one.
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--target",
+        "0.99,reflection=0.95",
+        "--dry-run",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("| reflection (target 95.0 %) |"), "{out}");
+    assert!(out.contains("precision ≥ 95.0 %"), "{out}");
+    assert!(out.contains("| pose | "), "{out}");
     // The view-dependent measurement needs enough fitting cases, and says so.
     let o = opde(&[
         "calibrate",

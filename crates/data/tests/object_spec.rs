@@ -74,3 +74,44 @@ fn spec_golden() {
 }
 const GOLDEN_SHA_PREFIX: &str = "ad67a26346a8b53b";
 const GOLDEN_FIRST_KEYPOINT: [f32; 3] = [-2.921_290_2, -0.600_014_15, 29.999_998];
+
+/// `docs/test-parts/NAME.stl`, whose axis is the mesh's z axis through the origin by
+/// construction (`cargo run -p opde-synth --example test_parts`).
+fn test_part(name: &str) -> opde_geom::TriMesh {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../docs/test-parts")
+        .join(format!("{name}.stl"));
+    opde_data::read_mesh(&path).expect("a committed test part")
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(6))]
+
+    /// The auto axis is as exact as the axis refinement needs (≤ 0.02 mm off the true line,
+    /// ≤ 0.05° tilted, docs/refinement.md) wherever the mesh was moved and turned: the parts
+    /// with a cue (pin-key's key, cap-4's bosses) pull the surface's centroid and inertia off the
+    /// axis, which the revolution refinement must undo.
+    #[test]
+    fn the_auto_axis_is_exact_on_a_moved_and_turned_mesh(
+        part in proptest::sample::select(vec!["pin-key", "cap-4", "spacer"]),
+        (rx, ry, rz) in (-3.1f32..3.1, -1.5f32..1.5, -3.1f32..3.1),
+        (tx, ty, tz) in (-200.0f32..200.0, -200.0f32..200.0, -200.0f32..200.0),
+    ) {
+        use opde_geom::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+        let moved_from_mesh = Isometry3::from_parts(
+            Translation3::new(tx, ty, tz),
+            UnitQuaternion::from_euler_angles(rx, ry, rz),
+        );
+        let mesh = test_part(part).transformed(&moved_from_mesh);
+        let spec = ObjectSpec::from_mesh(&mesh, part, "moved", AxisChoice::Auto, AxisSource::Auto, 16)
+            .expect("a valid mesh");
+        let frame = spec.frame();
+        let true_axis = moved_from_mesh * Vector3::z();
+        let true_origin = moved_from_mesh * opde_geom::nalgebra::Point3::origin();
+        let tilt_deg = frame.axis_obj().dot(&true_axis).abs().min(1.0).acos().to_degrees();
+        let d = frame.origin_obj() - true_origin;
+        let offset_mm = (d - true_axis * d.dot(&true_axis)).norm();
+        proptest::prop_assert!(tilt_deg <= 0.05, "{part}: tilt {tilt_deg}°");
+        proptest::prop_assert!(offset_mm <= 0.02, "{part}: offset {offset_mm} mm");
+    }
+}

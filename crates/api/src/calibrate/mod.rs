@@ -66,6 +66,58 @@ pub enum ReflectionEvidence {
 /// docs/robustness.md). Chosen there, never on a test split.
 pub const DEFAULT_ENVELOPE: f32 = 0.97;
 
+/// `--target`: the precision every rule must reach and per-rule ones.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Targets {
+    pub all: f64,
+    pub rules: Vec<(String, f64)>,
+}
+
+impl std::str::FromStr for Targets {
+    type Err = ApiError;
+
+    /// A precision for every rule (`0.99`), per-rule ones (`pose=0.995`), or both
+    /// (`0.99,pose=0.995`), in the rule names of `--rules`; every rule not named gets 0.99 when
+    /// no plain number is given.
+    fn from_str(text: &str) -> Result<Self> {
+        let (all, rules) = parse_targets(text)?;
+        Ok(Self { all, rules })
+    }
+}
+
+fn parse_targets(text: &str) -> Result<(f64, Vec<(String, f64)>)> {
+    let bad = |m: String| Err(ApiError::Settings(m));
+    let number = |t: &str| -> Result<f64> {
+        t.trim().parse::<f64>().map_err(|_| {
+            ApiError::Settings(format!(
+                "--target {text:?}: {t:?} is not a number (give 0.99, or RULE=0.995 per rule)"
+            ))
+        })
+    };
+    let (mut default, mut rules) = (None, Vec::<(String, f64)>::new());
+    for item in text.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        match item.split_once('=') {
+            Some((rule, t)) => {
+                let rule = rule.trim().to_string();
+                if rules.iter().any(|(r, _)| *r == rule) {
+                    return bad(format!("--target {text:?} names {rule:?} twice"));
+                }
+                rules.push((rule, number(t)?));
+            }
+            None if default.is_some() => {
+                return bad(format!(
+                    "--target {text:?} gives two targets for every rule"
+                ));
+            }
+            None => default = Some(number(item)?),
+        }
+    }
+    if default.is_none() && rules.is_empty() {
+        return bad(format!("--target {text:?} gives no target"));
+    }
+    Ok((default.unwrap_or(0.99), rules))
+}
+
 /// What to calibrate on and how; the defaults are `opde calibrate`'s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrateSettings {
@@ -78,7 +130,10 @@ pub struct CalibrateSettings {
     /// `None`: as the model has it.
     pub evidence: Option<EvidenceMode>,
     pub reflection_evidence: ReflectionEvidence,
+    /// The precision every rule must reach unless `rule_targets` names it.
     pub target: f64,
+    /// Per-rule targets (`--target pose=0.995,reflection=0.99`), by the rule's name in `rules`.
+    pub rule_targets: Vec<(String, f64)>,
     pub alpha: f64,
     pub min_tau: f32,
     pub rules: Vec<String>,
@@ -108,6 +163,7 @@ impl CalibrateSettings {
             evidence: None,
             reflection_evidence: ReflectionEvidence::None,
             target: 0.99,
+            rule_targets: Vec::new(),
             alpha: 0.05,
             min_tau: 0.9,
             rules: vec!["reflection".into(), "pose".into()],
@@ -124,6 +180,14 @@ impl CalibrateSettings {
         }
     }
 
+    /// The precision `rule` (a name of `rules`) must reach: its own target, else `target`.
+    pub fn target_for(&self, rule: &str) -> f64 {
+        self.rule_targets
+            .iter()
+            .find(|(r, _)| r == rule)
+            .map_or(self.target, |(_, t)| *t)
+    }
+
     /// Checks the numbers and the split policy (a threshold is never certified on data the
     /// model was trained, checkpointed or calibrated on, nor on test); returns warnings.
     pub fn validate(&self) -> Result<Vec<String>> {
@@ -134,6 +198,19 @@ impl CalibrateSettings {
                 "--target ({}) and --alpha ({}) must lie strictly between 0 and 1",
                 self.target, self.alpha
             ));
+        }
+        for (rule, t) in &self.rule_targets {
+            if !open_unit(*t) {
+                return bad(format!(
+                    "--target {rule}={t}: a precision target lies strictly between 0 and 1"
+                ));
+            }
+            if !self.rules.contains(rule) {
+                return bad(format!(
+                    "--target {rule}={t}: {rule:?} is not among the rules certified (--rules {})",
+                    self.rules.join(",")
+                ));
+            }
         }
         if !(0.0..=1.0).contains(&self.min_visib) {
             return bad(format!(
@@ -238,7 +315,7 @@ pub fn calibrate(
     let policies: Vec<Policy> = s
         .rules
         .iter()
-        .map(|r| Policy::from_name(r, s.target as f32, s.window_deg))
+        .map(|r| Policy::from_name(r, s.target_for(r) as f32, s.window_deg))
         .collect::<Result<_, _>>()?;
     for p in &policies {
         p.validate(grid.revolutions())?;

@@ -86,10 +86,14 @@ impl CertificationTable {
         ));
         for rule in &c.rules {
             let cert = &rule.certificate;
+            let name = if cert.target == c.target {
+                rule.rule.clone()
+            } else {
+                format!("{} (target {:.1} %)", rule.rule, cert.target * 100.0)
+            };
             out.push_str(&match cert.threshold {
                 Some(th) => format!(
-                    "| {} | {th:.4} | {} | {} | {:.1} | {:.2} % | {} |\n",
-                    rule.rule,
+                    "| {name} | {th:.4} | {} | {} | {:.1} | {:.2} % | {} |\n",
                     cert.decisions,
                     cert.errors,
                     100.0 * cert.decisions as f64 / cert.cases as f64,
@@ -102,8 +106,7 @@ impl CertificationTable {
                     ))
                 ),
                 None => format!(
-                    "| {} | not certified: decides nothing | 0 | 0 | 0.0 | – | {} |\n",
-                    rule.rule,
+                    "| {name} | not certified: decides nothing | 0 | 0 | 0.0 | – | {} |\n",
                     not_certified_reason(rule, Some(self.per_scene))
                 ),
             });
@@ -129,16 +132,17 @@ pub(super) fn certify_rules(
     }
     let cal = calibrated(grid, cases, |_| *t)?;
     let mut rules = Vec::new();
-    for policy in policies {
+    for (policy, name) in policies.iter().zip(&s.rules) {
+        let target = s.target_for(name);
         let sc = scored(policy, &cal)?;
         let plain: Vec<ScoredCase> = sc.iter().map(|(_, c)| *c).collect();
-        let certificate = certify_at_least(&plain, s.target, s.alpha, s.min_tau)?;
+        let certificate = certify_at_least(&plain, target, s.alpha, s.min_tau)?;
         let bootstrap = certificate
             .threshold
             .and_then(|th| scene_bootstrap(&sc, th, s.alpha, s.bootstrap, s.seed));
         let coverage_at_target = plain
             .iter()
-            .filter(|c| c.confidence >= s.target as f32)
+            .filter(|c| c.confidence >= target as f32)
             .count() as f64
             / plain.len() as f64;
         rules.push(CertifiedRule {
@@ -224,13 +228,14 @@ pub(super) fn no_cal_split(
         return Ok(out);
     }
     let per_scene = cases_per_scene(cases);
-    let need = opde_eval::min_decisions(s.target, s.alpha) as f64;
     let fitted = calibrated(grid, cases, |_| *t)?;
-    for policy in policies {
+    for (policy, name) in policies.iter().zip(&s.rules) {
+        let target = s.target_for(name);
+        let need = opde_eval::min_decisions(target, s.alpha) as f64;
         let sc = scored(policy, &fitted)?;
         let coverage = sc
             .iter()
-            .filter(|(_, c)| c.confidence >= s.target as f32)
+            .filter(|(_, c)| c.confidence >= target as f32)
             .count() as f64
             / sc.len() as f64;
         let scenes = (coverage > 0.0).then(|| (need / coverage / per_scene).ceil());
@@ -303,14 +308,15 @@ pub(super) fn by_crop_points(
         calibrated(grid, cal_cases, |_| *global)?,
         calibrated(grid, cal_cases, per_case)?,
     );
-    for policy in policies {
+    for (policy, name) in policies.iter().zip(&s.rules) {
+        let target = s.target_for(name);
         let (g, v) = (
             confidences(policy, &global_cal)?,
             confidences(policy, &view_cal)?,
         );
         let (cg, cv) = (
-            certify_at_least(&g, s.target, s.alpha, s.min_tau)?,
-            certify_at_least(&v, s.target, s.alpha, s.min_tau)?,
+            certify_at_least(&g, target, s.alpha, s.min_tau)?,
+            certify_at_least(&v, target, s.alpha, s.min_tau)?,
         );
         text.push_str(&format!(
             "  {}: ECE {:.4} global, {:.4} by crop points; certified coverage {:.1} % ({} wrong) global, {:.1} % ({} wrong) by crop points\n",
