@@ -16,6 +16,41 @@ use crate::error::{ApiError, Result};
 /// A surface that moves less than this under revolution (or flip) counts as symmetric (mm).
 pub const SYMMETRIC_BELOW_MM: f32 = 0.5;
 
+/// What a spec's residuals say about the part's symmetry, one line each (as `opde object`
+/// prints them): the revolution, then the ends (the flip at its best revolution, the twin).
+pub fn symmetry_lines(r: &opde_geom::mesh::SymmetryResiduals) -> Vec<String> {
+    let mut lines = vec![if r.revolution_max_mm < SYMMETRIC_BELOW_MM {
+        format!(
+            "revolution-symmetric surface: rotation about the axis changes it by {:.2} mm",
+            r.revolution_max_mm
+        )
+    } else {
+        format!(
+            "not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm (a cue, or an n-fold part)",
+            r.revolution_max_mm
+        )
+    }];
+    lines.push(match r.twin {
+        Some(t) if t.ends_alike() => format!(
+            "the ends look alike: flipped and turned to {:.1}° the surface moves by only {:.2} mm, so no rule can know the end; certify the revolution up to that twin with --rules ends-alike",
+            t.revolution_deg, t.max_mm
+        ),
+        _ if r.reflection_max_mm < SYMMETRIC_BELOW_MM => format!(
+            "reflection-symmetric surface: the flip changes it by only {:.2} mm, so shape alone cannot tell the ends apart",
+            r.reflection_max_mm
+        ),
+        Some(t) => format!(
+            "the ends differ: the flip changes the surface by up to {:.2} mm at its best revolution ({:.1}°), {:.2} mm at the same one",
+            t.max_mm, t.revolution_deg, r.reflection_max_mm
+        ),
+        None => format!(
+            "the ends differ: the flip changes the surface by up to {:.2} mm",
+            r.reflection_max_mm
+        ),
+    });
+    lines
+}
+
 /// How to make a part's spec; the defaults are `opde object`'s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectSettings {

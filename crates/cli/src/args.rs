@@ -205,7 +205,7 @@ pub struct OnboardArgs {
     /// Fresh test scenes (another seed), read only after the thresholds are frozen.
     #[arg(long, default_value_t = 100)]
     pub test_scenes: u32,
-    /// Rules to certify and evaluate: reflection, pose, N-fold, N-fold+reflection.
+    /// Rules to certify and evaluate: reflection, pose, task:N, ends-alike (a part whose ends look alike), N-fold, N-fold+reflection.
     #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
     pub rules: Vec<String>,
     /// Precision the certified rules must reach (95 % confidence); per rule as for calibrate,
@@ -376,7 +376,8 @@ pub struct TrainArgs {
 #[derive(Debug, Args)]
 pub struct PolicyArgs {
     /// Decision rule: reflection (which end is which), pose (reflection and revolution within a
-    /// window), N-fold or N-fold+reflection (e.g. 4-fold for a part with 4 equal cues).
+    /// window), task:N, ends-alike (the revolution up to the flip twin of a part whose ends look
+    /// alike), N-fold or N-fold+reflection (e.g. 4-fold for a part with 4 equal cues).
     #[arg(long, default_value = "pose")]
     pub policy: String,
     /// Certainty threshold τ: the rule's mass must reach it. By default the model's certified
@@ -552,7 +553,7 @@ pub struct CalibrateArgs {
     /// it is re-oriented even when the set of decisions would still meet the target.
     #[arg(long, default_value_t = 0.9)]
     pub min_tau: f32,
-    /// Rules to certify: reflection, pose, N-fold, N-fold+reflection (comma-separated).
+    /// Rules to certify: reflection, pose, task:N, ends-alike, N-fold, N-fold+reflection (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
     pub rules: Vec<String>,
     /// Window w of the windowed rules, degrees.

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, bail};
-use opde_api::object::{ObjectSettings, SYMMETRIC_BELOW_MM, load_part, make_spec};
+use opde_api::object::{ObjectSettings, load_part, make_spec, symmetry_lines};
 use opde_data::{AxisSource, ObjectSpec};
 
 use crate::args::ObjectArgs;
@@ -110,27 +110,8 @@ pub fn print_summary(spec: &ObjectSpec, out: Option<&Path>, export: Option<&Path
         r.reflection_max_mm,
         r.reflection_rms_mm
     );
-    if r.revolution_max_mm < SYMMETRIC_BELOW_MM {
-        outln!(
-            "           revolution-symmetric surface: rotation about the axis changes it by {:.2} mm",
-            r.revolution_max_mm
-        );
-    } else {
-        outln!(
-            "           not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm (a cue, or an n-fold part)",
-            r.revolution_max_mm
-        );
-    }
-    if r.reflection_max_mm < SYMMETRIC_BELOW_MM {
-        outln!(
-            "           reflection-symmetric surface: the flip changes it by only {:.2} mm, so shape alone cannot tell the ends apart",
-            r.reflection_max_mm
-        );
-    } else {
-        outln!(
-            "           the ends differ: the flip changes the surface by up to {:.2} mm",
-            r.reflection_max_mm
-        );
+    for line in symmetry_lines(r) {
+        outln!("           {line}");
     }
     match out {
         Some(p) => outln!("saved      {}", p.display()),

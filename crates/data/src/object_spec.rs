@@ -102,6 +102,16 @@ pub fn mesh_sha256(mesh: &TriMesh) -> String {
 }
 
 impl ObjectSpec {
+    /// The flip twin's revolution (degrees) of a part whose ends look alike
+    /// (`opde_geom::mesh::FlipTwin::ends_alike`); `None` when they differ or a spec made before
+    /// the flip test does not say.
+    pub fn ends_twin_deg(&self) -> Option<f32> {
+        self.residuals
+            .twin
+            .filter(|t| t.ends_alike())
+            .map(|t| t.revolution_deg)
+    }
+
     /// Analyses a mesh (mm) and builds its spec.
     pub fn from_mesh(
         mesh: &TriMesh,

@@ -115,3 +115,68 @@ proptest::proptest! {
         proptest::prop_assert!(offset_mm <= 0.02, "{part}: offset {offset_mm} mm");
     }
 }
+
+/// The flip test at the best revolution: the spacer's ends look alike (flipped and turned to its
+/// twin it is the same surface, which the grid's candidates `S(1, a)` and `S(0, twin − a)` then
+/// share), the pin's and the cap's do not.
+#[test]
+fn the_flip_test_finds_the_spacers_twin_and_none_on_the_pin() {
+    use opde_geom::mesh::{MeshDistance, sample_surface};
+    use opde_geom::{Bin, CandidateGrid, Pose};
+    let mesh = test_part("spacer");
+    let spec = ObjectSpec::from_mesh(
+        &mesh,
+        "spacer",
+        "spacer",
+        AxisChoice::Auto,
+        AxisSource::Auto,
+        16,
+    )
+    .expect("a mesh");
+    let twin = spec.ends_twin_deg().expect("the spacer's ends look alike");
+    assert!(
+        spec.residuals.reflection_max_mm > 1.0,
+        "not at the same revolution"
+    );
+    let grid = CandidateGrid::default();
+    let frame = spec.frame();
+    let in_obj = |b: Bin| {
+        frame.obj_from_sym()
+            * Pose::from_parts(Default::default(), grid.sym_rotation(b))
+            * frame.sym_from_obj()
+    };
+    let distance = MeshDistance::new(&mesh);
+    let samples = sample_surface(&mesh, 2000, 3).expect("samples").points;
+    for a in [0u32, 37, 200] {
+        let flipped = in_obj(Bin {
+            reflection: 1,
+            revolution: a,
+        });
+        let twin_bin = grid.nearest_bin(0, twin - a as f32);
+        let same = in_obj(twin_bin).inverse() * flipped;
+        let worst = samples
+            .iter()
+            .map(|p| distance.distance(&(same * p)))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 0.35,
+            "a = {a}: the twin moves the surface by {worst} mm"
+        );
+    }
+    for part in ["pin-key", "cap-4"] {
+        let spec = ObjectSpec::from_mesh(
+            &test_part(part),
+            part,
+            part,
+            AxisChoice::Auto,
+            AxisSource::Auto,
+            16,
+        )
+        .expect("a mesh");
+        assert_eq!(spec.ends_twin_deg(), None, "{part}");
+        assert!(
+            spec.residuals.twin.expect("measured").max_mm > 1.0,
+            "{part}"
+        );
+    }
+}

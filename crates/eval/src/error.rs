@@ -17,9 +17,14 @@ pub enum EvalError {
         got: f32,
     },
     #[error(
-        "unknown policy {0:?}: expected reflection, pose, N-fold or N-fold+reflection (e.g. 4-fold)"
+        "unknown policy {0:?}: expected reflection, pose, task:N, ends-alike, N-fold or N-fold+reflection (e.g. 4-fold)"
     )]
     UnknownPolicy(String),
+    /// The ends-alike rule without the part's flip twin.
+    #[error(
+        "the ends-alike rule needs the part's flip twin, and this part has none: its ends differ (`opde object` says by how much), or its spec predates the flip test (remake it with `opde object`)"
+    )]
+    NoTwin,
     #[error("{0}")]
     Invalid(String),
     #[error("n-fold needs n ≥ 1 dividing the {revolutions} revolution bins evenly, got n = {n}")]

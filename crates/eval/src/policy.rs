@@ -34,6 +34,17 @@ pub enum Policy {
     /// is the decided window's centre. `task:7.5` on the 1° grid decides exactly as the pose
     /// rule's 15° window.
     Task { tolerance_deg: f32, tau: f32 },
+    /// For a part whose two ends look alike: some window of `window_deg` in half 0 together with
+    /// its twin in half 1 holds ≥ τ. The flipped candidate at revolution `a` shows the same
+    /// surface as the unflipped one at `twin_deg − a` (the spec's flip twin,
+    /// `opde_geom::mesh::FlipTwin`), so the revolution is known up to that twin and the part may
+    /// be inserted either end first. `twin_deg` comes from the part's spec
+    /// ([`Policy::with_twin`]); a rule without it cannot decide.
+    EndsAlike {
+        twin_deg: Option<f32>,
+        tau: f32,
+        window_deg: f32,
+    },
 }
 
 /// The bins a task rule of ±`tolerance_deg` counts as success about a commanded bin: those
@@ -142,6 +153,11 @@ impl Policy {
         Ok(match name {
             "reflection" => Policy::Reflection { tau },
             "pose" => Policy::Pose { tau, window_deg },
+            "ends-alike" => Policy::EndsAlike {
+                twin_deg: None,
+                tau,
+                window_deg,
+            },
             _ if name.starts_with("task:") => Policy::Task {
                 tolerance_deg: name["task:".len()..].parse().map_err(|_| unknown())?,
                 tau,
@@ -165,11 +181,42 @@ impl Policy {
         })
     }
 
+    /// [`Policy::from_name`] for a part whose flip twin is `twin` (degrees; `None` when its
+    /// ends differ): the ends-alike rule of a part without a twin is refused.
+    pub fn for_part(
+        name: &str,
+        tau: f32,
+        window_deg: f32,
+        twin: Option<f32>,
+    ) -> Result<Self, EvalError> {
+        let policy = Self::from_name(name, tau, window_deg)?.with_twin(twin);
+        if matches!(policy, Policy::EndsAlike { twin_deg: None, .. }) {
+            return Err(EvalError::NoTwin);
+        }
+        Ok(policy)
+    }
+
+    /// The rule with the part's flip twin (degrees; `None`: its ends differ or were never
+    /// compared); only the ends-alike rule uses it.
+    pub fn with_twin(self, twin: Option<f32>) -> Self {
+        match self {
+            Policy::EndsAlike {
+                tau, window_deg, ..
+            } => Policy::EndsAlike {
+                twin_deg: twin,
+                tau,
+                window_deg,
+            },
+            other => other,
+        }
+    }
+
     /// A short name for tables: `reflection`, `pose`, `4-fold`, `4-fold+reflection`.
     pub fn label(&self) -> String {
         match self {
             Policy::Reflection { .. } => "reflection".into(),
             Policy::Pose { .. } => "pose".into(),
+            Policy::EndsAlike { .. } => "ends-alike".into(),
             Policy::Task { tolerance_deg, .. } => format!("task:{tolerance_deg}"),
             Policy::NFold {
                 n, with_reflection, ..
@@ -185,7 +232,10 @@ impl Policy {
     pub fn validate(&self, revolutions: u32) -> Result<(), EvalError> {
         let (tau, window) = match *self {
             Policy::Reflection { tau } => (tau, None),
-            Policy::Pose { tau, window_deg } => (tau, Some(window_deg)),
+            Policy::Pose { tau, window_deg }
+            | Policy::EndsAlike {
+                tau, window_deg, ..
+            } => (tau, Some(window_deg)),
             Policy::Task { tolerance_deg, tau } => {
                 if !(tolerance_deg.is_finite() && tolerance_deg > 0.0 && tolerance_deg <= 180.0) {
                     return Err(EvalError::OutOfRange {
@@ -252,6 +302,48 @@ impl Policy {
                         tau * 100.0
                     )
                 })
+            }
+            Policy::EndsAlike {
+                twin_deg,
+                tau,
+                window_deg,
+            } => {
+                let Some(twin_deg) = twin_deg else {
+                    return Err(EvalError::NoTwin);
+                };
+                let n = revolutions as i64;
+                let len = d.window_bins(window_deg);
+                let twin = (twin_deg / d.grid().step_deg()).round() as i64;
+                let pair = |s: u32| -> [Window; 2] {
+                    let twin_start = (twin - s as i64 - len as i64 + 1).rem_euclid(n) as u32;
+                    [(0, s), (1, twin_start)].map(|(reflection, start)| Window {
+                        reflection,
+                        start,
+                        len,
+                        mass: d.window_mass(reflection, start, len),
+                    })
+                };
+                let (mass, windows) = (0..revolutions)
+                    .map(|s| {
+                        let w = pair(s);
+                        (w[0].mass + w[1].mass, w)
+                    })
+                    .fold((f32::NEG_INFINITY, None), |best, (m, w)| {
+                        if m > best.0 { (m, Some(w)) } else { best }
+                    });
+                let windows = windows.expect("at least one revolution").to_vec();
+                if mass >= tau {
+                    Outcome::Certain(Decision::NFold { windows, mass })
+                } else {
+                    Outcome::Uncertain {
+                        reason: format!(
+                            "the best {window_deg}° window and its flipped twin hold only {:.1} % (τ = {:.1} %)",
+                            mass * 100.0,
+                            tau * 100.0
+                        ),
+                        best_mass: mass,
+                    }
+                }
             }
             Policy::Task { tolerance_deg, tau } => {
                 let Some(len) = task_window_bins(d.grid(), tolerance_deg) else {

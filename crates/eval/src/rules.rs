@@ -120,6 +120,7 @@ impl Policy {
         match *self {
             Policy::Reflection { tau }
             | Policy::Pose { tau, .. }
+            | Policy::EndsAlike { tau, .. }
             | Policy::NFold { tau, .. }
             | Policy::Task { tau, .. } => tau,
         }
@@ -130,6 +131,7 @@ impl Policy {
         match &mut self {
             Policy::Reflection { tau }
             | Policy::Pose { tau, .. }
+            | Policy::EndsAlike { tau, .. }
             | Policy::NFold { tau, .. }
             | Policy::Task { tau, .. } => *tau = t,
         }
@@ -141,7 +143,9 @@ impl Policy {
     pub fn window_deg(&self) -> Option<f32> {
         match *self {
             Policy::Reflection { .. } | Policy::Task { .. } => None,
-            Policy::Pose { window_deg, .. } | Policy::NFold { window_deg, .. } => Some(window_deg),
+            Policy::Pose { window_deg, .. }
+            | Policy::EndsAlike { window_deg, .. }
+            | Policy::NFold { window_deg, .. } => Some(window_deg),
         }
     }
 

@@ -1,6 +1,7 @@
 mod calibration;
 mod certify;
 mod common;
+mod ends_alike;
 mod plot;
 mod policies;
 mod rules;

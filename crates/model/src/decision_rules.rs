@@ -29,7 +29,12 @@ impl ModelMeta {
         labels
             .iter()
             .map(|label| {
-                let policy = Policy::from_name(label, tau.unwrap_or(DEFAULT_TAU), window_deg)?;
+                let policy = Policy::for_part(
+                    label,
+                    tau.unwrap_or(DEFAULT_TAU),
+                    window_deg,
+                    self.object.ends_twin_deg(),
+                )?;
                 policy.validate(grid.revolutions())?;
                 Ok(self.rule_for(policy, tau.is_some(), &grid))
             })

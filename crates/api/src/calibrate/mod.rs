@@ -315,7 +315,10 @@ pub fn calibrate(
     let policies: Vec<Policy> = s
         .rules
         .iter()
-        .map(|r| Policy::from_name(r, s.target_for(r) as f32, s.window_deg))
+        .map(|r| {
+            let twin = model.meta().object.ends_twin_deg();
+            Policy::for_part(r, s.target_for(r) as f32, s.window_deg, twin)
+        })
         .collect::<Result<_, _>>()?;
     for p in &policies {
         p.validate(grid.revolutions())?;

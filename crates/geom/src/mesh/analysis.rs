@@ -2,7 +2,7 @@
 //! origin at the middle of the extent along it), the object radius, FPS keypoints, and residuals
 //! that say how revolution- and reflection-symmetric the surface is.
 
-use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Point3, SymmetricEigen, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{MeshDistance, TriMesh, sample_surface};
@@ -39,8 +39,36 @@ pub enum AxisChoice {
 pub struct SymmetryResiduals {
     pub revolution_rms_mm: f32,
     pub revolution_max_mm: f32,
+    /// Under the flip at the same revolution.
     pub reflection_rms_mm: f32,
     pub reflection_max_mm: f32,
+    /// Under the flip at its best revolution; `None` in a spec made before it was measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub twin: Option<FlipTwin>,
+}
+
+/// The flip at its best revolution: `S(1, φ) = Ry(180°)·Rz(φ)` of the symmetry frame (the
+/// candidate grid's flipped candidate at revolution φ) moves the surface least at
+/// `revolution_deg`, by `rms_mm` / `max_mm`. When that is near zero the ends look alike: the
+/// flipped candidate at revolution `a` shows the same surface as the unflipped one at
+/// `revolution_deg − a` (its twin), and only the revolution up to that twin can be known.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FlipTwin {
+    pub revolution_deg: f32,
+    pub rms_mm: f32,
+    pub max_mm: f32,
+}
+
+/// The largest flip-twin residual (mm) of a part whose ends count as alike: the mesh's own
+/// facetting and the sampling move a surface by about this much (a faceted Ø9 shaft's
+/// revolution residual is 0.22 mm, `../shared/data/wrs2018/`).
+pub const ENDS_ALIKE_MAX_MM: f32 = 0.3;
+
+impl FlipTwin {
+    /// Whether the flipped part at its twin revolution is the same surface.
+    pub fn ends_alike(&self) -> bool {
+        self.max_mm <= ENDS_ALIKE_MAX_MM
+    }
 }
 
 /// Everything `opde object` learns from a mesh.
@@ -111,6 +139,7 @@ pub fn analyse_mesh(
         frame = frame_on_axis(mesh, &samples, dir.0, dir.1)?;
         residuals = symmetry_residuals(&samples, &distance, &frame);
     }
+    residuals.twin = Some(flip_twin(&samples, &distance, &frame));
 
     let sym_from_obj = frame.sym_from_obj();
     let in_sym: Vec<Point3<f32>> = mesh.vertices.iter().map(|v| sym_from_obj * v).collect();
@@ -303,6 +332,56 @@ pub fn symmetry_residuals(
         revolution_max_mm,
         reflection_rms_mm,
         reflection_max_mm,
+        twin: None,
+    }
+}
+
+/// The flip's best revolution ([`FlipTwin`]): the mean distance back to the surface over
+/// 2° steps on a subset of the samples, refined to 0.1° on all of them.
+pub fn flip_twin(
+    samples: &[Point3<f32>],
+    distance: &MeshDistance,
+    frame: &SymmetryFrame,
+) -> FlipTwin {
+    let flip = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f32::consts::PI);
+    let moved = |deg: f32| {
+        let s = crate::Pose::from_parts(
+            Default::default(),
+            flip * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians()),
+        );
+        frame.obj_from_sym() * s * frame.sym_from_obj()
+    };
+    let mean = |deg: f32, n: usize| {
+        let t = moved(deg);
+        let n = n.min(samples.len()).max(1);
+        samples[..n]
+            .iter()
+            .map(|p| distance.distance(&(t * p)) as f64)
+            .sum::<f64>()
+            / n as f64
+    };
+    let argmin = |angles: &mut dyn Iterator<Item = f32>, n: usize| {
+        angles
+            .map(|a| (a, mean(a, n)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(0.0, |(a, _)| a)
+    };
+    let coarse = argmin(&mut (0..180).map(|k| 2.0 * k as f32), 600);
+    let fine = argmin(
+        &mut (-20..=20).map(|k| coarse + 0.1 * k as f32),
+        samples.len(),
+    );
+    let t = moved(fine);
+    let (mut sum2, mut max) = (0.0f64, 0.0f32);
+    for p in samples {
+        let d = distance.distance(&(t * p));
+        sum2 += (d as f64) * (d as f64);
+        max = max.max(d);
+    }
+    FlipTwin {
+        revolution_deg: fine.rem_euclid(360.0),
+        rms_mm: (sum2 / samples.len().max(1) as f64).sqrt() as f32,
+        max_mm: max,
     }
 }
 
