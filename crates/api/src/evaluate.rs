@@ -491,6 +491,11 @@ impl ByView {
         }
     }
 
+    /// The cue seen and not seen (`[seen, not seen]`; for a model with the evidence).
+    pub fn cue(&self) -> Option<&[Evaluation; 2]> {
+        self.cue.as_ref()
+    }
+
     /// Every table: by orientation, then cue seen and not seen.
     pub fn evaluations(&self) -> impl Iterator<Item = &Evaluation> {
         self.orientation

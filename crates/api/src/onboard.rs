@@ -498,6 +498,7 @@ impl Onboard {
     pub fn eval_settings(&self) -> EvalSettings {
         let mut e = EvalSettings::new(&self.path("test-data"));
         e.dump_wrong = Some(self.path("wrong"));
+        e.by_view = true;
         e.also = self
             .settings
             .rules
@@ -706,6 +707,7 @@ impl Onboard {
             }
             r.push('\n');
         }
+        r.push_str(&view_support(test));
         r.push_str("## On the fresh test scenes\n\n");
         r.push_str(&test.report_body(&self.path("model"), &self.eval_settings()));
         r.push_str(&format!(
@@ -721,6 +723,58 @@ impl Onboard {
         std::fs::write(&path, r).map_err(|e| ApiError::write(&path, e))?;
         Ok(path)
     }
+}
+
+/// Share of the views a cue must be seen in for more training to be the lever.
+const CUE_SEEN_FLOOR: f64 = 0.2;
+
+/// "What the view supports", per rule of the shipped model on the test scenes: the share of the
+/// views whose cue is seen (`eval --by-view`'s definition), the coverage among those and the
+/// others, why the rest abstain, and what would help.
+fn view_support(test: &EvalReport) -> String {
+    let Some([seen, unseen]) = test.by_view.as_ref().and_then(|b| b.cue()) else {
+        return String::new();
+    };
+    let e = &test.eval;
+    let mut r = String::from(
+        "## What the view supports\n\nThe cue is seen when ≥ 10 crop points only the cue explains (about the true pose). Why the rest abstain, in instances: undecided, outside the certificate's envelope, no refined axis, too few points in the crop.\n\n| rule | cue seen in | coverage where seen | where not seen | undecided (below τ, or not certified) | outside envelope | no refined axis | too few points | what would help |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let all = e.tallies.first().map_or(0, |t| t.instances);
+    let share = seen.tallies.first().map_or(0, |t| t.instances) as f64 / all.max(1) as f64;
+    let sparse = e.without_distribution - e.refinement_failed - e.outside_envelope;
+    for ((rule, t), (s, u)) in e
+        .rules
+        .iter()
+        .zip(&e.tallies)
+        .zip(seen.tallies.iter().zip(&unseen.tallies))
+    {
+        let below = t.instances - t.decisions - e.without_distribution;
+        let help = match (rule.policy.label().as_str(), rule.decides()) {
+            ("reflection", true) => "–",
+            ("reflection", false) => {
+                "the ends are not told apart: a longer training, or more cal scenes (the certificate's line)"
+            }
+            _ if share < CUE_SEEN_FLOOR => {
+                "the cue is rarely in view: another view or a larger cue, not training"
+            }
+            (_, false) => {
+                "the cue is in view but not read with certainty: a longer training, a deeper cue, or more cal scenes (the certificate's line)"
+            }
+            _ if s.coverage() < 0.05 => "the cue is in view but rarely read: a longer training",
+            _ => "read where seen",
+        };
+        r.push_str(&format!(
+            "| {} | {:.1} % | {:.1} % | {:.1} % | {below} | {} | {} | {sparse} | {help} |\n",
+            rule.policy.label(),
+            100.0 * share,
+            100.0 * s.coverage(),
+            100.0 * u.coverage(),
+            e.outside_envelope,
+            e.refinement_failed,
+        ));
+    }
+    r.push('\n');
+    r
 }
 
 /// Each scorer on cal (certified decisions) and on the fresh test scenes (per rule: decided,

@@ -1020,6 +1020,8 @@ fn onboard_without_training_ships_the_geometry_alone_model() {
         "{report}"
     );
     assert!(report.contains("training: none"), "{report}");
+    assert!(report.contains("## What the view supports"), "{report}");
+    assert!(report.contains("| pose | "), "{report}");
     // It predicts like any model, and refuses a calibration with a network it has not.
     let scene = dir.join("test-data/test/000000");
     let m = model.to_str().expect("utf-8");
