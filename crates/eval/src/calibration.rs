@@ -207,3 +207,34 @@ pub fn fit_temperatures(
         reflection,
     })
 }
+
+/// A merging rule's own revolution temperature, as the power on the calibrated revolution that
+/// minimises the mean −ln of the truth's merged probability ([`Policy::merged_truth_prob`]) over
+/// `cases` (calibrated distributions and true bins of the fitting split): 2^(j/8) for
+/// j = −24..=24 (⅛ to 8, the range of [`TEMPERATURE_RANGE`] about a fitted temperature). A
+/// fold-merged mass fitted with the whole grid's temperature is under-confident (docs/results.md,
+/// cap-4). `None` for a rule that merges nothing, or without cases.
+pub fn fit_revolution_power(
+    policy: &crate::Policy,
+    cases: &[(crate::PoseDistribution, opde_geom::Bin)],
+) -> Option<f32> {
+    let (d0, t0) = cases.first()?;
+    policy.merged_truth_prob(d0, *t0)?;
+    let nll = |k: f32| -> f64 {
+        cases
+            .iter()
+            .map(|(d, truth)| {
+                let q = policy
+                    .merged_truth_prob(&d.with_revolution_power(k), *truth)
+                    .unwrap_or(0.0);
+                -(q.max(1e-30) as f64).ln()
+            })
+            .sum::<f64>()
+            / cases.len() as f64
+    };
+    (-24..=24)
+        .map(|j| 2f32.powf(j as f32 / 8.0))
+        .map(|k| (k, nll(k)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k)
+}

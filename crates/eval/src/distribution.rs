@@ -103,6 +103,39 @@ impl PoseDistribution {
         &self.grid
     }
 
+    /// The revolution within each half raised to the power `k` and renormalised, each half's
+    /// mass kept: `p'(r, a) = p(r) · p(a | r)^k / Σ_b p(b | r)^k`. On calibrated probabilities
+    /// this is the revolution temperature divided by `k` (a rule's own temperature).
+    pub fn with_revolution_power(&self, k: f32) -> Self {
+        let n = self.grid.revolutions() as usize;
+        let mut probs = vec![0.0f32; self.probs.len()];
+        for (half, out) in self.probs.chunks(n).zip(probs.chunks_mut(n)) {
+            let mass: f64 = half.iter().map(|&p| p as f64).sum();
+            let max = half.iter().copied().fold(0.0f32, f32::max) as f64;
+            if mass <= 0.0 || max <= 0.0 {
+                continue;
+            }
+            let powered: Vec<f64> = half
+                .iter()
+                .map(|&p| {
+                    if p > 0.0 {
+                        (((p as f64).ln() - max.ln()) * k as f64).exp()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let sum: f64 = powered.iter().sum();
+            for (o, q) in out.iter_mut().zip(&powered) {
+                *o = (mass * q / sum) as f32;
+            }
+        }
+        Self {
+            grid: self.grid,
+            probs,
+        }
+    }
+
     /// All probabilities, index `r·B + a`.
     pub fn probs(&self) -> &[f32] {
         &self.probs

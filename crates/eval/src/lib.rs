@@ -14,8 +14,8 @@ mod reliability;
 mod rules;
 
 pub use calibration::{
-    CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_temperatures, log_sum_exp, mean_nll,
-    mean_nlls, mean_reflection_nll, paired_difference,
+    CalibrationCase, TEMPERATURE_RANGE, Temperatures, fit_revolution_power, fit_temperatures,
+    log_sum_exp, mean_nll, mean_nlls, mean_reflection_nll, paired_difference,
 };
 pub use certify::{
     Bootstrap, Certificate, ScoredCase, binomial_cdf, certify, certify_at_least,

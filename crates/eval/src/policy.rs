@@ -196,6 +196,50 @@ impl Policy {
         Ok(policy)
     }
 
+    /// The probability a merging rule gives the truth's class: the true bin together with the
+    /// bins the rule cannot tell it from (its fold copies; with reflection, in both halves; its
+    /// flipped twin). `None` for the rules that merge nothing (reflection, pose, task), and for
+    /// an ends-alike rule without its twin. What a rule's own temperature is fitted to.
+    pub fn merged_truth_prob(&self, d: &PoseDistribution, truth: Bin) -> Option<f32> {
+        let n = d.grid().revolutions();
+        let p = |r: u8, a: i64| {
+            d.prob(Bin {
+                reflection: r,
+                revolution: a.rem_euclid(n as i64) as u32,
+            })
+        };
+        let a = truth.revolution as i64;
+        match *self {
+            Policy::NFold {
+                n: folds,
+                with_reflection,
+                ..
+            } => {
+                let period = (n / folds.max(1)) as i64;
+                let halves: &[u8] = if with_reflection {
+                    &[0, 1]
+                } else {
+                    std::slice::from_ref(&truth.reflection)
+                };
+                Some(
+                    halves
+                        .iter()
+                        .flat_map(|&r| (0..folds as i64).map(move |k| (r, a + k * period)))
+                        .map(|(r, b)| p(r, b))
+                        .sum(),
+                )
+            }
+            Policy::EndsAlike {
+                twin_deg: Some(twin),
+                ..
+            } => {
+                let twin = (twin / d.grid().step_deg()).round() as i64;
+                Some(p(truth.reflection, a) + p(1 - truth.reflection, twin - a))
+            }
+            _ => None,
+        }
+    }
+
     /// The rule with the part's flip twin (degrees; `None`: its ends differ or were never
     /// compared); only the ends-alike rule uses it.
     pub fn with_twin(self, twin: Option<f32>) -> Self {

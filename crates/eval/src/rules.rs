@@ -30,6 +30,11 @@ pub enum Threshold {
 pub struct Rule {
     pub policy: Policy,
     pub threshold: Threshold,
+    /// The rule's own revolution temperature, as a power on the model's calibrated revolution
+    /// ([`PoseDistribution::with_revolution_power`]): a rule that merges bins (n-fold,
+    /// ends-alike) is calibrated on its merged mass (`opde calibrate`). `None`: the model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolution_power: Option<f32>,
 }
 
 impl Rule {
@@ -40,6 +45,7 @@ impl Rule {
             threshold: Threshold::Given {
                 certified_elsewhere: false,
             },
+            revolution_power: None,
         }
     }
 
@@ -88,7 +94,10 @@ impl Rule {
     }
 
     pub fn decide(&self, d: &PoseDistribution) -> Result<Outcome, EvalError> {
-        let outcome = self.policy.decide(d)?;
+        let outcome = match self.revolution_power {
+            Some(k) => self.policy.decide(&d.with_revolution_power(k))?,
+            None => self.policy.decide(d)?,
+        };
         if self.decides() {
             return Ok(outcome);
         }

@@ -36,6 +36,7 @@ fn a_rule_that_is_not_certified_decides_nothing() {
         threshold: Threshold::NotCertified {
             why: "too few cases".into(),
         },
+        revolution_power: None,
     };
     assert!(!rule.decides());
     assert_eq!(rule.tau(), None);
@@ -68,6 +69,7 @@ fn a_certified_rule_decides_at_its_threshold_and_says_what_it_rests_on() {
             decisions: 400,
             errors: 1,
         },
+        revolution_power: None,
     };
     assert_eq!(rule.tau(), Some(0.8));
     assert_eq!(rule.policy.window_deg(), Some(15.0));

@@ -2,6 +2,7 @@ mod calibration;
 mod certify;
 mod common;
 mod ends_alike;
+mod fold_temperature;
 mod plot;
 mod policies;
 mod rules;

@@ -55,6 +55,11 @@ pub struct CertifiedRule {
     /// Share of the held-out cases the rule decides at τ = the target (uncertified), used to
     /// say how many scenes a certification would need.
     pub coverage_at_target: f64,
+    /// The rule's own revolution temperature as a power on the model's calibrated revolution,
+    /// fitted on the fitting split for a rule that merges bins (n-fold, ends-alike;
+    /// `opde_eval::fit_revolution_power`); the certificate holds with it. `None`: the model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolution_power: Option<f32>,
 }
 
 /// What certification used and concluded (`model.json`'s `certification`).
@@ -118,7 +123,8 @@ impl Envelope {
 
 impl Certification {
     /// What makes a certification unusable (a hand-edited or damaged model.json), if anything:
-    /// target and α outside (0, 1), a threshold outside (0, 1].
+    /// target and α outside (0, 1), a threshold outside (0, 1], a rule's revolution power
+    /// outside ⅛ to 8 (NaN included).
     pub fn invalid(&self) -> Option<String> {
         let open_unit = |x: f64| x > 0.0 && x < 1.0;
         if !open_unit(self.target) || !open_unit(self.alpha) {
@@ -147,7 +153,13 @@ impl Certification {
                 Some(t) if !(t > 0.0 && t <= 1.0) => {
                     Some(format!("the {} threshold is {t}, outside (0, 1]", r.rule))
                 }
-                _ => None,
+                _ => match r.revolution_power {
+                    Some(k) if !(0.125..=8.0).contains(&k) => Some(format!(
+                        "the {} rule's revolution power is {k}, outside the fitted range ⅛ to 8",
+                        r.rule
+                    )),
+                    _ => None,
+                },
             })
     }
 

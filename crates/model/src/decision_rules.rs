@@ -45,17 +45,23 @@ impl ModelMeta {
         let Some(cert) = &self.certification else {
             return Rule::given(policy);
         };
+        // A merging rule's own temperature, fitted with its certificate (also under a given τ).
+        let power = cert
+            .rule(&policy.label(), policy.window_deg())
+            .and_then(|r| r.revolution_power);
         if tau_given {
             return Rule {
                 policy,
                 threshold: Threshold::Given {
                     certified_elsewhere: true,
                 },
+                revolution_power: power,
             };
         }
         let not = |why: String| Rule {
             policy: policy.with_tau(1.0),
             threshold: Threshold::NotCertified { why },
+            revolution_power: None,
         };
         let t = self.temperatures();
         if t.revolution != cert.revolution_temperature
@@ -95,6 +101,7 @@ impl ModelMeta {
                     decisions: r.certificate.decisions,
                     errors: r.certificate.errors,
                 },
+                revolution_power: r.revolution_power,
             },
             None => not(not_certified_reason(r, None)),
         }

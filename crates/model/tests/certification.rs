@@ -71,6 +71,7 @@ pub fn certification(revolution_temperature: f32) -> Certification {
                 certificate: certificate(Some(0.93)),
                 bootstrap: None,
                 coverage_at_target: 0.4,
+                revolution_power: None,
             },
             CertifiedRule {
                 rule: "pose".into(),
@@ -78,6 +79,7 @@ pub fn certification(revolution_temperature: f32) -> Certification {
                 certificate: certificate(None),
                 bootstrap: None,
                 coverage_at_target: 0.0,
+                revolution_power: None,
             },
         ],
     }
@@ -173,4 +175,24 @@ fn model_json_round_trips_and_old_files_still_read() {
         DataRef::Legacy("/tmp/ds-o2v".into())
     );
     assert_eq!(old.certification, None);
+}
+
+/// A rule's own revolution temperature reaches the rule a command decides with, and a damaged
+/// one (NaN, out of the fitted range) makes the certification unusable rather than silently
+/// sharpening every decision.
+#[test]
+fn a_rules_own_temperature_is_used_and_checked() {
+    let mut c = certification(0.9);
+    c.rules[0].revolution_power = Some(2.0);
+    assert_eq!(c.invalid(), None);
+    let rules = meta(Some(c.clone()))
+        .rules(&["reflection", "pose"], 15.0, None)
+        .expect("valid");
+    assert_eq!(rules[0].revolution_power, Some(2.0));
+    assert_eq!(rules[1].revolution_power, None);
+    for bad in [f32::NAN, 0.0, 100.0] {
+        c.rules[0].revolution_power = Some(bad);
+        let why = c.invalid().expect("refused");
+        assert!(why.contains("revolution power"), "{why}");
+    }
 }

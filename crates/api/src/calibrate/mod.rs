@@ -414,7 +414,15 @@ pub fn calibrate(
                 // Gated cases are never decided: certified on the cases the gate lets through.
                 cases.retain(|c| envelope::inside(c, e));
             }
-            let mut table = thresholds::certify_rules(s, &policies, &grid, &temps, &cases, digest)?;
+            let mut table = thresholds::certify_rules(
+                s,
+                &policies,
+                &grid,
+                &temps,
+                &cases,
+                fit_cases.as_deref(),
+                digest,
+            )?;
             table.certification.envelope = envelope.clone();
             meta.certification = Some(table.certification.clone());
             run.certification = Some(table);

@@ -4,7 +4,8 @@
 use opde_data::bop::SplitDigest;
 use opde_eval::{
     CalibrationCase, Policy, PoseDistribution, RELIABILITY_BINS, ScoredCase, Temperatures,
-    certify_at_least, expected_calibration_error, fit_temperatures, mean_nlls, scene_bootstrap,
+    certify_at_least, expected_calibration_error, fit_revolution_power, fit_temperatures,
+    mean_nlls, scene_bootstrap,
 };
 use opde_geom::{Bin, CandidateGrid};
 use opde_model::{Certification, CertifiedRule, DataRef, not_certified_reason};
@@ -40,6 +41,18 @@ pub(super) fn calibrated(
                 d: PoseDistribution::from_logits(*grid, &t(h).apply(&h.case.logits, HALVES))?,
                 truth: grid.bin(h.case.truth).expect("index from the grid"),
             })
+        })
+        .collect()
+}
+
+/// The cases with each half's revolution raised to the power `k` (a rule's own temperature).
+fn with_power(cases: &[Calibrated], k: f32) -> Vec<Calibrated> {
+    cases
+        .iter()
+        .map(|c| Calibrated {
+            scene: c.scene,
+            d: c.d.with_revolution_power(k),
+            truth: c.truth,
         })
         .collect()
 }
@@ -86,11 +99,13 @@ impl CertificationTable {
         ));
         for rule in &c.rules {
             let cert = &rule.certificate;
-            let name = if cert.target == c.target {
-                rule.rule.clone()
-            } else {
-                format!("{} (target {:.1} %)", rule.rule, cert.target * 100.0)
-            };
+            let mut name = rule.rule.clone();
+            if cert.target != c.target {
+                name.push_str(&format!(" (target {:.1} %)", cert.target * 100.0));
+            }
+            if let Some(k) = rule.revolution_power {
+                name.push_str(&format!(" (own temperature: revolution ×{k:.2})"));
+            }
             out.push_str(&match cert.threshold {
                 Some(th) => format!(
                     "| {name} | {th:.4} | {} | {} | {:.1} | {:.2} % | {} |\n",
@@ -115,12 +130,16 @@ impl CertificationTable {
     }
 }
 
+/// Each rule's certificate on `cases` (cal); a rule that merges bins first gets its own
+/// revolution temperature, fitted on `fit` (the fitting split's cases; none with kept
+/// temperatures), and is certified with it.
 pub(super) fn certify_rules(
     s: &CalibrateSettings,
     policies: &[Policy],
     grid: &CandidateGrid,
     t: &Temperatures,
     cases: &[HeldOut],
+    fit: Option<&[HeldOut]>,
     digest: &SplitDigest,
 ) -> Result<CertificationTable> {
     if cases.is_empty() {
@@ -131,10 +150,21 @@ pub(super) fn certify_rules(
         )));
     }
     let cal = calibrated(grid, cases, |_| *t)?;
+    let fitted: Vec<(PoseDistribution, Bin)> = match fit {
+        Some(f) => calibrated(grid, f, |_| *t)?
+            .into_iter()
+            .map(|c| (c.d, c.truth))
+            .collect(),
+        None => Vec::new(),
+    };
     let mut rules = Vec::new();
     for (policy, name) in policies.iter().zip(&s.rules) {
         let target = s.target_for(name);
-        let sc = scored(policy, &cal)?;
+        let revolution_power = fit_revolution_power(policy, &fitted);
+        let sc = match revolution_power {
+            Some(k) => scored(policy, &with_power(&cal, k))?,
+            None => scored(policy, &cal)?,
+        };
         let plain: Vec<ScoredCase> = sc.iter().map(|(_, c)| *c).collect();
         let certificate = certify_at_least(&plain, target, s.alpha, s.min_tau)?;
         let bootstrap = certificate
@@ -151,6 +181,7 @@ pub(super) fn certify_rules(
             certificate,
             bootstrap,
             coverage_at_target,
+            revolution_power,
         });
     }
     Ok(CertificationTable {
