@@ -40,9 +40,11 @@ use crate::object::ObjectSettings;
 use crate::train::{TrainSettings, TrainSummary, trained};
 
 pub const STATE_FILE: &str = "onboard.json";
-/// Seconds per training step of the `cpu` config at 128 candidates on this 2-vCPU machine (5.9
-/// steps/s measured in an onboarding run), to plan the cosine decay over the budget.
-pub const SECONDS_PER_STEP: f64 = 0.17;
+/// Seconds per training step of the `cpu` config at 128 candidates with refined axes on this
+/// 2-vCPU machine, to plan the cosine decay over the budget: 23,285 steps in 30 minutes in the
+/// pin-key onboarding of session 20 (12.9 steps/s, beside other jobs; 5.9 before the plain-Rust
+/// backward pass).
+pub const SECONDS_PER_STEP: f64 = 0.077;
 /// Seed offset of the fresh test scenes.
 pub const TEST_SEED_OFFSET: u64 = 1000;
 /// Onboarding's training: a learning rate with a warm-up and a cosine decay over the budget,
