@@ -1,5 +1,5 @@
-//! Writes the three test parts of `docs/results.md` ("Onboarding parts opde has never seen") as
-//! binary STL files in mm, and checks what each was designed to be:
+//! Writes the test parts of `docs/results.md` ("Onboarding parts opde has never seen", issues 12
+//! and 30) as binary STL files in mm, and checks what each was designed to be:
 //!
 //! - `pin-key.stl`: a Ø8 × 24 mm pin under a Ø11 mm flange, a 1.6 × 2 × 1 mm key on its side near
 //!   the tip: the revolution cue is ≤ 2 mm; the flange tells the ends apart.
@@ -9,6 +9,11 @@
 //! - `spacer.stl`: a Ø14 × 20 mm spacer chamfered alike at both ends with one 3 × 3 × 1.5 mm boss
 //!   at mid-height: its two ends look alike (a half-turn about the boss's direction maps it onto
 //!   itself), so no reflection may ever be certified; the boss fixes the revolution.
+//! - `rib-shaft.stl`: a Ø10 × 20 mm shaft under a Ø14 flange with a 3 × 10 mm rib standing
+//!   1.5 mm proud along its side: a revolution cue of 1.5 mm, seen from most sides of a lying
+//!   shaft; the flange tells the ends apart.
+//! - `hex-nut.stl`: a solid hex "nut", 10 mm across flats and 5 mm thick, chamfered 1 mm on one
+//!   side only: 6-fold in revolution, the chamfer tells the faces apart.
 //!
 //! `cargo run --release -p opde-synth --example test_parts -- DIR` (default docs/test-parts).
 
@@ -76,6 +81,38 @@ fn spacer() -> TriMesh {
     mesh
 }
 
+fn rib_shaft() -> TriMesh {
+    let profile = [
+        (0.0, 0.0),
+        (4.5, 0.0),
+        (5.0, 0.5),
+        (5.0, 20.0),
+        (7.0, 20.0),
+        (7.0, 23.0),
+        (0.0, 23.0),
+    ];
+    let mut mesh = revolve_profile(&profile, 64);
+    // The rib: 1.5 mm proud of the Ø10 body, 3 mm wide, 10 mm long, 4 mm above the tip.
+    append(
+        &mut mesh,
+        &cuboid(Point3::new(4.8, -1.5, 4.0), Point3::new(6.5, 1.5, 14.0)),
+    );
+    mesh
+}
+
+fn hex_nut() -> TriMesh {
+    // Six segments make the hexagon (corners at 5.77 mm: 10 mm across flats); the chamfer is on
+    // the top face only.
+    let profile = [
+        (0.0, 0.0),
+        (5.774, 0.0),
+        (5.774, 4.0),
+        (4.62, 5.0),
+        (0.0, 5.0),
+    ];
+    revolve_profile(&profile, 6)
+}
+
 /// The largest distance from `mesh`'s vertices to the nearest vertex of `other`.
 fn vertex_distance(mesh: &TriMesh, other: &TriMesh) -> f32 {
     mesh.vertices
@@ -106,6 +143,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("pin-key", pin_key()),
         ("cap-4", cap_4()),
         ("spacer", spacer()),
+        ("rib-shaft", rib_shaft()),
+        ("hex-nut", hex_nut()),
     ];
     for (name, mesh) in &parts {
         mesh.validate()?;
@@ -115,7 +154,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{}: {} triangles", path.display(), mesh.triangles.len());
     }
     // What each was designed to be, checked on the meshes themselves.
-    let [(_, pin), (_, cap), (_, spacer)] = &parts;
+    let [(_, pin), (_, cap), (_, spacer), (_, rib), (_, nut)] = &parts;
     let quarter = Rotation3::from_axis_angle(&Vector3::z_axis(), std::f32::consts::FRAC_PI_2);
     let cap_turned = transformed(cap, |p| quarter * p);
     assert!(
@@ -133,6 +172,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         vertex_distance(&pin_flipped, pin) > 1.0,
         "the pin's ends must differ"
     );
-    println!("checked: cap-4 is 4-fold, the spacer's ends alike, the pin's ends different");
+    let sixth = Rotation3::from_axis_angle(&Vector3::z_axis(), std::f32::consts::FRAC_PI_3);
+    assert!(
+        vertex_distance(&transformed(nut, |p| sixth * p), nut) < 1e-3,
+        "hex-nut must map onto itself under a sixth of a turn"
+    );
+    let nut_flipped = transformed(nut, |p| Point3::new(p.x, -p.y, 5.0 - p.z));
+    assert!(
+        vertex_distance(&nut_flipped, nut) > 0.5,
+        "the nut's faces must differ"
+    );
+    let rib_flipped = transformed(rib, |p| Point3::new(p.x, -p.y, 23.0 - p.z));
+    assert!(
+        vertex_distance(&rib_flipped, rib) > 1.0,
+        "the rib shaft's ends must differ"
+    );
+    println!(
+        "checked: cap-4 is 4-fold, hex-nut 6-fold, the spacer's ends alike, the pin's, the rib shaft's and the nut's ends different"
+    );
     Ok(())
 }
