@@ -1463,7 +1463,7 @@ fn catalogue() -> Vec<Case> {
             &["τ must be within (0, 1]"],
         ),
         case(
-            "onboard_minutes_zero",
+            "onboard_minutes_below_a_session",
             vec![],
             &[
                 "onboard",
@@ -1471,10 +1471,10 @@ fn catalogue() -> Vec<Case> {
                 "--out",
                 "{dir}/o",
                 "--minutes",
-                "0",
+                "0.05",
             ],
             Refused,
-            &["--minutes must be within 0.1..=10000"],
+            &["--minutes must be 0 (no training", "or within 0.1..=10000"],
         ),
         case(
             "onboard_into_a_folder_of_something_else",
