@@ -752,6 +752,9 @@ fn view_support(test: &EvalReport) -> String {
     {
         let below = t.instances - t.decisions - e.without_distribution;
         let help = match (rule.policy.label().as_str(), rule.decides()) {
+            _ if 2 * e.refinement_failed > all => {
+                "the axis refinement fails on most views: the part's body is not a surface of revolution (an n-fold prism?), which the refinement does not fit yet"
+            }
             ("reflection", true) => "–",
             ("reflection", false) => {
                 "the ends are not told apart: a longer training, or more cal scenes (the certificate's line)"
