@@ -101,10 +101,10 @@ fn dataset_reads_back_and_visibility_matches_the_masks() {
 
 /// Golden: the digest of every byte of a tiny dataset. It changes whenever the generator's
 /// output changes (parts, physics, camera, noise, encoders): update it deliberately, with a note.
-/// Last change: built-in parts take their exact axis (issue 11), so `models/opde_objects.json`
-/// (the spec's `obj_from_sym`, `axis_source`) changed; every scene's bytes are unchanged (a
-/// 12-scene object-2 set, seed 777, differs from the previous code's in that file only).
-const GOLDEN_DIGEST: &str = "bae9082b4808e22c6de9939e208f78431f6991c43385e6a071bcfd13187ddec6";
+/// Last change: the spec's residuals gained the flip twin (issue 30, `residuals.twin`), so
+/// `models/opde_objects.json` changed; nothing a scene is made from depends on the residuals.
+/// Before: built-in parts took their exact axis (issue 11), the same file only.
+const GOLDEN_DIGEST: &str = "da13945e18bc3c4ca5642dd34b3d8845b0c8919cc8d59e32ad6f4a313729b5ba";
 
 #[test]
 fn same_seed_same_bytes_other_seed_other_bytes() {
