@@ -113,16 +113,11 @@ fn a_saved_model_loads_bit_identical_and_guards_its_object() {
     assert!(load_model(&dir.join("nope"), &device).is_err());
 }
 
-/// A model that scores by the geometry alone loads without weights and has no network to ask;
-/// one that scores with its network and lost its weights is refused, naming the file.
-#[test]
-fn a_geometry_only_model_needs_no_weights() {
-    use opde_model::{EvidenceTerm, ModelError, ModelMeta, Predictor, load_model, save_model};
-    let cfg = ModelConfig::cpu();
-    let device = Device::flex();
+/// A fresh network of `cfg` for the stepped shaft and its metadata (uncalibrated, no evidence).
+fn shaft_model(cfg: &ModelConfig, device: &Device) -> (opde_model::PoseNet, opde_model::ModelMeta) {
     let spec = spec_of(&stepped_shaft());
-    let net = cfg.init(spec.keypoints_obj.len(), &device).expect("valid");
-    let mut meta = ModelMeta {
+    let net = cfg.init(spec.keypoints_obj.len(), device).expect("valid");
+    let meta = opde_model::ModelMeta {
         format: opde_model::checkpoint::MODEL_FORMAT.into(),
         config: cfg.clone(),
         object: spec,
@@ -130,8 +125,19 @@ fn a_geometry_only_model_needs_no_weights() {
         calibration: None,
         certification: None,
         revolution_body: None,
-        evidence: Some(EvidenceTerm::new(false, 1.0)),
+        evidence: None,
     };
+    (net, meta)
+}
+
+/// A model that scores by the geometry alone loads without weights and has no network to ask;
+/// one that scores with its network and lost its weights is refused, naming the file.
+#[test]
+fn a_geometry_only_model_needs_no_weights() {
+    use opde_model::{EvidenceTerm, ModelError, Predictor, load_model, save_model};
+    let (cfg, device) = (ModelConfig::cpu(), Device::flex());
+    let (net, mut meta) = shaft_model(&cfg, &device);
+    meta.evidence = Some(EvidenceTerm::new(false, 1.0));
     let dir = std::env::temp_dir().join(format!("opde-model-geometry-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
     std::fs::remove_file(dir.join("model.safetensors")).expect("removable");
@@ -159,20 +165,8 @@ fn a_geometry_only_model_needs_no_weights() {
 #[test]
 fn regression_model_folder_is_not_validated_on_load() {
     use opde_model::{ModelMeta, load_model, save_model};
-    let cfg = ModelConfig::cpu();
-    let device = Device::flex();
-    let spec = spec_of(&stepped_shaft());
-    let net = cfg.init(spec.keypoints_obj.len(), &device).expect("valid");
-    let meta = ModelMeta {
-        format: opde_model::checkpoint::MODEL_FORMAT.into(),
-        config: cfg.clone(),
-        object: spec,
-        obj_id: Some(1),
-        calibration: None,
-        certification: None,
-        revolution_body: None,
-        evidence: None,
-    };
+    let (cfg, device) = (ModelConfig::cpu(), Device::flex());
+    let (net, meta) = shaft_model(&cfg, &device);
     let dir = std::env::temp_dir().join(format!("opde-model-hostile-{}", std::process::id()));
     save_model(&dir, &net, &meta).expect("saves");
     load_model(&dir, &device).expect("the valid folder loads");
