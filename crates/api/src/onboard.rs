@@ -743,7 +743,7 @@ fn view_support(test: &EvalReport) -> String {
     );
     let all = e.tallies.first().map_or(0, |t| t.instances);
     let share = seen.tallies.first().map_or(0, |t| t.instances) as f64 / all.max(1) as f64;
-    let sparse = e.without_distribution - e.refinement_failed - e.outside_envelope;
+    let sparse = e.too_few_points();
     for ((rule, t), (s, u)) in e
         .rules
         .iter()

@@ -107,6 +107,9 @@ impl PoseDistribution {
     /// mass kept: `p'(r, a) = p(r) · p(a | r)^k / Σ_b p(b | r)^k`. On calibrated probabilities
     /// this is the revolution temperature divided by `k` (a rule's own temperature).
     pub fn with_revolution_power(&self, k: f32) -> Self {
+        if k == 1.0 {
+            return self.clone();
+        }
         let n = self.grid.revolutions() as usize;
         let mut probs = vec![0.0f32; self.probs.len()];
         for (half, out) in self.probs.chunks(n).zip(probs.chunks_mut(n)) {

@@ -157,6 +157,12 @@ impl Evaluation {
         Ok(outcomes)
     }
 
+    /// Instances without a distribution for too few points in their crop (neither a failed
+    /// refinement nor outside the envelope).
+    pub fn too_few_points(&self) -> usize {
+        self.without_distribution - self.refinement_failed - self.outside_envelope
+    }
+
     /// The most likely reflection is the true one, over the instances with a distribution.
     pub fn reflection_recall(&self) -> f64 {
         if self.instances == 0 {
@@ -221,7 +227,7 @@ impl Evaluation {
             self.mean_log_likelihood(),
             -(self.bins.max(1) as f64).ln()
         ));
-        let sparse = self.without_distribution - self.refinement_failed - self.outside_envelope;
+        let sparse = self.too_few_points();
         if sparse > 0 {
             s.push_str(&format!(
                 "{sparse} instances had too few points in their crop for a distribution (counted as no decision)\n"

@@ -312,13 +312,11 @@ pub fn calibrate(
 ) -> Result<CalibrationRun> {
     let mut warnings = s.validate()?;
     let grid = *model.grid();
+    let twin = model.meta().object.ends_twin_deg();
     let policies: Vec<Policy> = s
         .rules
         .iter()
-        .map(|r| {
-            let twin = model.meta().object.ends_twin_deg();
-            Policy::for_part(r, s.target_for(r) as f32, s.window_deg, twin)
-        })
+        .map(|r| Policy::for_part(r, s.target_for(r) as f32, s.window_deg, twin))
         .collect::<Result<_, _>>()?;
     for p in &policies {
         p.validate(grid.revolutions())?;
