@@ -1,4 +1,5 @@
-//! The demo: a fresh simulated bin of object-2 seen by the simulated Zivid, initial poses as a
+//! The demo: a fresh simulated bin of a part (object-2 unless told) seen by the simulated Zivid,
+//! initial poses as a
 //! pose estimator errs (the truth with a random reflection and revolution plus the paper's
 //! noise), the model's distribution and decision for every visible part, judged against the
 //! truth.
@@ -20,12 +21,15 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{ApiError, Result};
 use crate::model::{Model, RuleChoice};
 
-/// The demo's part.
+/// The demo's part unless told: the part of the README's first command.
 pub const PART: &str = "builtin:object-2";
 
 /// A demo's settings; the defaults are `opde demo`'s.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemoSettings {
+    /// The part dropped into the bin: `builtin:NAME`, a mesh, or an object spec (`.json`; an
+    /// onboarded part's `DIR/object.json`). It must be the model's part.
+    pub part: String,
     pub seed: u64,
     pub instances: usize,
     pub min_visib: f32,
@@ -35,6 +39,7 @@ pub struct DemoSettings {
 impl Default for DemoSettings {
     fn default() -> Self {
         Self {
+            part: PART.to_string(),
             seed: 2026,
             instances: 20,
             min_visib: 0.5,
@@ -66,6 +71,8 @@ pub struct Judged {
 pub struct DemoRun {
     pub camera: CameraConfig,
     pub points: usize,
+    /// The part's name.
+    pub part: String,
     /// The task's rule, then the reflection rule.
     pub rules: Vec<Rule>,
     pub parts: Vec<DemoPart>,
@@ -76,7 +83,7 @@ pub struct DemoRun {
     pub ids: Vec<u16>,
 }
 
-/// Runs the demo with `model` (a model of object-2).
+/// Runs the demo with `model`, a model of `s.part`.
 pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
     if !(1..=MAX_PARTS_PER_SCENE).contains(&s.instances) {
         return Err(ApiError::Settings(format!(
@@ -84,7 +91,7 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
             s.instances
         )));
     }
-    let object = SynthObject::load(PART, 1)?;
+    let object = SynthObject::load(&s.part, 1)?;
     model.check_object(&object.spec)?;
     let rules = model.rules(&s.rule, &["reflection"])?;
     let (policy, reflection) = (rules[0].clone(), rules[rules.len() - 1].clone());
@@ -152,6 +159,7 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
         parts.push(part);
     }
     Ok(DemoRun {
+        part: object.spec.name.clone(),
         camera,
         points: cloud.len(),
         rules,

@@ -26,13 +26,27 @@ pub fn symmetry_lines(r: &opde_geom::mesh::SymmetryResiduals) -> Vec<String> {
         )
     } else {
         format!(
-            "not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm (a cue, or an n-fold part)",
-            r.revolution_max_mm
+            "not revolution-symmetric: rotation about the axis changes it by up to {:.2} mm ({})",
+            r.revolution_max_mm,
+            if r.fold.is_some() {
+                "an n-fold part"
+            } else {
+                "a cue"
+            }
         )
     }];
+    if let Some(f) = r.fold {
+        lines.push(format!(
+            "{}-fold: turned by {:.1}° the surface moves by only {:.2} mm, so the revolution is known up to the fold at best; certify it with --rules {}-fold (opde onboard's default for such a part)",
+            f.n,
+            360.0 / f.n as f32,
+            f.max_mm,
+            f.n
+        ));
+    }
     lines.push(match r.twin {
         Some(t) if t.ends_alike() => format!(
-            "the ends look alike: flipped and turned to {:.1}° the surface moves by only {:.2} mm, so no rule can know the end; certify the revolution up to that twin with --rules ends-alike",
+            "the ends look alike: flipped and turned to {:.1}° the surface moves by only {:.2} mm, so no rule can know the end; certify the revolution up to that twin with --rules ends-alike (opde onboard's default for such a part)",
             t.revolution_deg, t.max_mm
         ),
         _ if r.reflection_max_mm < SYMMETRIC_BELOW_MM => format!(
@@ -49,6 +63,19 @@ pub fn symmetry_lines(r: &opde_geom::mesh::SymmetryResiduals) -> Vec<String> {
         ),
     });
     lines
+}
+
+/// The rules a part's symmetry supports, as `opde onboard` certifies them unless told: the
+/// revolution up to the ends' twin (`ends-alike`) for a part whose ends look alike (no rule can
+/// know its end, so neither the reflection nor the full pose); the reflection and the pose up
+/// to the fold (`N-fold`) for an n-fold part (its full revolution is unknowable); else
+/// `reflection` and `pose`.
+pub fn part_rules(r: &opde_geom::mesh::SymmetryResiduals) -> Vec<String> {
+    match (r.twin, r.fold) {
+        (Some(t), _) if t.ends_alike() => vec!["ends-alike".into()],
+        (_, Some(f)) => vec!["reflection".into(), format!("{}-fold", f.n)],
+        _ => vec!["reflection".into(), "pose".into()],
+    }
 }
 
 /// How to make a part's spec; the defaults are `opde object`'s.

@@ -65,6 +65,8 @@ pub struct OnboardSettings {
     pub val_scenes: u32,
     pub cal_scenes: u32,
     pub test_scenes: u32,
+    /// The rules to certify; none given: the part's own ([`crate::object::part_rules`], from the
+    /// object stage's flip test).
     pub rules: Vec<String>,
     pub target: f64,
     /// Per-rule targets (`--target pose=0.995`), by rule name; the rest at `target`.
@@ -86,7 +88,7 @@ impl OnboardSettings {
             val_scenes: 30,
             cal_scenes: 150,
             test_scenes: 100,
-            rules: vec!["reflection".into(), "pose".into()],
+            rules: Vec::new(),
             target: 0.99,
             rule_targets: Vec::new(),
             axis: "auto".into(),
@@ -113,8 +115,15 @@ impl OnboardSettings {
         }
         // The targets as calibrate checks them, before any scene is made.
         let mut c = CalibrateSettings::new(Path::new("."));
-        (c.rules, c.target, c.rule_targets) =
-            (self.rules.clone(), self.target, self.rule_targets.clone());
+        // The part's own rules are known after the object stage: until then a per-rule target
+        // may name any rule (calibrate checks it against the chosen ones).
+        let rules = match self.rules.is_empty() {
+            true => std::iter::once("reflection".to_string())
+                .chain(self.rule_targets.iter().map(|(r, _)| r.clone()))
+                .collect(),
+            false => self.rules.clone(),
+        };
+        (c.rules, c.target, c.rule_targets) = (rules, self.target, self.rule_targets.clone());
         c.validate()?;
         Ok(())
     }
@@ -423,7 +432,7 @@ impl Onboard {
         copy_dir(&from, &model)?;
         let s = &self.settings;
         let mut c = CalibrateSettings::new(&self.path("data"));
-        c.rules = s.rules.clone();
+        c.rules = self.rules()?;
         c.target = s.target;
         c.rule_targets = s.rule_targets.clone();
         c.seed = s.seed;
@@ -468,12 +477,13 @@ impl Onboard {
     /// one as `DIR/model` (its wrong decisions dumped), the others from their candidate folders.
     pub fn eval_runs(&self) -> Result<Vec<(Scorer, PathBuf, EvalSettings)>> {
         let shipped = self.shipped()?;
+        let settings = self.eval_settings()?;
         Ok(self
             .settings
             .scorers()
             .into_iter()
             .map(|scorer| {
-                let mut s = self.eval_settings();
+                let mut s = settings.clone();
                 if scorer == shipped {
                     (scorer, self.path("model"), s)
                 } else {
@@ -492,23 +502,39 @@ impl Onboard {
         let Some((_, meta, test)) = scorers.iter().find(|(s, ..)| *s == shipped) else {
             return Err(ApiError::settings("the shipped scorer was not evaluated"));
         };
-        test.write_report(&self.path("test-report.md"), &model, &self.eval_settings())?;
+        test.write_report(&self.path("test-report.md"), &model, &self.eval_settings()?)?;
         self.write_report(meta, test, scorers)
     }
 
     /// The evaluation on the fresh test scenes, every rule the part was certified for.
-    pub fn eval_settings(&self) -> EvalSettings {
+    pub fn eval_settings(&self) -> Result<EvalSettings> {
         let mut e = EvalSettings::new(&self.path("test-data"));
         e.dump_wrong = Some(self.path("wrong"));
         e.by_view = true;
         e.also = self
-            .settings
-            .rules
-            .iter()
-            .filter(|r| *r != "reflection" && *r != "pose")
-            .cloned()
+            .rules()?
+            .into_iter()
+            .filter(|r| r != "reflection" && r != "pose")
             .collect();
-        e
+        Ok(e)
+    }
+
+    /// The rules certified: `--rules` as given, else the part's own from its spec (the object
+    /// stage's, so only after it).
+    pub fn rules(&self) -> Result<Vec<String>> {
+        if !self.settings.rules.is_empty() {
+            return Ok(self.settings.rules.clone());
+        }
+        let spec = ObjectSpec::read(&self.path("object.json"))?;
+        Ok(crate::object::part_rules(&spec.residuals))
+    }
+
+    /// The rules as the stage lines print them.
+    fn rules_text(&self) -> String {
+        match self.rules() {
+            Ok(r) => r.join(","),
+            Err(_) => "the part's own: ends-alike when its ends look alike, reflection,N-fold for an n-fold part, else reflection,pose".into(),
+        }
     }
 
     /// What each stage does, in words.
@@ -536,7 +562,7 @@ impl Onboard {
                     .map(|s| s.name())
                     .collect::<Vec<_>>()
                     .join(", "),
-                s.rules.join(","),
+                self.rules_text(),
                 s.target_text()
             ),
             Stage::TestData => format!(
@@ -604,7 +630,7 @@ impl Onboard {
                         "calibrate --model {} --data {} --rules {} --target {} --seed {} --evidence {}",
                         self.candidate(scorer).display(),
                         d("data"),
-                        s.rules.join(","),
+                        self.rules_text(),
                         s.target_text(),
                         s.seed,
                         scorer.evidence().1
@@ -622,7 +648,8 @@ impl Onboard {
             Stage::Eval => {
                 let also: String = self
                     .eval_settings()
-                    .also
+                    .map(|e| e.also)
+                    .unwrap_or_default()
                     .iter()
                     .map(|r| format!(" --also {r}"))
                     .collect();
@@ -709,9 +736,13 @@ impl Onboard {
             }
             r.push('\n');
         }
-        r.push_str(&view_support(test));
+        let ends_alike = ObjectSpec::read(&self.path("object.json"))?
+            .residuals
+            .twin
+            .is_some_and(|t| t.ends_alike());
+        r.push_str(&view_support(test, ends_alike));
         r.push_str("## On the fresh test scenes\n\n");
-        r.push_str(&test.report_body(&self.path("model"), &self.eval_settings()));
+        r.push_str(&test.report_body(&self.path("model"), &self.eval_settings()?));
         r.push_str(&format!(
             "\n## Plots\n\n- `model/reliability.png`: reliability before and after the temperatures, on cal (each candidate's in `candidates/NAME/`)\n{}- `wrong/`: {} wrong certain decisions of the shipped model on test (Fig. 1 plot, crop, case each)\n",
             if s.trains() {
@@ -732,8 +763,9 @@ const CUE_SEEN_FLOOR: f64 = 0.2;
 
 /// "What the view supports", per rule of the shipped model on the test scenes: the share of the
 /// views whose cue is seen (`eval --by-view`'s definition), the coverage among those and the
-/// others, why the rest abstain, and what would help.
-fn view_support(test: &EvalReport) -> String {
+/// others, why the rest abstain, and what would help (`ends_alike`: the part's flip test found
+/// its ends alike).
+fn view_support(test: &EvalReport, ends_alike: bool) -> String {
     let Some([seen, unseen]) = test.by_view.as_ref().and_then(|b| b.cue()) else {
         return String::new();
     };
@@ -754,6 +786,9 @@ fn view_support(test: &EvalReport) -> String {
         let help = match (rule.policy.label().as_str(), rule.decides()) {
             _ if 2 * e.refinement_failed > all => {
                 "the axis refinement fails on most views: the part's body is not a surface of revolution (an n-fold prism?), which the refinement does not fit yet"
+            }
+            ("reflection" | "pose", false) if ends_alike => {
+                "the ends look alike (the flip test): no view tells them apart, so only the revolution up to the twin (ends-alike) can be known"
             }
             ("reflection", true) => "–",
             ("reflection", false) => {

@@ -72,3 +72,39 @@ fn per_rule_targets_parse_and_are_checked_against_the_rules() {
     s.rule_targets = vec![("pose".into(), 1.0)];
     assert!(s.validate().is_err(), "a target of 1");
 }
+
+/// Without `--rules`, onboarding certifies the rules the part's symmetry supports: the spacer's
+/// ends look alike, so its revolution up to the twin (`ends-alike`) and nothing that claims an
+/// end; the pin's ends differ, so the reflection and the pose; cap-4 is 4-fold, so the
+/// reflection and the pose up to the fold. Given rules are kept as given.
+#[test]
+fn onboard_chooses_the_parts_own_rules_unless_told() {
+    use opde_api::{Onboard, OnboardSettings};
+    let root = std::env::temp_dir().join(format!("opde-onboard-rules-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    for (part, want) in [
+        ("spacer", vec!["ends-alike"]),
+        ("pin-key", vec!["reflection", "pose"]),
+        ("cap-4", vec!["reflection", "4-fold"]),
+    ] {
+        let o = Onboard::open(&root.join(part), OnboardSettings::new(&test_part(part)))
+            .expect("a new folder");
+        assert!(o.rules().is_err(), "{part}: no spec yet, no rules");
+        let s = o.object_settings();
+        let spec = make_spec(&s, &load_part(&s).expect("a mesh")).expect("a spec");
+        o.save_object(&spec).expect("written");
+        assert_eq!(o.rules().expect("from the spec"), want, "{part}");
+        assert_eq!(
+            o.eval_settings().expect("settings").also,
+            want.iter()
+                .filter(|r| **r != "reflection" && **r != "pose")
+                .map(|r| r.to_string())
+                .collect::<Vec<_>>()
+        );
+    }
+    let mut told = OnboardSettings::new(&test_part("spacer"));
+    told.rules = vec!["reflection".into()];
+    let o = Onboard::open(&root.join("told"), told).expect("a new folder");
+    assert_eq!(o.rules().expect("as given"), ["reflection"]);
+    let _ = std::fs::remove_dir_all(&root);
+}

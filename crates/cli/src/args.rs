@@ -42,8 +42,8 @@ pub enum Command {
     /// temperatures and certified thresholds → evaluation on fresh test scenes → report.
     /// Resumable: rerun the same command to continue where it stopped.
     Onboard(OnboardArgs),
-    /// A fresh simulated bin of object-2, a pose estimator's errors, the shipped model's
-    /// decisions per part, and plots: opde end to end in one command.
+    /// A fresh simulated bin of object-2 (or a model's own part), a pose estimator's errors,
+    /// the model's decisions per part, and plots: opde end to end in one command.
     Demo(DemoArgs),
     /// The bin-picking cell, simulated: the paper's strategy (insert the most certain insertable
     /// part, align a certain one, flip when nothing is certain) against the previous system
@@ -205,8 +205,11 @@ pub struct OnboardArgs {
     /// Fresh test scenes (another seed), read only after the thresholds are frozen.
     #[arg(long, default_value_t = 100)]
     pub test_scenes: u32,
-    /// Rules to certify and evaluate: reflection, pose, task:N, ends-alike (a part whose ends look alike), N-fold, N-fold+reflection.
-    #[arg(long, value_delimiter = ',', default_value = "reflection,pose")]
+    /// Rules to certify and evaluate: reflection, pose, task:N, ends-alike, N-fold,
+    /// N-fold+reflection [default: the part's own, from the object stage: ends-alike when its
+    /// ends look alike (the flip test), reflection,N-fold for an n-fold part, else
+    /// reflection,pose].
+    #[arg(long, value_delimiter = ',')]
     pub rules: Vec<String>,
     /// Precision the certified rules must reach (95 % confidence); per rule as for calibrate,
     /// e.g. `pose=0.995,reflection=0.99`.
@@ -231,6 +234,10 @@ pub struct DemoArgs {
     /// Model folder (default: the shipped models/object-2 of this repository).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// The part in the bin, the model's own: builtin:NAME, a mesh, or an object spec (.json;
+    /// for a model made by `opde onboard … --out DIR`, DIR/object.json).
+    #[arg(long, default_value = opde_api::demo::PART)]
+    pub part: String,
     /// Seed of the bin, the camera, the sensor noise and the initial-pose errors.
     #[arg(long, default_value_t = 2026)]
     pub seed: u64,

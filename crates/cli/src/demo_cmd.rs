@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use opde_api::demo::{DemoPart, DemoSettings, PART, run_demo};
+use opde_api::demo::{DemoPart, DemoSettings, run_demo};
 use opde_api::object::shipped_model;
 use opde_eval::{Outcome, Rule, Tally, plot_distribution};
 use opde_synth::preview::encode_labelled;
@@ -22,6 +22,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let started = Instant::now();
     check_policy(&a.policy)?;
     let settings = DemoSettings {
+        part: a.part.clone(),
         seed: a.seed,
         instances: a.instances,
         min_visib: a.min_visib,
@@ -30,12 +31,17 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let dir = a.model.clone().unwrap_or_else(|| shipped_model("object-2"));
     let model = crate::predict_cmd::load_model(&dir, "cpu")
         .with_context(|| format!("the demo needs the shipped model {}", dir.display()))?;
-    let run = run_demo(&model, &settings)?;
+    let run = run_demo(&model, &settings).with_context(|| {
+        format!(
+            "the demo's bin holds {}: pass the model's own part with --part (an onboarded model's is DIR/object.json)",
+            a.part
+        )
+    })?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let (policy, reflection) = (&run.rules[0], &run.rules[run.rules.len() - 1]);
     let label = policy.label();
-    let name = PART.trim_start_matches(opde_synth::parts::BUILTIN_PREFIX);
+    let name = &run.part;
     outln!(
         "a bin of {} × {name} (Zivid-like camera {}×{}, sensor noise on, seed {}): {} points; model {}, {}",
         a.instances,

@@ -1051,6 +1051,27 @@ fn onboard_without_training_ships_the_geometry_alone_model() {
         "--dry-run",
     ]);
     assert_one_line_error(&o, &["no network", "--evidence only"]);
+    // The demo runs a bin of the model's own part; without --part it says what to pass.
+    let demo = root.join("demo");
+    let part = dir.join("object.json");
+    let o = opde(&[
+        "demo",
+        "--model",
+        m,
+        "--part",
+        part.to_str().expect("utf-8"),
+        "--instances",
+        "3",
+        "--policy",
+        "reflection",
+        "--out",
+        demo.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("3 × pin-key"), "{}", stdout(&o));
+    assert!(demo.join("scene.png").exists());
+    let o = opde(&["demo", "--model", m, "--out", demo.to_str().expect("utf-8")]);
+    assert_one_line_error(&o, &["--part", "object.json", "pin-key"]);
     let _ = std::fs::remove_dir_all(&root);
 }
 

@@ -180,3 +180,28 @@ fn the_flip_test_finds_the_spacers_twin_and_none_on_the_pin() {
         );
     }
 }
+
+/// The fold test: cap-4 is 4-fold and the hex nut 6-fold (the largest fold, not 2 or 3); the
+/// pin, the spacer and the rib shaft have a single cue and no fold.
+#[test]
+fn the_fold_test_finds_cap4s_four_and_the_nuts_six_and_none_on_a_single_cue() {
+    let fold = |part: &str| {
+        ObjectSpec::from_mesh(
+            &test_part(part),
+            part,
+            part,
+            AxisChoice::Auto,
+            AxisSource::Auto,
+            16,
+        )
+        .expect("a mesh")
+        .residuals
+        .fold
+        .map(|f| f.n)
+    };
+    assert_eq!(fold("cap-4"), Some(4));
+    assert_eq!(fold("hex-nut"), Some(6));
+    for part in ["pin-key", "spacer", "rib-shaft"] {
+        assert_eq!(fold(part), None, "{part}");
+    }
+}

@@ -11,6 +11,20 @@
 //! loosest threshold that passed is certified. Each test at level α controls the family-wise
 //! error at α, so with probability ≥ 1 − α the certified rule's precision is ≥ `target`.
 //!
+//! A single sequence from the most confident case down is fragile: one confident error among
+//! the first few hundred cases fails its first test and ends it, however right the rest are
+//! (the spacer's ends-alike rule on cal: 819 of 821 right at confidence ≥ 0.99, one error among
+//! the 17 most confident). So when the rule's own claim — "decide when the confidence is at
+//! least the target" — decides enough cases, the sequence gets a second start there: the
+//! fallback procedure (Wiens 2003, "A fixed sequence Bonferroni procedure for testing multiple
+//! endpoints", Pharmaceutical Statistics 2; Wiens & Dmitrienko 2005, J. Biopharm. Stat. 15),
+//! with weight α/2 on the first test and α/2 on the rule's claim. A test that passes hands its
+//! level on to the next; a test that fails hands on nothing, and the sequence resumes at the
+//! rule's claim with its own α/2. Unbroken, the tests from the claim on run at the full α, as
+//! a single sequence would. The fallback procedure is a closed weighted-Bonferroni test, so its
+//! family-wise error stays ≤ α under any dependence between the tests, and the guarantee above
+//! holds unchanged. The start is fixed from the confidences alone, before any label is read.
+//!
 //! Clopper–Pearson bounds (Clopper & Pearson 1934, "The use of confidence or fiducial limits
 //! illustrated in the case of the binomial", Biometrika 26) are computed from the same binomial
 //! tails by bisection.
@@ -156,41 +170,42 @@ pub fn certify_at_least(
             c.confidence
         )));
     }
-    let mut sorted = cases.to_vec();
-    sorted.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
-    let need = min_decisions(target, alpha);
-    let mut best: Option<(f32, usize, usize, f64)> = None;
-    let mut errors = 0;
-    let mut m = 0;
-    while m < sorted.len() {
-        // All cases tied with the m-th decide together.
-        let threshold = sorted[m].confidence;
-        if threshold < floor {
-            break;
-        }
-        while m < sorted.len() && sorted[m].confidence >= threshold {
-            errors += usize::from(!sorted[m].correct);
-            m += 1;
-        }
-        if m < need {
+    let steps = sequence(cases, floor);
+    let tests = Tests::plan(&steps, target, alpha);
+    let mut best: Option<(Step, f64)> = None;
+    // The level the previous test handed on: its own when it passed, nothing when it failed.
+    let mut carried = 0.0;
+    for (i, step) in steps.iter().enumerate().skip(tests.first) {
+        let level = carried + tests.weight(i);
+        if level <= 0.0 {
+            if i > tests.resume {
+                break;
+            }
             continue;
         }
-        let p = binomial_cdf(errors, m, 1.0 - target);
-        if p > alpha {
-            break;
+        let p = binomial_cdf(step.errors, step.decisions, 1.0 - target);
+        if p <= level {
+            best = Some((*step, p));
+            carried = level;
+        } else {
+            carried = 0.0;
         }
-        best = Some((threshold, m, errors, p));
     }
+    let need = tests.need;
     Ok(match best {
-        Some((threshold, decisions, errors, p_value)) => Certificate {
-            threshold: Some(threshold),
+        Some((step, p_value)) => Certificate {
+            threshold: Some(step.threshold),
             target,
             alpha,
             cases: cases.len(),
-            decisions,
-            errors,
+            decisions: step.decisions,
+            errors: step.errors,
             p_value,
-            precision_lower_bound: clopper_pearson_lower(decisions - errors, decisions, alpha),
+            precision_lower_bound: clopper_pearson_lower(
+                step.decisions - step.errors,
+                step.decisions,
+                alpha,
+            ),
             min_decisions: need,
         },
         None => Certificate {
@@ -205,6 +220,96 @@ pub fn certify_at_least(
             min_decisions: need,
         },
     })
+}
+
+/// One threshold of the fixed sequence: decide when the confidence is at least `threshold`,
+/// which decides the `decisions` most confident cases (ties together), `errors` of them wrong.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    threshold: f32,
+    decisions: usize,
+    errors: usize,
+}
+
+/// The thresholds from the most confident case down, none below `floor`.
+fn sequence(cases: &[ScoredCase], floor: f32) -> Vec<Step> {
+    let mut sorted = cases.to_vec();
+    sorted.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+    let (mut steps, mut errors, mut m) = (Vec::new(), 0, 0);
+    while m < sorted.len() {
+        // All cases tied with the m-th decide together.
+        let threshold = sorted[m].confidence;
+        if threshold < floor {
+            break;
+        }
+        while m < sorted.len() && sorted[m].confidence >= threshold {
+            errors += usize::from(!sorted[m].correct);
+            m += 1;
+        }
+        steps.push(Step {
+            threshold,
+            decisions: m,
+            errors,
+        });
+    }
+    steps
+}
+
+/// Where the sequence's tests start and with what weight (see the module docs).
+struct Tests {
+    /// The first step tested, with weight `first_weight`.
+    first: usize,
+    first_weight: f64,
+    /// The step that decides at the rule's own claim (confidence ≥ target), given the weight
+    /// `resume_weight` when it comes after the first; `first` otherwise.
+    resume: usize,
+    resume_weight: f64,
+    /// The fewest decisions, all right, the first test needs.
+    need: usize,
+}
+
+impl Tests {
+    fn plan(steps: &[Step], target: f64, alpha: f64) -> Tests {
+        let first_at = |need: usize| {
+            steps
+                .iter()
+                .position(|s| s.decisions >= need)
+                .unwrap_or(steps.len())
+        };
+        let half_need = min_decisions(target, alpha / 2.0);
+        let first = first_at(half_need);
+        let claim = steps.iter().rposition(|s| s.threshold >= target as f32);
+        match claim {
+            Some(resume) if resume > first => Tests {
+                first,
+                first_weight: alpha / 2.0,
+                resume,
+                resume_weight: alpha / 2.0,
+                need: half_need,
+            },
+            // The claim decides too few to split the level: one sequence at α.
+            _ => {
+                let first = first_at(min_decisions(target, alpha));
+                Tests {
+                    first,
+                    first_weight: alpha,
+                    resume: first,
+                    resume_weight: 0.0,
+                    need: min_decisions(target, alpha),
+                }
+            }
+        }
+    }
+
+    fn weight(&self, step: usize) -> f64 {
+        if step == self.first {
+            self.first_weight
+        } else if step == self.resume {
+            self.resume_weight
+        } else {
+            0.0
+        }
+    }
 }
 
 /// A scene-level bootstrap of a certified threshold: instances of one scene share its lighting,

@@ -151,3 +151,87 @@ fn a_floor_keeps_the_least_confident_decisions_out() {
     let none = opde_eval::certify_at_least(&cases, 0.99, 0.05, 0.995).expect("valid");
     assert_eq!(none.threshold, None);
 }
+
+/// Regression (the spacer's ends-alike rule, issue 30): one confident error among the 17 most
+/// confident of 821 cases at confidence ≥ 0.99 (2 wrong in all) failed the single sequence's
+/// first test and with it the whole rule. The sequence now resumes at the rule's own claim.
+#[test]
+fn regression_spacer_one_confident_error_among_the_top_17_ends_nothing() {
+    let case = |confidence: f32, correct: bool| ScoredCase {
+        confidence,
+        correct,
+    };
+    let mut cases = Vec::new();
+    for i in 0..821 {
+        // Most confident first; wrong at ranks 9 and 600.
+        cases.push(case(1.0 - 1e-5 * i as f32, i != 9 && i != 600));
+    }
+    // Below the claim: 300 cases at 0.95, 10 % wrong.
+    cases.extend((0..300).map(|i| case(0.95, i % 10 != 0)));
+    let c = certify(&cases, 0.99, 0.05).expect("valid");
+    assert_eq!(c.threshold, Some(1.0 - 1e-5 * 820.0), "{c:?}");
+    assert_eq!((c.decisions, c.errors), (821, 2));
+    assert!(
+        c.p_value <= 0.025 && c.precision_lower_bound > 0.99,
+        "{c:?}"
+    );
+    assert_eq!(c.min_decisions, min_decisions(0.99, 0.025));
+}
+
+/// The split costs nothing when the most confident cases are right: the sequence runs on from
+/// the claim at the full α, exactly where the single sequence would stop.
+#[test]
+fn an_unbroken_sequence_certifies_what_the_single_one_did() {
+    let case = |confidence: f32, correct: bool| ScoredCase {
+        confidence,
+        correct,
+    };
+    // 1000 right above the claim, then 400 below it of which every 40th is wrong.
+    let mut cases: Vec<ScoredCase> = (0..1000)
+        .map(|i| case(1.0 - 1e-6 * i as f32, true))
+        .collect();
+    cases.extend((0..400).map(|i| case(0.98 - 1e-5 * i as f32, i % 40 != 39)));
+    let c = certify(&cases, 0.99, 0.05).expect("valid");
+    // The single sequence at α: the loosest m with P(Binom(m, 0.01) ≤ errors) ≤ 0.05.
+    let mut want = None;
+    let mut errors = 0;
+    for m in 1..=cases.len() {
+        errors += usize::from(!cases[m - 1].correct);
+        if m >= 299 {
+            if binomial_cdf(errors, m, 0.01) > 0.05 {
+                break;
+            }
+            want = Some(m);
+        }
+    }
+    assert_eq!(Some(c.decisions), want, "{c:?}");
+    assert!(c.decisions > 1000, "{c:?}");
+}
+
+/// The guarantee with the second start: a model whose decisions are 98.9 % right everywhere,
+/// with every confidence above the target (so the second start is the whole set), is certified
+/// at 99 % in at most α of 400 repetitions (measured: 10 of 400).
+#[test]
+fn the_second_start_keeps_false_certificates_under_alpha() {
+    let mut rng = Rng(2412);
+    let mut false_certificates = 0;
+    for _ in 0..400 {
+        let cases: Vec<ScoredCase> = (0..2000)
+            .map(|_| ScoredCase {
+                confidence: (0.99 + 0.0099 * rng.next_f64()) as f32,
+                correct: rng.next_f64() < 0.989,
+            })
+            .collect();
+        if certify(&cases, 0.99, 0.05)
+            .expect("valid")
+            .threshold
+            .is_some()
+        {
+            false_certificates += 1;
+        }
+    }
+    assert!(
+        false_certificates <= 20,
+        "{false_certificates} of 400 certified a 98.9 % rule at 99 %"
+    );
+}

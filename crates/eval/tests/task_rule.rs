@@ -171,8 +171,11 @@ fn the_task_rules_certification_keeps_the_failure_rate_within_epsilon() {
         };
         within += usize::from(rate <= epsilon);
     }
+    // Measured: 133 of 200 certified, 199 within ε. A single sequence at the full α certified
+    // 160 (197 within): the fallback's first test runs at α/2, and on this over-confident model
+    // the second start (confidence ≥ 1 − ε) fails, so its half of α buys nothing here.
     assert!(
-        certified >= 150,
+        certified >= 120,
         "only {certified} of 200 repeats certified"
     );
     assert!(within >= 190, "{within} of 200 repeats within ε");

@@ -45,7 +45,21 @@ pub struct SymmetryResiduals {
     /// Under the flip at its best revolution; `None` in a spec made before it was measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub twin: Option<FlipTwin>,
+    /// The part's n-fold symmetry about its axis when it is not a surface of revolution;
+    /// `None` for none (or a spec made before it was measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fold: Option<Fold>,
 }
+
+/// An n-fold symmetry about the axis: turned by `360°/n` the surface moves by at most `max_mm`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Fold {
+    pub n: u32,
+    pub max_mm: f32,
+}
+
+/// The most folds [`fold`] looks for: a 12-fold part's turns are 30° apart, two pose windows.
+pub const MAX_FOLD: u32 = 12;
 
 /// The flip at its best revolution: `S(1, φ) = Ry(180°)·Rz(φ)` of the symmetry frame (the
 /// candidate grid's flipped candidate at revolution φ) moves the surface least at
@@ -140,6 +154,7 @@ pub fn analyse_mesh(
         residuals = symmetry_residuals(&samples, &distance, &frame);
     }
     residuals.twin = Some(flip_twin(&samples, &distance, &frame));
+    residuals.fold = fold(&samples, &distance, &frame, &residuals);
 
     let sym_from_obj = frame.sym_from_obj();
     let in_sym: Vec<Point3<f32>> = mesh.vertices.iter().map(|v| sym_from_obj * v).collect();
@@ -333,7 +348,34 @@ pub fn symmetry_residuals(
         reflection_rms_mm,
         reflection_max_mm,
         twin: None,
+        fold: None,
     }
+}
+
+/// The part's n-fold symmetry ([`Fold`]): the largest `n` ≤ [`MAX_FOLD`] whose turn by `360°/n`
+/// moves every sample back onto the surface within [`ENDS_ALIKE_MAX_MM`] (the facetting's own
+/// residual). `None` for a surface of revolution (every `n` would do; no rule needs a fold) or
+/// a part without one.
+pub fn fold(
+    samples: &[Point3<f32>],
+    distance: &MeshDistance,
+    frame: &SymmetryFrame,
+    residuals: &SymmetryResiduals,
+) -> Option<Fold> {
+    if residuals.revolution_max_mm <= ENDS_ALIKE_MAX_MM {
+        return None;
+    }
+    (2..=MAX_FOLD).rev().find_map(|n| {
+        let turn = frame.revolve_obj(360.0 / n as f32);
+        let mut max_mm = 0.0f32;
+        for p in samples {
+            max_mm = max_mm.max(distance.distance(&(turn * p)));
+            if max_mm > ENDS_ALIKE_MAX_MM {
+                return None;
+            }
+        }
+        Some(Fold { n, max_mm })
+    })
 }
 
 /// The flip's best revolution ([`FlipTwin`]): the mean distance back to the surface over

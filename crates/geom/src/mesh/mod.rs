@@ -7,8 +7,8 @@ mod revolve;
 mod sample;
 
 pub use analysis::{
-    AxisChoice, CUE_MIN_MM, ENDS_ALIKE_MAX_MM, FlipTwin, MeshAnalysis, SymmetryResiduals,
-    analyse_mesh, cue_keypoints, flip_twin, symmetry_residuals,
+    AxisChoice, CUE_MIN_MM, ENDS_ALIKE_MAX_MM, FlipTwin, Fold, MAX_FOLD, MeshAnalysis,
+    SymmetryResiduals, analyse_mesh, cue_keypoints, flip_twin, fold, symmetry_residuals,
 };
 pub use closest::MeshDistance;
 pub use revolve::revolve_profile;
