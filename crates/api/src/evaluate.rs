@@ -228,8 +228,21 @@ pub fn evaluate(
 ) -> Result<EvalReport> {
     s.validate()?;
     let predictor = model.predictor();
+    // The default rules, the part's symmetry rules the model was certified for (an onboarded
+    // cap's 4-fold, a spacer's ends-alike), then the extra ones asked for.
     let mut labels = vec!["reflection", "pose"];
-    labels.extend(s.also.iter().map(String::as_str));
+    let certified = predictor.meta().certification.iter().flat_map(|c| &c.rules);
+    for name in certified
+        .map(|r| r.rule.as_str())
+        .chain(s.also.iter().map(String::as_str))
+    {
+        let symmetry = opde_eval::Policy::from_name(name, 0.5, s.rule.window_deg)
+            .is_ok_and(|p| p.merges_bins());
+        let asked = s.also.iter().any(|a| a == name);
+        if (symmetry || asked) && !labels.contains(&name) {
+            labels.push(name);
+        }
+    }
     let rules = predictor
         .meta()
         .rules(&labels, s.rule.window_deg, s.rule.tau)?;

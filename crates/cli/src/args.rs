@@ -472,7 +472,8 @@ pub struct EvalArgs {
     /// Window w of the pose rule, degrees.
     #[arg(long, default_value_t = opde_eval::DEFAULT_WINDOW_DEG)]
     pub window_deg: f32,
-    /// Extra n-fold rules to tabulate, e.g. 4-fold.
+    /// Extra rules to tabulate, e.g. 4-fold (the model's certified n-fold and ends-alike rules
+    /// are tabulated without it).
     #[arg(long)]
     pub also: Vec<String>,
     /// Write, for every certain decision that is wrong, its Fig. 1 plot, its crop (PLY, camera

@@ -776,6 +776,20 @@ fn synth_train_predict_eval_on_a_tiny_dataset() {
     assert!(out.contains("| reflection (target 95.0 %) |"), "{out}");
     assert!(out.contains("precision ≥ 95.0 %"), "{out}");
     assert!(out.contains("| pose | "), "{out}");
+    // A model certified for a symmetry rule is evaluated on it without --also.
+    let o = opde(&[
+        "calibrate",
+        "--model",
+        c,
+        "--data",
+        d,
+        "--rules",
+        "reflection,pose,2-fold",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = opde(&["eval", "--model", c, "--data", d, "--limit", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("| 2-fold |"), "{}", stdout(&o));
     // The view-dependent measurement needs enough fitting cases, and says so.
     let o = opde(&[
         "calibrate",

@@ -143,6 +143,12 @@ impl Policy {
         }
     }
 
+    /// Whether the rule merges bins that look alike (`N-fold`, `ends-alike`): a rule of the
+    /// part's symmetry rather than of the task.
+    pub fn merges_bins(&self) -> bool {
+        matches!(self, Policy::NFold { .. } | Policy::EndsAlike { .. })
+    }
+
     /// A policy by name: `reflection`, `pose`, `N-fold`, `N-fold+reflection` or `task:N` (±N°
     /// of revolution; as [`label`] writes them), with τ and the window w in degrees (used by
     /// `pose` and the n-fold rules).
