@@ -84,6 +84,19 @@ fn test_part(name: &str) -> opde_geom::TriMesh {
     opde_data::read_mesh(&path).expect("a committed test part")
 }
 
+/// A committed test part's spec with the automatic axis, as `opde object` makes it.
+fn auto_spec(part: &str) -> ObjectSpec {
+    ObjectSpec::from_mesh(
+        &test_part(part),
+        part,
+        part,
+        AxisChoice::Auto,
+        AxisSource::Auto,
+        16,
+    )
+    .expect("a mesh")
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(6))]
 
@@ -164,15 +177,7 @@ fn the_flip_test_finds_the_spacers_twin_and_none_on_the_pin() {
         );
     }
     for part in ["pin-key", "cap-4"] {
-        let spec = ObjectSpec::from_mesh(
-            &test_part(part),
-            part,
-            part,
-            AxisChoice::Auto,
-            AxisSource::Auto,
-            16,
-        )
-        .expect("a mesh");
+        let spec = auto_spec(part);
         assert_eq!(spec.ends_twin_deg(), None, "{part}");
         assert!(
             spec.residuals.twin.expect("measured").max_mm > 1.0,
@@ -185,20 +190,7 @@ fn the_flip_test_finds_the_spacers_twin_and_none_on_the_pin() {
 /// pin, the spacer and the rib shaft have a single cue and no fold.
 #[test]
 fn the_fold_test_finds_cap4s_four_and_the_nuts_six_and_none_on_a_single_cue() {
-    let fold = |part: &str| {
-        ObjectSpec::from_mesh(
-            &test_part(part),
-            part,
-            part,
-            AxisChoice::Auto,
-            AxisSource::Auto,
-            16,
-        )
-        .expect("a mesh")
-        .residuals
-        .fold
-        .map(|f| f.n)
-    };
+    let fold = |part: &str| auto_spec(part).residuals.fold.map(|f| f.n);
     assert_eq!(fold("cap-4"), Some(4));
     assert_eq!(fold("hex-nut"), Some(6));
     for part in ["pin-key", "spacer", "rib-shaft"] {
