@@ -79,6 +79,16 @@ impl ModelMeta {
                 .and_then(|w| cert.rule("pose", Some(w)))
         };
         let Some(r) = cert.rule(&label, policy.window_deg()).or_else(same_as_pose) else {
+            let claims_an_end = matches!(
+                policy,
+                Policy::Reflection { .. } | Policy::Pose { .. } | Policy::Task { .. }
+            );
+            if claims_an_end && self.object.ends_twin_deg().is_some() {
+                return not(
+                    "the part's ends look alike (the flip test), so no rule can know its end: its revolution up to the flipped twin is the ends-alike rule's"
+                        .into(),
+                );
+            }
             let certified: Vec<String> = cert
                 .rules
                 .iter()

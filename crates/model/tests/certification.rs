@@ -196,3 +196,34 @@ fn a_rules_own_temperature_is_used_and_checked() {
         assert!(why.contains("revolution power"), "{why}");
     }
 }
+
+/// A part whose ends look alike: the rules that claim an end are not certified, and say why
+/// (no rule can know it), rather than asking for a calibration that could not certify them.
+#[test]
+fn an_ends_alike_part_says_why_no_end_is_decided() {
+    let mut c = certification(0.9);
+    c.rules = vec![CertifiedRule {
+        rule: "ends-alike".into(),
+        window_deg: Some(15.0),
+        certificate: certificate(Some(0.95)),
+        bootstrap: None,
+        coverage_at_target: 0.3,
+        revolution_power: Some(1.0),
+    }];
+    let mut m = meta(Some(c));
+    m.object.residuals.twin = Some(opde_geom::mesh::FlipTwin {
+        revolution_deg: 180.0,
+        rms_mm: 0.0,
+        max_mm: 0.0,
+    });
+    let rules = m
+        .rules(&["reflection", "pose", "ends-alike"], 15.0, None)
+        .expect("valid");
+    for r in &rules[..2] {
+        let Threshold::NotCertified { why } = &r.threshold else {
+            panic!("{:?} decided", r.policy);
+        };
+        assert!(why.contains("ends look alike"), "{why}");
+    }
+    assert!(matches!(rules[2].threshold, Threshold::Certified { .. }));
+}
