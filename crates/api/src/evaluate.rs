@@ -351,9 +351,9 @@ fn run_cases(
                 if s.by_view {
                     // The truth as the sensor saw it: the true half's refined axis at the true
                     // revolution.
-                    let seen = predictor
-                        .evidence()
-                        .map(|e| e.cue_points(&x, &p.halves.candidate(&grid, truth)) >= CUE_SEEN);
+                    let seen = predictor.evidence().map(|e| {
+                        e.cue_points(&x.crop_cam, &p.halves.candidate(&grid, truth)) >= CUE_SEEN
+                    });
                     views.add(class, seen, &p.distribution, truth)?;
                 }
                 if let Some(dir) = &s.dump_wrong {
@@ -371,7 +371,9 @@ fn run_cases(
                     }
                 }
             }
-            // Poses the model cannot judge: counted, never decided (by view: the cue unseen).
+            // Poses the model cannot judge: counted, never decided. By view, the cue is looked
+            // for in the same crop about the true pose (no refined axis to put it on), so that
+            // "cue seen" is the share of all views, not of the scored ones.
             Err(e @ (ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }))
             | Err(e @ ModelError::RefinementFailed(_)) => {
                 let why = match e {
@@ -384,7 +386,12 @@ fn run_cases(
                 eval.add_without_distribution(why);
                 sweep.add_unscored();
                 if s.by_view {
-                    views.add_unscored(class, why);
+                    let cam_from_sym_gt = case.cam_from_obj_gt * frame.obj_from_sym();
+                    let seen = predictor.evidence().map(|e| {
+                        let crop = predictor.crop(cloud, &case.cam_from_obj_init);
+                        e.cue_points(&crop, &cam_from_sym_gt) >= CUE_SEEN
+                    });
+                    views.add_unscored(class, seen, why);
                 }
             }
             Err(e) => return Err(e.into()),
@@ -495,12 +502,12 @@ impl ByView {
         Ok(())
     }
 
-    fn add_unscored(&mut self, class: ViewClass, why: Unscored) {
+    fn add_unscored(&mut self, class: ViewClass, cue_seen: Option<bool>, why: Unscored) {
         if let Some((_, e)) = self.orientation.iter_mut().find(|(c, _)| *c == class) {
             e.add_without_distribution(why);
         }
-        if let Some(cue) = &mut self.cue {
-            cue[1].add_without_distribution(why);
+        if let (Some(cue), Some(seen)) = (&mut self.cue, cue_seen) {
+            cue[usize::from(!seen)].add_without_distribution(why);
         }
     }
 
@@ -608,4 +615,38 @@ fn dump_wrong(
     let text = serde_json::to_string_pretty(&json).map_err(|e| ApiError::write(&path, e))? + "\n";
     std::fs::write(&path, text).map_err(|e| ApiError::write(&path, e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use opde_eval::Policy;
+
+    use super::*;
+
+    /// A view the refinement failed on used to count as "cue not seen" whatever it showed, so
+    /// that for a part whose refinement mostly fails (the hex nut) "cue seen" was the share of
+    /// the scored views; it is the share of all views.
+    #[test]
+    fn regression_cue_seen_counts_views_the_refinement_failed_on() {
+        let rules = [Rule::given(Policy::Reflection { tau: 0.9 })];
+        let mut views = ByView::new("part", &rules, true);
+        let unscored = [
+            (Some(true), Unscored::RefinementFailed),
+            (Some(true), Unscored::OutsideEnvelope),
+            (Some(false), Unscored::RefinementFailed),
+        ];
+        for (seen, why) in unscored {
+            views.add_unscored(ViewClass::SideOn, seen, why);
+        }
+        let [seen, unseen] = views
+            .cue()
+            .expect("a model with the evidence tabulates the cue");
+        assert_eq!(seen.tallies[0].instances, 2);
+        assert_eq!(unseen.tallies[0].instances, 1);
+        assert_eq!(seen.tallies[0].decisions + unseen.tallies[0].decisions, 0);
+        // Without the evidence there is no cue table, and nothing to count into.
+        let mut plain = ByView::new("part", &rules, false);
+        plain.add_unscored(ViewClass::EndOn, None, Unscored::Sparse);
+        assert!(plain.cue().is_none());
+    }
 }

@@ -11,6 +11,7 @@ use std::path::Path;
 use opde_data::ObjectSpec;
 use opde_eval::log_sum_exp;
 use opde_geom::evidence::{EvidenceConfig, PartEvidence};
+use opde_geom::nalgebra::Point3;
 use opde_geom::refine::RevolutionBody;
 use opde_geom::{CandidateGrid, TriMesh};
 use serde::{Deserialize, Serialize};
@@ -267,10 +268,12 @@ impl GeometricEvidence {
         }
     }
 
-    /// How many of the input's crop points the cue alone explains for the part at
-    /// `cam_from_sym` (e.g. the truth, for a breakdown by cue visibility).
-    pub fn cue_points(&self, x: &PreparedInput, cam_from_sym: &opde_geom::Pose) -> usize {
-        self.part.cue_points(&x.crop_cam, cam_from_sym)
+    /// How many of the crop points `crop_cam` (camera frame, mm: [`PreparedInput::crop_cam`],
+    /// or [`Predictor::crop`](crate::Predictor::crop) where no input could be prepared) the cue
+    /// alone explains for the part at `cam_from_sym` (e.g. the truth, for a breakdown by cue
+    /// visibility).
+    pub fn cue_points(&self, crop_cam: &[Point3<f32>], cam_from_sym: &opde_geom::Pose) -> usize {
+        self.part.cue_points(crop_cam, cam_from_sym)
     }
 
     /// Every candidate's log-likelihood of the input's crop (grid index order).

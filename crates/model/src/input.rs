@@ -66,6 +66,53 @@ pub struct PreparedInput {
     pub times: InputTimes,
 }
 
+/// The crop around an initial pose: its centre (camera frame, mm), the scene points near enough
+/// to support normals at its rim, and those inside it (indices into the source's cloud).
+struct Crop {
+    centre_cam: Point3<f32>,
+    near: Vec<usize>,
+    inside: Vec<usize>,
+}
+
+fn crop(
+    source: &(impl CropSource + ?Sized),
+    spec: &ObjectSpec,
+    cam_from_obj_init: &Pose,
+    cfg: &ModelConfig,
+) -> Crop {
+    let centre_cam = spec.frame().centre_in(cam_from_obj_init);
+    let crop_mm = cfg.crop_factor * spec.radius_mm;
+    let near = source.crop_indices(&centre_cam, crop_mm + NORMAL_MARGIN * spec.radius_mm);
+    let cloud = source.cloud();
+    let inside = near
+        .iter()
+        .copied()
+        .filter(|&i| (cloud.points[i] - centre_cam).norm() <= crop_mm)
+        .collect();
+    Crop {
+        centre_cam,
+        near,
+        inside,
+    }
+}
+
+/// The scene points (camera frame, mm) inside the crop [`prepare`] takes around
+/// `cam_from_obj_init`, before resampling ([`PreparedInput::crop_cam`]); also where the
+/// refinement fails or the crop is too sparse to score.
+pub fn crop_points(
+    source: &(impl CropSource + ?Sized),
+    spec: &ObjectSpec,
+    cam_from_obj_init: &Pose,
+    cfg: &ModelConfig,
+) -> Vec<Point3<f32>> {
+    let cloud = source.cloud();
+    crop(source, spec, cam_from_obj_init, cfg)
+        .inside
+        .iter()
+        .map(|&i| cloud.points[i])
+        .collect()
+}
+
 /// How many distinct points `indices` holds, counting up to `enough` (then it stops).
 fn distinct_points(cloud: &PointCloud, indices: &[usize], enough: usize) -> usize {
     let mut seen = std::collections::HashSet::new();
@@ -157,16 +204,13 @@ pub fn prepare_for(
     let t0 = Instant::now();
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let radius_mm = spec.radius_mm;
-    let centre_cam = spec.frame().centre_in(cam_from_obj_init);
     let crop_mm = cfg.crop_factor * radius_mm;
-    let support_mm = crop_mm + NORMAL_MARGIN * radius_mm;
     let cloud = source.cloud();
-    let near = source.crop_indices(&centre_cam, support_mm);
-    let inside: Vec<usize> = near
-        .iter()
-        .copied()
-        .filter(|&i| (cloud.points[i] - centre_cam).norm() <= crop_mm)
-        .collect();
+    let Crop {
+        centre_cam,
+        near,
+        inside,
+    } = crop(source, spec, cam_from_obj_init, cfg);
     if inside.is_empty() {
         return Err(ModelError::EmptyCrop {
             centre_mm: centre_cam.into(),

@@ -11,7 +11,7 @@ use opde_geom::refine::AxisHalves;
 use opde_geom::{CandidateGrid, CropSource, Pose, SymmetryFrame};
 
 use crate::checkpoint::{ModelMeta, load_model};
-use crate::input::{Axes, prepare};
+use crate::input::{Axes, crop_points, prepare};
 use crate::network::{CpuNet, InputTensors, NetTimes, PoseNet};
 use crate::{AxisRefiner, EvidenceTerm, GeometricEvidence, ModelError, PreparedInput};
 
@@ -205,6 +205,21 @@ impl Predictor {
             &self.meta.config,
             self.refiner.as_ref().map_or(Axes::Initial, Axes::Refine),
             seed,
+        )
+    }
+
+    /// The scene points (camera frame, mm) of the crop [`Predictor::prepare`] takes around
+    /// `cam_from_obj_init`, whether or not that pose can be scored.
+    pub fn crop(
+        &self,
+        cloud: &(impl CropSource + ?Sized),
+        cam_from_obj_init: &Pose,
+    ) -> Vec<Point3<f32>> {
+        crop_points(
+            cloud,
+            &self.meta.object,
+            cam_from_obj_init,
+            &self.meta.config,
         )
     }
 
