@@ -277,9 +277,11 @@ fn serve_answers_what_predict_prints_and_every_fault_leaves_it_answering() {
         );
     }
     answers_good("a slow client");
-    // A client that disconnects mid-request: its work is cancelled and counted.
+    // A client that disconnects mid-request: its work is cancelled and counted. 400 poses (a
+    // few ms each) outlast the 300 ms before the client goes on any machine; 40 did not on a
+    // quiet one (session 23's CI: all 40 answered before the disconnect, nothing to cancel).
     {
-        let many: Vec<serde_json::Value> = (0..40)
+        let many: Vec<serde_json::Value> = (0..400)
             .map(|i| poses[i % poses.as_array().map_or(1, Vec::len)].clone())
             .collect();
         let body = body_with(&serde_json::Value::Array(many));
