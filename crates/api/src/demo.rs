@@ -6,7 +6,7 @@
 
 use opde_data::bop::SceneCamera;
 use opde_data::depth::DepthImage;
-use opde_eval::{Evaluation, Outcome, PoseDistribution, Rule};
+use opde_eval::{Evaluation, Outcome, PoseDistribution, Rule, Unscored};
 use opde_geom::{PoseNoise, SceneCloud, random_initial_pose};
 use opde_model::bop_views::case_seed;
 use opde_synth::bin::BinConfig;
@@ -19,6 +19,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{ApiError, Result};
+use crate::evaluate::unscored_reason;
 use crate::model::{Model, RuleChoice};
 
 /// The demo's part unless told: the part of the README's first command.
@@ -53,8 +54,31 @@ pub struct DemoPart {
     /// 1-based, as the scene image's instance ids.
     pub id: usize,
     pub visib: f32,
-    /// `None`: hidden, or too few points for a distribution.
+    /// `None`: not judged, for the reason in `not_judged`.
     pub judged: Option<Judged>,
+    pub not_judged: Option<NotJudged>,
+}
+
+/// Why a part of the bin got no distribution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NotJudged {
+    /// Less of it in view than the demo's `min_visib`: not an instance to judge.
+    Hidden,
+    /// In view, but the model could not judge it (counted in the coverage as no decision).
+    Unscored(Unscored),
+}
+
+impl DemoPart {
+    /// The table's action for a part without a distribution ("" for a judged one).
+    pub fn not_judged_label(&self) -> &'static str {
+        match self.not_judged {
+            None => "",
+            Some(NotJudged::Hidden) => "not judged (hidden)",
+            Some(NotJudged::Unscored(Unscored::Sparse)) => "no decision: too few points",
+            Some(NotJudged::Unscored(Unscored::RefinementFailed)) => "no decision: no refined axis",
+            Some(NotJudged::Unscored(Unscored::OutsideEnvelope)) => "no decision: envelope gate",
+        }
+    }
 }
 
 /// A judged part: its distribution, both rules' outcomes and whether they were right.
@@ -133,27 +157,38 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
             id: i + 1,
             visib,
             judged: None,
+            not_judged: Some(NotJudged::Hidden),
         };
         if visib >= s.min_visib {
             let seed = case_seed(s.seed, 0, 0, i, 0);
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let gt = inst.cam_from_obj;
             let init = random_initial_pose(&gt, &frame, &PoseNoise::default(), &mut rng);
-            // Too few points for a distribution counts as "not judged", like a hidden part.
-            if let Ok(pred) = predictor.predict(&cloud, &init, seed) {
-                let truth = pred.halves.ground_truth_bin(&grid, &gt, &frame);
-                let d = pred.distribution;
-                eval.add(&d, truth)?;
-                let outcome = policy.decide(&d)?;
-                let reflection_outcome = reflection.decide(&d)?;
-                part.judged = Some(Judged {
-                    reflection_mass: d.reflection_mass(0).max(d.reflection_mass(1)),
-                    correct: outcome.is_correct(truth, grid.revolutions()),
-                    reflection_correct: reflection_outcome.is_correct(truth, grid.revolutions()),
-                    outcome,
-                    reflection_outcome,
-                    distribution: d,
-                });
+            // A part the model cannot judge (too few points, no refined axis, outside the
+            // envelope) is a visible instance without a decision, as in eval.
+            match predictor.predict(&cloud, &init, seed) {
+                Err(e) => {
+                    let why = unscored_reason(&e).ok_or(e)?;
+                    eval.add_without_distribution(why);
+                    part.not_judged = Some(NotJudged::Unscored(why));
+                }
+                Ok(pred) => {
+                    let truth = pred.halves.ground_truth_bin(&grid, &gt, &frame);
+                    let d = pred.distribution;
+                    eval.add(&d, truth)?;
+                    let outcome = policy.decide(&d)?;
+                    let reflection_outcome = reflection.decide(&d)?;
+                    part.judged = Some(Judged {
+                        reflection_mass: d.reflection_mass(0).max(d.reflection_mass(1)),
+                        correct: outcome.is_correct(truth, grid.revolutions()),
+                        reflection_correct: reflection_outcome
+                            .is_correct(truth, grid.revolutions()),
+                        outcome,
+                        reflection_outcome,
+                        distribution: d,
+                    });
+                    part.not_judged = None;
+                }
             }
         }
         parts.push(part);

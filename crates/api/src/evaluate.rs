@@ -374,15 +374,8 @@ fn run_cases(
             // Poses the model cannot judge: counted, never decided. By view, the cue is looked
             // for in the same crop about the true pose (no refined axis to put it on), so that
             // "cue seen" is the share of all views, not of the scored ones.
-            Err(e @ (ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }))
-            | Err(e @ ModelError::RefinementFailed(_)) => {
-                let why = match e {
-                    ModelError::RefinementFailed(
-                        RefineError::Unpinned { .. } | RefineError::NotThere { .. },
-                    ) => Unscored::OutsideEnvelope,
-                    ModelError::RefinementFailed(_) => Unscored::RefinementFailed,
-                    _ => Unscored::Sparse,
-                };
+            Err(e) if unscored_reason(&e).is_some() => {
+                let why = unscored_reason(&e).unwrap_or(Unscored::Sparse);
                 eval.add_without_distribution(why);
                 sweep.add_unscored();
                 if s.by_view {
@@ -407,6 +400,20 @@ fn run_cases(
         ms_per_case: started.elapsed().as_secs_f64() * 1e3 / counted.max(1) as f64,
         dumped,
     })
+}
+
+/// Why the model could not judge a pose, for an error that means "no decision here" (too few
+/// points, no refined axis, outside the certificate's envelope); `None` for an error that must
+/// stop the run.
+pub(crate) fn unscored_reason(e: &ModelError) -> Option<Unscored> {
+    match e {
+        ModelError::RefinementFailed(
+            RefineError::Unpinned { .. } | RefineError::NotThere { .. },
+        ) => Some(Unscored::OutsideEnvelope),
+        ModelError::RefinementFailed(_) => Some(Unscored::RefinementFailed),
+        ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. } => Some(Unscored::Sparse),
+        _ => None,
+    }
 }
 
 /// Thresholds the sweep tabulates.

@@ -1,5 +1,6 @@
 //! opde-api's tests: one module per concern.
 
+mod demo;
 mod grid;
 mod onboard;
 mod scene;

@@ -137,7 +137,7 @@ fn print_table(parts: &[DemoPart], label: &str, window_deg: f32, grid: &opde_geo
                 100.0 * p.visib,
                 "-",
                 "-",
-                "not judged (hidden)"
+                p.not_judged_label()
             );
             continue;
         };
