@@ -153,13 +153,9 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
     let mut parts = Vec::new();
     for (i, inst) in scene.instances.iter().enumerate() {
         let visib = inst.visib_fract();
-        let mut part = DemoPart {
-            id: i + 1,
-            visib,
-            judged: None,
-            not_judged: Some(NotJudged::Hidden),
-        };
-        if visib >= s.min_visib {
+        let (judged, not_judged) = if visib < s.min_visib {
+            (None, Some(NotJudged::Hidden))
+        } else {
             let seed = case_seed(s.seed, 0, 0, i, 0);
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let gt = inst.cam_from_obj;
@@ -170,7 +166,7 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
                 Err(e) => {
                     let why = unscored_reason(&e).ok_or(e)?;
                     eval.add_without_distribution(why);
-                    part.not_judged = Some(NotJudged::Unscored(why));
+                    (None, Some(NotJudged::Unscored(why)))
                 }
                 Ok(pred) => {
                     let truth = pred.halves.ground_truth_bin(&grid, &gt, &frame);
@@ -178,7 +174,7 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
                     eval.add(&d, truth)?;
                     let outcome = policy.decide(&d)?;
                     let reflection_outcome = reflection.decide(&d)?;
-                    part.judged = Some(Judged {
+                    let judged = Judged {
                         reflection_mass: d.reflection_mass(0).max(d.reflection_mass(1)),
                         correct: outcome.is_correct(truth, grid.revolutions()),
                         reflection_correct: reflection_outcome
@@ -186,11 +182,17 @@ pub fn run_demo(model: &Model, s: &DemoSettings) -> Result<DemoRun> {
                         outcome,
                         reflection_outcome,
                         distribution: d,
-                    });
-                    part.not_judged = None;
+                    };
+                    (Some(judged), None)
                 }
             }
-        }
+        };
+        let part = DemoPart {
+            id: i + 1,
+            visib,
+            judged,
+            not_judged,
+        };
         parts.push(part);
     }
     Ok(DemoRun {

@@ -374,8 +374,8 @@ fn run_cases(
             // Poses the model cannot judge: counted, never decided. By view, the cue is looked
             // for in the same crop about the true pose (no refined axis to put it on), so that
             // "cue seen" is the share of all views, not of the scored ones.
-            Err(e) if unscored_reason(&e).is_some() => {
-                let why = unscored_reason(&e).unwrap_or(Unscored::Sparse);
+            Err(e) => {
+                let why = unscored_reason(&e).ok_or(e)?;
                 eval.add_without_distribution(why);
                 sweep.add_unscored();
                 if s.by_view {
@@ -387,7 +387,6 @@ fn run_cases(
                     views.add_unscored(class, seen, why);
                 }
             }
-            Err(e) => return Err(e.into()),
         }
         done += 1;
         progress(done, total);

@@ -66,10 +66,12 @@ pub struct PreparedInput {
     pub times: InputTimes,
 }
 
-/// The crop around an initial pose: its centre (camera frame, mm), the scene points near enough
-/// to support normals at its rim, and those inside it (indices into the source's cloud).
+/// The crop around an initial pose: its centre (camera frame, mm) and radius (mm), the scene
+/// points near enough to support normals at its rim, and those inside it (indices into the
+/// source's cloud).
 struct Crop {
     centre_cam: Point3<f32>,
+    crop_mm: f32,
     near: Vec<usize>,
     inside: Vec<usize>,
 }
@@ -91,6 +93,7 @@ fn crop(
         .collect();
     Crop {
         centre_cam,
+        crop_mm,
         near,
         inside,
     }
@@ -204,10 +207,10 @@ pub fn prepare_for(
     let t0 = Instant::now();
     let grid = CandidateGrid::new(cfg.grid_step_deg)?;
     let radius_mm = spec.radius_mm;
-    let crop_mm = cfg.crop_factor * radius_mm;
     let cloud = source.cloud();
     let Crop {
         centre_cam,
+        crop_mm,
         near,
         inside,
     } = crop(source, spec, cam_from_obj_init, cfg);
