@@ -6,7 +6,8 @@ use opde_geom::mesh::revolve_profile;
 use opde_geom::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::pose::twist_about_z;
 use opde_geom::refine::{
-    AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RevolutionBody, refine_axis,
+    AxisError, AxisHalves, ObservedView, Pinhole, RefineConfig, RefineError, RevolutionBody,
+    refine_axis,
 };
 use opde_geom::{Bin, CandidateGrid, Pose, SymmetryFrame, TriMesh};
 use proptest::prelude::*;
@@ -121,12 +122,19 @@ fn perturbed(truth: &Pose, shift: Vector3<f32>, tilt: Vector3<f32>) -> Pose {
 }
 
 fn check_fit(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>) {
-    check_fit_in(upright, shift, tilt_deg, true)
+    check_fit_in(upright, shift, tilt_deg, true, 1.0)
 }
 
 /// `with_normals`: the cloud's normals, or (a cloud without any) the view's from its pixels,
-/// on the grid found from the points alone.
-fn check_fit_in(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>, with_normals: bool) {
+/// on the grid found from the points alone. `slack` widens the tolerances (the prior at the
+/// initial pose pulls the fit toward it, more the farther off it is).
+fn check_fit_in(
+    upright: bool,
+    shift: Vector3<f32>,
+    tilt_deg: Vector3<f32>,
+    with_normals: bool,
+    slack: f32,
+) {
     let (mesh, frame) = part(None);
     let body = RevolutionBody::new(&mesh, &frame).unwrap();
     let truth = cam_from_sym_true(upright, 23.0);
@@ -141,11 +149,11 @@ fn check_fit_in(upright: bool, shift: Vector3<f32>, tilt_deg: Vector3<f32>, with
     let before = axis_error(&init, &truth);
     let (lateral, axial, tilt) = axis_error(&fit.cam_from_sym, &truth);
     assert!(
-        lateral < 0.05 && tilt < 0.25,
+        lateral < 0.05 * slack && tilt < 0.25 * slack,
         "upright {upright}: before {before:?}, after lateral {lateral} mm, tilt {tilt}°"
     );
     assert!(
-        axial < 0.05,
+        axial < 0.05 * slack,
         "upright {upright}: axial {axial} mm (before {before:?})"
     );
     // The revolution is the initial pose's: init⁻¹ · refined has no twist about the axis.
@@ -234,12 +242,14 @@ fn a_cloud_without_normals_or_intrinsics_is_refined_all_the_same() {
         Vector3::new(0.7, 0.8, -0.5),
         Vector3::new(-2.0, 1.5, 0.0),
         false,
+        1.0,
     );
     check_fit_in(
         false,
         Vector3::new(0.6, -0.9, 0.4),
         Vector3::new(1.0, 2.5, 0.0),
         false,
+        1.0,
     );
 }
 
@@ -282,6 +292,116 @@ fn a_view_without_the_part_fails_clearly() {
     // The initial pose 60 mm away: only floor near it.
     let init = truth * Isometry3::translation(0.0, 60.0, 0.0);
     assert!(refine_axis(&view, &body, &init, &RefineConfig::default()).is_err());
+}
+
+/// The fit of `init` against the cylinder's exact view at `truth`, with and without the
+/// coarse start.
+fn fit_both_ways(
+    truth: &Pose,
+    init: &Pose,
+) -> (
+    Result<opde_geom::refine::AxisFit, RefineError>,
+    Result<opde_geom::refine::AxisFit, RefineError>,
+) {
+    let (mesh, frame) = part(None);
+    let body = RevolutionBody::new(&mesh, &frame).unwrap();
+    let (points, normals) = render(truth);
+    let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
+    let without = RefineConfig {
+        coarse: None,
+        ..RefineConfig::default()
+    };
+    (
+        refine_axis(&view, &body, init, &without),
+        refine_axis(&view, &body, init, &RefineConfig::default()),
+    )
+}
+
+#[test]
+fn a_pose_farther_off_than_the_prior_assumes_is_found_by_the_coarse_start() {
+    // 6.5 mm and 14° off: beyond the first try's 5 mm / 12°, which (no coarse start) refuses it.
+    for upright in [true, false] {
+        let truth = cam_from_sym_true(upright, 23.0);
+        let init = perturbed(
+            &truth,
+            Vector3::new(4.0, -4.5, 2.5),
+            Vector3::new(10.0, -10.0, 0.0),
+        );
+        let (without, with) = fit_both_ways(&truth, &init);
+        assert!(
+            matches!(
+                without,
+                Err(RefineError::Diverged { .. } | RefineError::Unoutlined { .. })
+            ),
+            "upright {upright}: {without:?}"
+        );
+        let fit = with.unwrap_or_else(|e| panic!("upright {upright}: {e}"));
+        let (lateral, axial, tilt) = axis_error(&fit.cam_from_sym, &truth);
+        assert!(
+            lateral < 0.05 && axial < 0.05 && tilt < 0.25,
+            "upright {upright}: lateral {lateral} mm, axial {axial} mm, tilt {tilt}°"
+        );
+        let d = init.inverse() * fit.cam_from_sym;
+        assert!(
+            twist_about_z(&d.rotation).abs() < 1e-5,
+            "the revolution moved"
+        );
+    }
+}
+
+/// Regression: an upright part seen end-on with the initial pose 4 mm or more across its axis
+/// was fitted 2.5–7 mm short of it and passed every test (only the rim says where such a part
+/// is, and the robust fit ignored a rim that far off); the coarse start now finds it.
+#[test]
+fn regression_an_upright_part_far_across_its_axis_stalled_short_of_it() {
+    let truth = cam_from_sym_true(true, 23.0);
+    for across in [4.0, 6.0, 8.0] {
+        let init = perturbed(&truth, Vector3::new(across, 0.0, 0.0), Vector3::zeros());
+        let (without, with) = fit_both_ways(&truth, &init);
+        let stalled = axis_error(&without.expect("the first try passes").cam_from_sym, &truth);
+        assert!(
+            stalled.0 > 2.0,
+            "{across} mm: the first try alone {stalled:?}"
+        );
+        let (lateral, axial, tilt) = axis_error(&with.expect("found").cam_from_sym, &truth);
+        assert!(
+            lateral < 0.05 && axial < 0.05 && tilt < 0.25,
+            "{across} mm across: lateral {lateral} mm, axial {axial} mm, tilt {tilt}°"
+        );
+    }
+}
+
+#[test]
+fn the_coarse_start_keeps_its_limits_and_never_searches_where_the_part_is_not() {
+    let truth = cam_from_sym_true(false, 0.0);
+    // Turned 40° at the true centre: beyond the coarse start's 25°.
+    let turned = perturbed(&truth, Vector3::zeros(), Vector3::new(40.0, 0.0, 0.0));
+    // 20 mm beside the part: nothing of it within the first try's reach, so no second try.
+    let beside = truth * Isometry3::translation(0.0, 20.0, 0.0);
+    for init in [turned, beside] {
+        let (without, with) = fit_both_ways(&truth, &init);
+        assert!(with.is_err(), "{with:?}");
+        assert_eq!(
+            with.unwrap_err(),
+            without.unwrap_err(),
+            "the first try's error"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+    /// Three times the paper's noise (σ 3 mm, 9°) across the axis; along it less, since a body
+    /// the view supports farther along the axis than the first try's 5 mm is refused as slid,
+    /// coarse start or not (`a_pose_the_view_puts_far_along_the_axis_is_refused_as_slid`).
+    #[test]
+    fn refinement_recovers_the_axis_from_three_times_the_paper_noise(
+        upright in any::<bool>(),
+        shift in (-4.5f32..4.5, -4.5f32..4.5, -2.5f32..2.5),
+        tilt in (-12.0f32..12.0, -12.0f32..12.0),
+    ) {
+        check_fit_in(upright, Vector3::new(shift.0, shift.1, shift.2), Vector3::new(tilt.0, tilt.1, 0.0), true, 2.0);
+    }
 }
 
 proptest! {
@@ -488,8 +608,11 @@ fn regression_a_pin_slid_along_its_axis_stayed_slid() {
     let (points, normals) = render_segments(&truth, &PIN);
     let view = ObservedView::new(&points, Some(&normals), PINHOLE).unwrap();
     let init = truth * Translation3::new(0.0, 0.0, 4.0);
+    // Neither the search nor the coarse start (which also finds it: its wider prior lets the
+    // shoulder pull the fit along).
     let without = RefineConfig {
         axial_search_mm: 0.0,
+        coarse: None,
         ..RefineConfig::default()
     };
     let stayed = refine_axis(&view, &body, &init, &without).unwrap();

@@ -138,6 +138,10 @@ pub struct FitMeasure {
     /// rays seeing behind the body at the refined pose.
     pub initial_depth_median_mm: f32,
     pub behind_share: f32,
+    /// Whether the fit comes from the refinement's second try, the coarse start
+    /// ([`opde_geom::refine::CoarseStart`]).
+    #[serde(default)]
+    pub coarse_start: bool,
 }
 
 impl FitMeasure {
@@ -163,6 +167,7 @@ impl FitMeasure {
             tilt_sd_deg: tilt_sd_rad.to_degrees(),
             initial_depth_median_mm: probe.agreement(half, points).median_abs_mm,
             behind_share: probe.agreement(&fit.cam_from_sym, points).behind_share,
+            coarse_start: fit.coarse_start,
         }
     }
 }

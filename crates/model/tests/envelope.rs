@@ -38,6 +38,7 @@ fn measure(position_sd_mm: f32, behind_share: f32) -> FitMeasure {
         tilt_sd_deg: 0.1,
         initial_depth_median_mm: 1.0,
         behind_share,
+        coarse_start: false,
     }
 }
 

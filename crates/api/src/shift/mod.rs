@@ -187,7 +187,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,{head}")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,{head}")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -259,10 +259,12 @@ pub fn run_shifts(
                                     RefineError::Unpinned { .. } | RefineError::NotThere { .. }
                                 )
                             );
+                            // The reason as predict says it, quoted for the CSV.
+                            let reason = e.to_string().replace('"', "'");
                             return Ok(Some(Judged {
                                 verdicts: None,
                                 gated,
-                                row: format!("{row},0,{init_error:.3}"),
+                                row: format!("{row},0,\"{reason}\",{init_error:.3}"),
                             }));
                         }
                         Err(err) => return Err(err.into()),
@@ -293,7 +295,7 @@ pub fn run_shifts(
                             .collect()
                     };
                     let row = format!(
-                        "{row},1,{init_error:.3},{}",
+                        "{row},1,,{init_error:.3},{}",
                         measures(&p, &rules, &verdicts, &image.parts, &frame)
                     );
                     Ok(Some(Judged {
@@ -398,7 +400,7 @@ fn measures(
         .collect::<Vec<_>>()
         .join(",");
     format!(
-        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{v}",
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{v}",
         p.points_in_crop,
         p.fits.len(),
         fold(|f| f.shift_mm),
@@ -411,6 +413,7 @@ fn measures(
         fold(|f| f.initial_depth_median_mm),
         fold(|f| f.behind_share),
         d.reflection_mass(0).max(d.reflection_mass(1)),
-        d.best_window(best).mass
+        d.best_window(best).mass,
+        u8::from(p.fits.iter().any(|f| f.coarse_start)),
     )
 }

@@ -51,6 +51,38 @@ pub struct RefineConfig {
     /// the prior holds the axial position where the initial pose put it, which on a stepped or
     /// long part the surface fit alone does not correct.
     pub axial_search_mm: f32,
+    /// A second try from a coarse fit that assumes a worse estimator ([`CoarseStart`];
+    /// [`refine_axis`] says which try stands); `None`: the first try alone.
+    pub coarse: Option<CoarseStart>,
+}
+
+/// The second try of [`refine_axis`] for an initial pose farther off than the fit's prior
+/// assumes: a fit with the prior's σ, the capture distance and the residuals' first cut-offs
+/// `scale` times wider, then the fit as configured from where that one settled, held to the
+/// wider limits. Only what the view shows decides where the axis goes; the certificate's
+/// envelope (the view must pin the axis) judges the result as it judges every fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoarseStart {
+    pub scale: f32,
+    /// A fit that moves the axis farther (mm, degrees) from the initial pose has failed.
+    pub max_shift_mm: f32,
+    pub max_tilt_deg: f32,
+}
+
+impl Default for CoarseStart {
+    /// An estimator up to three times worse than the paper's (σ 3 mm, 9°): its position errors
+    /// stay within 10 mm in about 99 % of poses (3.4 σ of the χ with three degrees of freedom),
+    /// its tilts within 18° in 86 % (2 σ of the χ with two); a pose turned 30° or more, or put
+    /// 15 mm or more beside a part, is beyond them. (25° kept 97 % of the tilts, but on the
+    /// development splits 4 of object-1's 5 wrong decisions under three times the noise were
+    /// fits the coarse start had swung 19–24°, onto a neighbouring pin or its other end.)
+    fn default() -> Self {
+        Self {
+            scale: 3.0,
+            max_shift_mm: 10.0,
+            max_tilt_deg: 18.0,
+        }
+    }
 }
 
 impl Default for RefineConfig {
@@ -68,6 +100,7 @@ impl Default for RefineConfig {
             max_tilt_deg: 12.0,
             max_rms_mm: 0.25,
             axial_search_mm: 6.0,
+            coarse: Some(CoarseStart::default()),
         }
     }
 }
@@ -131,6 +164,8 @@ pub struct AxisFit {
     /// Crop points on the body's surface, facing like it ([`axial_slide`]): at the fitted pose,
     /// or, when the fit ran again from a slid pose, at that pose; 0 without the axial search.
     pub support: usize,
+    /// Whether the fit comes from the second try, the coarse start ([`CoarseStart`]).
+    pub coarse_start: bool,
     /// The information of the data alone (Gauss–Newton JᵀWJ, order x, y, z in mm, swing x, y in
     /// radians; symmetry frame), whose inverse is the fit's covariance.
     pub information: [[f32; 5]; 5],
@@ -157,21 +192,89 @@ fn schedule(range: [f32; 2], it: usize, iterations: usize) -> f32 {
 /// Refines `cam_from_sym_init` (the initial pose's symmetry frame, for one reflection half):
 /// the fit, then (with `cfg.axial_search_mm`) the fit again from the axial position the crop's
 /// surface supports best when that is elsewhere; the shift and tilt limits are measured from the
-/// initial pose.
+/// initial pose. With `cfg.coarse` a second try starts from a coarse fit ([`CoarseStart`]):
+/// when the first fit moved too far ([`RefineError::Diverged`]) or the view's edges do not
+/// outline it ([`RefineError::Unoutlined`]), and when it succeeded, in case it stalled short of
+/// the part. When both fail the error is the first try's; when both succeed, the first fit
+/// stands unless the second settled elsewhere with more of the outline on the view's edges.
 pub fn refine_axis(
     view: &ObservedView,
     body: &RevolutionBody,
     cam_from_sym_init: &Pose,
     cfg: &RefineConfig,
 ) -> Result<AxisFit, RefineError> {
-    let mut fit = fit_from(view, body, cam_from_sym_init, cfg)?;
+    let first = refine_from(view, body, cam_from_sym_init, cfg, None);
+    let Some(coarse) = cfg.coarse else {
+        return first;
+    };
+    match first {
+        // Only where the fit found the body, but beyond the limits or not outlined by the view's
+        // edges: the part is there, farther off than the prior assumed. Where the view does not
+        // show the body near the initial pose (too few points, a poor fit), a wider search
+        // would find whatever lies nearby, a neighbour's axis first.
+        Err(e @ (RefineError::Diverged { .. } | RefineError::Unoutlined { .. })) => {
+            refine_from(view, body, cam_from_sym_init, cfg, Some(coarse)).map_err(|_| e)
+        }
+        // A fit from farther off than the prior assumes can stall short of the part and still
+        // pass every test (an upright part seen end-on, 4 mm or more across its axis: only the
+        // rim says where it is, and a robust fit ignores a rim that far away): where the coarse
+        // start settles elsewhere and the view's edges outline it better there, it is taken.
+        Ok(fit) => Ok(
+            match refine_from(view, body, cam_from_sym_init, cfg, Some(coarse)) {
+                Ok(other) if stalled(&fit, &other) => other,
+                _ => fit,
+            },
+        ),
+        Err(e) => Err(e),
+    }
+}
+
+/// Two fits farther apart than this (mm, degrees) settled on different places.
+const APART_MM: f32 = 1.0;
+const APART_DEG: f32 = 2.0;
+
+/// `fit` stalled short of where `coarse` settled: they are apart, and more of the body's outline
+/// meets the view's edges at `coarse`.
+fn stalled(fit: &AxisFit, coarse: &AxisFit) -> bool {
+    let d = fit.cam_from_sym.inverse() * coarse.cam_from_sym;
+    let tilt_deg = (d.rotation * Vector3::z())
+        .angle(&Vector3::z())
+        .to_degrees();
+    (d.translation.vector.norm() > APART_MM || tilt_deg > APART_DEG)
+        && coarse.contour_points > fit.contour_points
+}
+
+/// [`refine_axis`]'s one try: from the initial pose, or (`coarse`) from where a coarse fit
+/// settled, held to its limits.
+fn refine_from(
+    view: &ObservedView,
+    body: &RevolutionBody,
+    cam_from_sym_init: &Pose,
+    cfg: &RefineConfig,
+    coarse: Option<CoarseStart>,
+) -> Result<AxisFit, RefineError> {
+    let (start, max_shift_mm, max_tilt_deg) = match coarse {
+        None => (*cam_from_sym_init, cfg.max_shift_mm, cfg.max_tilt_deg),
+        Some(c) => {
+            let wide = RefineConfig {
+                prior_mm: cfg.prior_mm * c.scale,
+                prior_deg: cfg.prior_deg * c.scale,
+                ..*cfg
+            };
+            let coarse_fit = fit_from(view, body, cam_from_sym_init, &wide, c.scale)?;
+            (coarse_fit.cam_from_sym, c.max_shift_mm, c.max_tilt_deg)
+        }
+    };
+    let mut fit = fit_from(view, body, &start, cfg, 1.0)?;
+    fit.coarse_start = coarse.is_some();
     let mut slid_mm = None;
     let slide = axial_slide(view, body, &fit.cam_from_sym, cfg.axial_search_mm);
     fit.support = slide.support;
     if let Some(delta) = slide.better_at {
         let start = fit.cam_from_sym * Translation3::new(0.0, 0.0, delta);
-        fit = fit_from(view, body, &start, cfg)?;
+        fit = fit_from(view, body, &start, cfg, 1.0)?;
         fit.support = slide.best;
+        fit.coarse_start = coarse.is_some();
         slid_mm = Some(delta);
     }
     // No twist: the revolution stays the initial pose's.
@@ -181,7 +284,7 @@ pub fn refine_axis(
     fit.cam_from_sym = cam_from_sym_init * d;
     let shift_mm = d.translation.vector.norm();
     let tilt_deg = d.rotation.angle().to_degrees();
-    if shift_mm > cfg.max_shift_mm || tilt_deg > cfg.max_tilt_deg {
+    if shift_mm > max_shift_mm || tilt_deg > max_tilt_deg {
         return Err(match slid_mm {
             Some(slid_mm) => RefineError::Slid {
                 slid_mm,
@@ -235,7 +338,7 @@ pub fn axial_slide(
     let sym_from_cam = cam_from_sym.inverse();
     // The crop points (symmetry frame) with their normals, in the image box of the body slid
     // either way.
-    let local: Vec<_> = candidates_within(view, body, cam_from_sym, reach_mm)
+    let local: Vec<_> = candidates_within(view, body, cam_from_sym, NEAR_BODY_MM, reach_mm)
         .into_iter()
         .map(|i| {
             (
@@ -287,21 +390,24 @@ pub fn axial_slide(
 }
 
 /// The fit from `cam_from_sym_init` (the prior centred there), its twist kept; no limit on how
-/// far it moved.
+/// far it moved. `reach` widens the capture distance and the residuals' first cut-offs (1: as
+/// the constants say).
 fn fit_from(
     view: &ObservedView,
     body: &RevolutionBody,
     cam_from_sym_init: &Pose,
     cfg: &RefineConfig,
+    reach: f32,
 ) -> Result<AxisFit, RefineError> {
     let sym_from_cam = cam_from_sym_init.inverse();
-    let near: Vec<usize> = candidate_points(view, body, cam_from_sym_init)
+    let near_mm = NEAR_BODY_MM * reach;
+    let near: Vec<usize> = candidates_within(view, body, cam_from_sym_init, near_mm, 0.0)
         .into_iter()
         .filter(|&i| {
             let q = sym_from_cam * view.points[i];
             body.nearest(q.xy().coords.norm(), q.z).is_some_and(|b| {
                 (Vector2::new(q.xy().coords.norm(), q.z) - Vector2::new(b.rho, b.z)).norm()
-                    <= NEAR_BODY_MM
+                    <= near_mm
             })
         })
         .collect();
@@ -324,8 +430,9 @@ fn fit_from(
     let mut iterations = 0;
     for it in 0..cfg.iterations {
         iterations = it + 1;
-        let surface_cut = schedule(SURFACE_CUT_MM, it, cfg.iterations);
-        let contour_cut = schedule(CONTOUR_CUT_PX, it, cfg.iterations);
+        let wide = |[first, last]: [f32; 2]| [first * reach, last];
+        let surface_cut = schedule(wide(SURFACE_CUT_MM), it, cfg.iterations);
+        let contour_cut = schedule(wide(CONTOUR_CUT_PX), it, cfg.iterations);
         let mut h = Mat5::zeros();
         let mut g = Vec5::zeros();
         let (ns, ss) = surface_terms(
@@ -386,25 +493,23 @@ fn fit_from(
         iterations,
         surface_rms_mm,
         support: 0,
+        coarse_start: false,
         information: std::array::from_fn(|r| std::array::from_fn(|c| h[(r, c)] as f32)),
     })
 }
 
-/// The view's points whose pixels fall in the image box of the body's bounding cylinder at the
-/// initial pose, grown by [`NEAR_BODY_MM`] (a box: cheaper than testing every crop point).
-fn candidate_points(view: &ObservedView, body: &RevolutionBody, cam_from_sym: &Pose) -> Vec<usize> {
-    candidates_within(view, body, cam_from_sym, 0.0)
-}
-
-/// [`candidate_points`] with the cylinder also grown by `axial_mm` along the axis each way.
+/// The view's points whose pixels fall in the image box of the body's bounding cylinder at
+/// `cam_from_sym`, grown by `near_mm` and also by `axial_mm` along the axis each way (a box:
+/// cheaper than testing every crop point).
 fn candidates_within(
     view: &ObservedView,
     body: &RevolutionBody,
     cam_from_sym: &Pose,
+    near_mm: f32,
     axial_mm: f32,
 ) -> Vec<usize> {
-    let r = body.rho_max + NEAR_BODY_MM;
-    let grow = NEAR_BODY_MM + axial_mm;
+    let r = body.rho_max + near_mm;
+    let grow = near_mm + axial_mm;
     let (z0, z1) = (body.z_range.0 - grow, body.z_range.1 + grow);
     let mut lo = nalgebra::Point2::new(f32::INFINITY, f32::INFINITY);
     let mut hi = nalgebra::Point2::new(f32::NEG_INFINITY, f32::NEG_INFINITY);

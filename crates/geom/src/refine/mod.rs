@@ -14,6 +14,8 @@ pub use body::{BODY_REACH_MM, CUT_ANGLES, ProfilePoint, RevolutionBody};
 pub use depth_check::{
     BEHIND_MM, DepthAgreement, DepthProbe, PAPER_DEPTH_CHECK_MM, depth_agreement,
 };
-pub use fit::{AxialSlide, AxisFit, RefineConfig, RefineError, axial_slide, refine_axis};
+pub use fit::{
+    AxialSlide, AxisFit, CoarseStart, RefineConfig, RefineError, axial_slide, refine_axis,
+};
 pub use halves::AxisHalves;
 pub use view::{EDGE_REACH_PX, EDGE_STEP_MM, EdgePoint, ObservedView, Pinhole};
