@@ -380,9 +380,9 @@ fn run_cases(
                 sweep.add_unscored();
                 if s.by_view {
                     let cam_from_sym_gt = case.cam_from_obj_gt * frame.obj_from_sym();
-                    let seen = predictor.evidence().map(|e| {
+                    let seen = predictor.evidence().map(|evidence| {
                         let crop = predictor.crop(cloud, &case.cam_from_obj_init);
-                        e.cue_points(&crop, &cam_from_sym_gt) >= CUE_SEEN
+                        evidence.cue_points(&crop, &cam_from_sym_gt) >= CUE_SEEN
                     });
                     views.add_unscored(class, seen, why);
                 }

@@ -374,7 +374,7 @@ fn regression_an_upright_part_far_across_its_axis_stalled_short_of_it() {
 #[test]
 fn the_coarse_start_keeps_its_limits_and_never_searches_where_the_part_is_not() {
     let truth = cam_from_sym_true(false, 0.0);
-    // Turned 40° at the true centre: beyond the coarse start's 25°.
+    // Turned 40° at the true centre: beyond the coarse start's 18°.
     let turned = perturbed(&truth, Vector3::zeros(), Vector3::new(40.0, 0.0, 0.0));
     // 20 mm beside the part: nothing of it within the first try's reach, so no second try.
     let beside = truth * Isometry3::translation(0.0, 20.0, 0.0);

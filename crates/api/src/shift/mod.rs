@@ -259,7 +259,7 @@ pub fn run_shifts(
                                     RefineError::Unpinned { .. } | RefineError::NotThere { .. }
                                 )
                             );
-                            // The reason as predict says it, quoted for the CSV.
+                            // The error's sentence, quoted for the CSV.
                             let reason = e.to_string().replace('"', "'");
                             return Ok(Some(Judged {
                                 verdicts: None,

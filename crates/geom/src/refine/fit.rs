@@ -266,7 +266,6 @@ fn refine_from(
         }
     };
     let mut fit = fit_from(view, body, &start, cfg, 1.0)?;
-    fit.coarse_start = coarse.is_some();
     let mut slid_mm = None;
     let slide = axial_slide(view, body, &fit.cam_from_sym, cfg.axial_search_mm);
     fit.support = slide.support;
@@ -274,9 +273,9 @@ fn refine_from(
         let start = fit.cam_from_sym * Translation3::new(0.0, 0.0, delta);
         fit = fit_from(view, body, &start, cfg, 1.0)?;
         fit.support = slide.best;
-        fit.coarse_start = coarse.is_some();
         slid_mm = Some(delta);
     }
+    fit.coarse_start = coarse.is_some();
     // No twist: the revolution stays the initial pose's.
     let d = cam_from_sym_init.inverse() * fit.cam_from_sym;
     let twist = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), twist_about_z(&d.rotation));
