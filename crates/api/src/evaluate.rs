@@ -410,7 +410,7 @@ pub(crate) fn unscored_reason(e: &ModelError) -> Option<Unscored> {
             RefineError::Unpinned { .. } | RefineError::NotThere { .. },
         ) => Some(Unscored::OutsideEnvelope),
         ModelError::RefinementFailed(_) => Some(Unscored::RefinementFailed),
-        ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. } => Some(Unscored::Sparse),
+        e if e.is_no_decision() => Some(Unscored::Sparse),
         _ => None,
     }
 }
@@ -654,5 +654,25 @@ mod tests {
         let mut plain = ByView::new("part", &rules, false);
         plain.add_unscored(ViewClass::EndOn, None, Unscored::Sparse);
         assert!(plain.cue().is_none());
+    }
+
+    /// A crop of copies of a few points stopped `opde eval`, `opde demo` and `opde calibrate`
+    /// with an error, where `--shift` and `opde predict` abstained; every caller now abstains
+    /// on what `ModelError::is_no_decision` names, and stops on the rest.
+    #[test]
+    fn regression_a_degenerate_crop_stopped_eval() {
+        let degenerate = ModelError::DegenerateCrop {
+            distinct: 3,
+            needed: 16,
+        };
+        assert_eq!(unscored_reason(&degenerate), Some(Unscored::Sparse));
+        let gated = ModelError::RefinementFailed(RefineError::NotThere {
+            share: 0.5,
+            limit: 0.04,
+        });
+        assert_eq!(unscored_reason(&gated), Some(Unscored::OutsideEnvelope));
+        let damaged = ModelError::Numerics("NaN logits".into());
+        assert!(!damaged.is_no_decision());
+        assert_eq!(unscored_reason(&damaged), None);
     }
 }

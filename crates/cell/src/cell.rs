@@ -367,9 +367,9 @@ impl<'a> Cell<'a> {
 
     /// Why the grasp of `action` would not hold, judged on the truth of the last observation:
     /// `occluded` when the approach to the believed pose (where the gripper goes) is blocked by
-    /// the true surfaces of everything but the part itself — the strategy's own footprint test,
-    /// on the noise-free render — or `missed` when the believed grasp point is off the true one
-    /// by more than the gripper's tolerance.
+    /// the true surfaces of everything but the part itself — the strategy's own approach test,
+    /// at the heading it chose, on the noise-free render — or `missed` when the believed grasp
+    /// point is off the true one by more than the gripper's tolerance.
     pub fn grasp_fails(&self, action: &Action) -> Option<&'static str> {
         let src = self.sources[action.detection];
         let clean = self.clean.as_ref().expect("observe() before a grasp");
@@ -383,7 +383,7 @@ impl<'a> Cell<'a> {
         };
         let geometry = self.geometry();
         let believed = &action.world_from_obj_believed;
-        if !geometry.approach_free(believed, &view, &self.config.gripper) {
+        if !geometry.approach_free_along(believed, action.heading, &view, &self.config.gripper) {
             return Some("occluded");
         }
         let offset =
@@ -518,7 +518,28 @@ impl<'a> Cell<'a> {
         );
         let crop = crate::picture::bin_crop(&self.config.bin, cam, &self.cam_from_world);
         let (colour, what) = crate::picture::describe(action, result);
-        panel(obs, crop, &outline, colour, &format!("{step}: {what}"))
+        // The two fingers where they close, at the part's top.
+        let g = self.geometry();
+        let believed = &action.world_from_obj_believed;
+        let c = g.grasp_point(believed);
+        let (s, co) = action.heading.sin_cos();
+        let out = g.radius_mm + self.config.gripper.finger_mm / 2.0;
+        let fingers = [1.0, -1.0].map(|side| {
+            let p = Point3::new(
+                c.x + side * out * co,
+                c.y + side * out * s,
+                g.z_range(believed).0,
+            );
+            cam.intrinsics.project(&(self.cam_from_world * p))
+        });
+        panel(
+            obs,
+            crop,
+            &outline,
+            &fingers,
+            colour,
+            &format!("{step}: {what}"),
+        )
     }
 }
 

@@ -1,7 +1,8 @@
-//! The top-down gripper: where it grasps a part, whether its approach is free, which poses it can
-//! insert from (with its ±90° wrist), and the pose an alignment puts a part in.
+//! The top-down gripper: where it grasps a part, which poses it can insert from (with its ±90°
+//! wrist), and the pose an alignment puts a part in. Whether its fingers get through is
+//! `approach.rs`.
 //!
-//! The same footprint test serves both sides of the cell, always at the believed pose (where the
+//! The same approach test serves both sides of the cell, always at the believed pose (where the
 //! gripper goes): the strategy asks it of the observed depth; the cell asks it of the noise-free
 //! render of everything but the part itself to decide whether the grasp really gets through.
 
@@ -111,11 +112,14 @@ pub fn axis_world(world_from_obj: &Pose, frame: &SymmetryFrame) -> Vector3<f32> 
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Gripper {
-    /// Room the fingers need beyond the part's radius, mm: the footprint of the approach is a
-    /// disk of (part radius about its axis + this) about the grasp point.
+    /// Room each finger needs beyond the part's radius along the closing line, mm; a part set
+    /// down takes a disk of (its radius about its axis + this).
     pub finger_mm: f32,
-    /// A surface higher than the part's top by more than this inside the footprint blocks the
-    /// approach (mm; covers the sensor noise and the pose noise of the part's own top).
+    /// Width of each finger across the closing line, mm.
+    #[serde(default = "default_finger_width_mm")]
+    pub finger_width_mm: f32,
+    /// A surface higher than the part's top by more than this on top of it or under a finger
+    /// blocks the approach (mm; covers the sensor noise and the pose noise of the part's own top).
     pub clearance_mm: f32,
     /// Pixels above that height it takes to block (isolated noisy pixels do not).
     pub blocking_px: usize,
@@ -127,11 +131,16 @@ impl Default for Gripper {
     fn default() -> Self {
         Self {
             finger_mm: 6.0,
+            finger_width_mm: default_finger_width_mm(),
             clearance_mm: 3.0,
             blocking_px: 5,
             max_offset_mm: 4.0,
         }
     }
+}
+
+fn default_finger_width_mm() -> f32 {
+    12.0
 }
 
 impl Gripper {
@@ -141,6 +150,13 @@ impl Gripper {
             0.0,
             100.0,
             "the finger room",
+            "0–100 mm",
+        )?;
+        check_range(
+            self.finger_width_mm.into(),
+            0.0,
+            100.0,
+            "the finger width",
             "0–100 mm",
         )?;
         check_range(
@@ -257,36 +273,9 @@ impl GraspGeometry<'_> {
             })
     }
 
-    /// The footprint's radius for `gripper`.
+    /// The radius of the disk a part set down takes with the fingers around it.
     pub fn footprint(&self, gripper: &Gripper) -> f32 {
         self.radius_mm + gripper.finger_mm
-    }
-
-    /// Whether the approach to a part believed at `world_from_obj` is free in `view`: fewer
-    /// than `blocking_px` pixels of the footprint lie higher than its believed top plus the
-    /// clearance.
-    pub fn approach_free(
-        &self,
-        world_from_obj: &Pose,
-        view: &DepthView,
-        gripper: &Gripper,
-    ) -> bool {
-        self.blocking(world_from_obj, view, gripper).len() < gripper.blocking_px
-    }
-
-    /// The surface points that block the approach to a part believed at `world_from_obj`:
-    /// those in the footprint higher than its believed top plus the clearance.
-    pub fn blocking(
-        &self,
-        world_from_obj: &Pose,
-        view: &DepthView,
-        gripper: &Gripper,
-    ) -> Vec<Point3<f32>> {
-        let top = self.z_range(world_from_obj).0;
-        let mut points =
-            view.points_within(&self.grasp_point(world_from_obj), self.footprint(gripper));
-        points.retain(|p| p.z > top + gripper.clearance_mm);
-        points
     }
 
     /// The radius of the part's bounding sphere about its grasp point, mm.

@@ -10,6 +10,7 @@
 //! nothing is certain. The truth only judges: whether a grasp holds, whether an insertion is
 //! right, and how a placed part falls.
 
+mod approach;
 mod cell;
 mod error;
 mod estimator;
@@ -21,6 +22,7 @@ mod spot;
 mod strategy;
 mod summary;
 
+pub use approach::{Approach, HEADINGS, Obstacles};
 pub use cell::{
     Cell, CellConfig, Contender, Episode, Executed, StepRecord, Stop, insertion_correct,
     run_episode, settle_pile,

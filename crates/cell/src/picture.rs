@@ -1,6 +1,7 @@
 //! Pictures of an episode: one panel per step — the bin as the camera saw it before the grasp
 //! (depth shaded, near is bright), the grasped part's believed outline in the colour of what
-//! happened, and the step's action named — laid out as a PNG strip.
+//! happened with its two fingers as dots, and the step's action named — laid out as a PNG
+//! strip.
 
 use std::path::Path;
 
@@ -100,11 +101,13 @@ pub fn describe(action: &Action, result: &StepResult) -> ([u8; 3], String) {
     }
 }
 
-/// A panel of `obs` cropped to `crop`, with `outline` drawn in `colour`.
+/// A panel of `obs` cropped to `crop`, with `outline` drawn in `colour` and a dot at each of
+/// the `fingers` (image pixels).
 pub fn panel(
     obs: &Observation,
     crop: [u32; 4],
     outline: &Coverage,
+    fingers: &[(f32, f32)],
     colour: [u8; 3],
     title: &str,
 ) -> Panel {
@@ -144,7 +147,11 @@ pub fn panel(
             ]
             .iter()
             .any(|&(dx, dy)| inside(px + dx, py + dy) != here);
-            let c = if edge && (here || inside(px - 1, py) || inside(px + 1, py)) {
+            let (ix, iy) = ((x0 + px as u32 * s) as f32, (y0 + py as u32 * s) as f32);
+            let finger = fingers.iter().any(|&(u, v)| {
+                (u - ix).abs() <= 1.5 * s as f32 && (v - iy).abs() <= 1.5 * s as f32
+            });
+            let c = if finger || edge && (here || inside(px - 1, py) || inside(px + 1, py)) {
                 colour
             } else if z <= 0.0 {
                 [0, 0, 0]

@@ -133,10 +133,12 @@ impl Scorer<'_> {
                 let grid = *predictor.grid();
                 let (d, halves) = match predictor.predict(cloud, cam_from_obj_init, seed) {
                     Ok(p) => (p.distribution, p.halves),
-                    // Too few points in the crop: nothing to believe, like a hidden part.
-                    Err(e) => {
+                    // Too few points in the crop, no refined axis: nothing to believe, like a
+                    // hidden part. Anything else (damaged weights) stops the cell.
+                    Err(e) if e.is_no_decision() => {
                         return Ok(Belief::uncertain(e.to_string(), cam_from_obj_init, frame));
                     }
+                    Err(e) => return Err(e.into()),
                 };
                 let outcome = rule.decide(&d)?;
                 let confidence = outcome.confidence();

@@ -17,12 +17,15 @@
 //! depth are grasped (a flip falls back to the most visible part at all), and a grasp point that
 //! failed is not tried again until the bin changes.
 
+use std::collections::BTreeMap;
+
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use opde_geom::Pose;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::approach::Approach;
 use crate::gripper::{GraspGeometry, Gripper, Insertability, Release, axis_world};
 use crate::observation::Observation;
 use crate::scorer::Belief;
@@ -102,6 +105,8 @@ pub struct Action {
     pub kind: ActionKind,
     pub detection: usize,
     pub world_from_obj_believed: Pose,
+    /// The heading the fingers close along (world, radians about z).
+    pub heading: f32,
     pub release: Option<Pose>,
     /// The belief's confidence (1 for the baseline); for a re-placement, the probability it
     /// acted on.
@@ -129,6 +134,7 @@ pub struct Strategy {
 struct Candidate {
     i: usize,
     world_from_obj: Pose,
+    approach: Approach,
     free: bool,
 }
 
@@ -193,10 +199,12 @@ impl Strategy {
             .enumerate()
             .map(|(i, b)| {
                 let world_from_obj = world_from_cam * b.cam_from_obj;
+                let approach = part.approach(&world_from_obj, &view, &self.gripper);
                 Candidate {
                     i,
                     world_from_obj,
-                    free: part.approach_free(&world_from_obj, &view, &self.gripper),
+                    approach,
+                    free: approach.is_free(&self.gripper),
                 }
             })
             .filter(|c| {
@@ -221,6 +229,7 @@ impl Strategy {
                 kind: ActionKind::Insert,
                 detection: c.i,
                 world_from_obj_believed: c.world_from_obj,
+                heading: c.approach.heading,
                 release: None,
                 confidence: beliefs[c.i].confidence,
                 then: None,
@@ -244,6 +253,7 @@ impl Strategy {
                 kind,
                 detection: c.i,
                 world_from_obj_believed: at,
+                heading: c.approach.heading,
                 release: Some(release),
                 confidence,
                 then: then.map(|axis| FollowUp {
@@ -300,6 +310,7 @@ impl Strategy {
             kind: ActionKind::Flip,
             detection: c.i,
             world_from_obj_believed: c.world_from_obj,
+            heading: c.approach.heading,
             release: Some(release),
             confidence: beliefs[c.i].confidence,
             then: None,
@@ -309,9 +320,9 @@ impl Strategy {
     /// The distribution strategy's re-placement, by the insertions it is expected to bring per
     /// grasp. A part stood insertable from the pose it is believed in takes its placements and
     /// the insert, plus, when it was believed on the wrong end (1 − that end's mass; a part
-    /// certain for the task is not), the half turn that sets it right; a part that alone blocks
-    /// a certain insertable one also frees that one (one more insertion for its insert). The
-    /// best part by that rate, then by visibility.
+    /// certain for the task is not), the half turn that sets it right; a part that alone stands
+    /// in the way of a certain insertable one also frees that one (one more insertion for its
+    /// insert; [`Self::frees`]). The best part by that rate, then by visibility.
     fn best_move<'c>(
         &self,
         candidates: &'c [Candidate],
@@ -323,12 +334,7 @@ impl Strategy {
         let view = obs.view();
         let world_from_cam = obs.cam_from_world.inverse();
         let insertable = |p: &Pose| self.insertability.allows(p, &part.frame);
-        let blocked: Vec<_> = candidates
-            .iter()
-            .filter(|c| !c.free && beliefs[c.i].is_certain() && insertable(&c.world_from_obj))
-            .map(|c| part.blocking(&c.world_from_obj, &view, &self.gripper))
-            .collect();
-        let reach = part.reach_mm() + BLOCKER_MARGIN_MM;
+        let frees = self.frees(candidates, beliefs, part, &view);
         let mut best: Option<(f32, &Candidate, ActionKind, Pose, f32)> = None;
         for c in candidates.iter().filter(|c| c.free) {
             let b = &beliefs[c.i];
@@ -347,13 +353,7 @@ impl Strategy {
                 (kind, at, b.reflection_mass[r as usize])
             };
             let g = part.grasp_point(&c.world_from_obj).xy();
-            let frees = blocked
-                .iter()
-                .filter(|points| {
-                    let others = points.iter().filter(|q| (q.xy() - g).norm() > reach);
-                    others.count() < self.gripper.blocking_px
-                })
-                .count() as f32;
+            let frees = frees.get(&c.i).copied().unwrap_or(0.0);
             // A part believed insertable that is not certain is moved only to free another, or
             // — once — to the open floor, where nothing hides its cue.
             let as_is = insertable(&at);
@@ -377,6 +377,51 @@ impl Strategy {
             }
         }
         best.map(|(_, c, kind, at, p)| (c, kind, at, p))
+    }
+
+    /// The certain, insertable parts each part frees by moving: those whose approach it alone
+    /// stands in the way of at some heading (a point in the way is the part's whose grasp point
+    /// is nearest, within its bounding sphere). By detection. (Sharing an insertion among
+    /// several parts in the way, and passing a blocked part's share on to the parts in its way,
+    /// changed 1 of 20 tuning bins and no total: docs/cell.md.)
+    fn frees(
+        &self,
+        candidates: &[Candidate],
+        beliefs: &[Belief],
+        part: &GraspGeometry,
+        view: &crate::gripper::DepthView,
+    ) -> BTreeMap<usize, f32> {
+        let reach = part.reach_mm() + BLOCKER_MARGIN_MM;
+        let insertable = |c: &Candidate| self.insertability.allows(&c.world_from_obj, &part.frame);
+        let mut frees = BTreeMap::new();
+        for x in candidates
+            .iter()
+            .filter(|c| !c.free && beliefs[c.i].is_certain() && insertable(c))
+        {
+            let owner = |p: &Point3<f32>| {
+                candidates
+                    .iter()
+                    .filter(|o| o.i != x.i)
+                    .map(|o| {
+                        (
+                            o.i,
+                            (part.grasp_point(&o.world_from_obj).xy() - p.xy()).norm(),
+                        )
+                    })
+                    .filter(|&(_, d)| d <= reach)
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i)
+            };
+            let parts = part
+                .obstacles(&x.world_from_obj, view, &self.gripper)
+                .blockers(&self.gripper, owner);
+            if let Some(parts) = parts
+                && let [alone] = parts.into_iter().collect::<Vec<_>>()[..]
+            {
+                *frees.entry(alone).or_insert(0.0) += 1.0;
+            }
+        }
+        frees
     }
 
     /// The detection a half turn's first placement left, and the pose it is believed in: the

@@ -218,6 +218,9 @@ fn regression_the_judge_tested_the_approach_at_the_true_top() {
             kind: ActionKind::Flip,
             detection: d,
             world_from_obj_believed: believed,
+            heading: geometry
+                .approach(&believed, &obs.view(), &config.gripper)
+                .heading,
             release: None,
             confidence: 0.0,
             then: None,
@@ -331,4 +334,78 @@ fn the_distribution_strategy_runs_the_same_episode_for_the_same_seed() {
     let a = run();
     assert_eq!(a, run());
     assert_eq!(a.grasps, a.steps.len());
+}
+
+/// An upright pose of `geometry`'s part resting on the floor with its grasp point over (x, y).
+fn standing(geometry: &opde_cell::GraspGeometry, x: f32, y: f32) -> opde_geom::Pose {
+    let turn = nalgebra::UnitQuaternion::rotation_between(
+        &geometry.frame.axis_obj(),
+        &nalgebra::Vector3::z(),
+    )
+    .expect("not opposite");
+    let turned = opde_geom::Pose::from_parts(nalgebra::Translation3::identity(), turn);
+    let c = geometry.grasp_point(&turned);
+    let low = geometry.z_range(&turned).1;
+    nalgebra::Translation3::new(x - c.x, y - c.y, 0.05 - low) * turned
+}
+
+/// Session 25: the approach needed a whole disk of finger room about the part, so a part
+/// standing by the wall (whose top is higher than the part's) was never grasped, though a
+/// two-finger gripper closing along the wall reaches it.
+#[test]
+fn regression_a_certain_part_standing_by_the_wall_was_never_grasped() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let mut config = tiny(3, Insertability::Upright { max_deg: 20.0 });
+    config.estimator = perfect();
+    let mut cell = Cell::new(&object, config, CandidateGrid::default(), 4).expect("drops");
+    let geometry = cell.geometry();
+    // By the +y wall (the part's rim 1.5 mm from it), and two more in the open.
+    let by_wall_y = config.bin.inner_mm[1] / 2.0 - geometry.radius_mm - 1.5;
+    let poses = [
+        standing(&geometry, 0.0, by_wall_y),
+        standing(&geometry, -35.0, -20.0),
+        standing(&geometry, 35.0, -20.0),
+    ];
+    cell.set_truth(&poses);
+    let obs = cell.observe().expect("observes");
+    let world_from_cam = obs.cam_from_world.inverse();
+    let geometry = cell.geometry();
+    let frame = object.spec.frame();
+    let by_wall = obs
+        .detections
+        .iter()
+        .position(|d| (world_from_cam * d.cam_from_obj_init).translation.y > by_wall_y - 5.0)
+        .expect("the part by the wall is seen");
+    let believed = world_from_cam * obs.detections[by_wall].cam_from_obj_init;
+    // The wall is in the way of fingers closing across it (the old disk's test)…
+    let obstacles = geometry.obstacles(&believed, &obs.view(), &config.gripper);
+    assert!(obstacles.at(std::f32::consts::FRAC_PI_2).count() >= config.gripper.blocking_px);
+    // … not of fingers closing along it: the part, the only certain one, is inserted.
+    let scorer = baseline(Some(15.0)).scorer;
+    let beliefs: Vec<_> = obs
+        .detections
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            if i == by_wall {
+                scorer
+                    .believe(&obs.cloud, &d.cam_from_obj_init, &frame, 0)
+                    .expect("believes")
+            } else {
+                opde_cell::Belief::uncertain("test".into(), &d.cam_from_obj_init, &frame)
+            }
+        })
+        .collect();
+    let mut strategy = Strategy::new(
+        StrategyKind::Distribution,
+        config.insertability,
+        config.gripper,
+        4,
+    );
+    let action = strategy
+        .choose(&obs, &beliefs, &geometry, config.bin.inner_mm)
+        .expect("an action");
+    assert_eq!(action.kind, ActionKind::Insert);
+    assert_eq!(action.detection, by_wall);
+    assert_eq!(cell.grasp_fails(&action), None, "the judge agrees");
 }

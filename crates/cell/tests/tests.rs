@@ -1,5 +1,6 @@
 //! opde-cell's tests: one binary, a module per concern.
 
+mod approach;
 mod common;
 mod episodes;
 mod rules;

@@ -73,8 +73,9 @@ pub fn run(a: CellArgs) -> Result<()> {
         c.estimator.noise.twist_deg
     );
     outln!(
-        "  insertable: {}; top-down gripper, ±90° wrist, release tilt ≤ 90°, {} mm finger room; stop at {} correct insertions or {} grasps; bins seeds {}..={}",
+        "  insertable: {}; top-down two-finger gripper ({} mm wide, {} mm room beyond the part, closing along any heading: ±90° wrist), release tilt ≤ 90°; stop at {} correct insertions or {} grasps; bins seeds {}..={}",
         c.insertability.describe(),
+        c.gripper.finger_width_mm,
         c.gripper.finger_mm,
         c.insertions,
         c.grasp_budget,

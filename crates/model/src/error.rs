@@ -61,6 +61,22 @@ pub enum ModelError {
     },
 }
 
+impl ModelError {
+    /// Whether this is an answer about the view, not a failure: the crop holds too few (or only
+    /// copies of a few) points, or the refinement found no axis (or none the certificate
+    /// covers). A caller scoring many poses abstains on these, with this sentence as the
+    /// reason, and stops on the rest.
+    pub fn is_no_decision(&self) -> bool {
+        matches!(
+            self,
+            ModelError::EmptyCrop { .. }
+                | ModelError::TooFewPoints { .. }
+                | ModelError::DegenerateCrop { .. }
+                | ModelError::RefinementFailed(_)
+        )
+    }
+}
+
 impl From<opde_data::DataError> for ModelError {
     fn from(e: opde_data::DataError) -> Self {
         ModelError::Data(e.to_string())

@@ -3,7 +3,6 @@
 
 use opde_data::bop::BopDataset;
 use opde_eval::CalibrationCase;
-use opde_model::ModelError;
 use opde_model::bop_views::{CaseDraw, split_views};
 
 use super::{CalibrateSettings, HALVES};
@@ -90,11 +89,7 @@ pub(super) fn held_out(
             }
             // Too few points to judge (or no refined axis): never decided, so nothing to
             // certify or learn from.
-            Err(
-                ModelError::TooFewPoints { .. }
-                | ModelError::EmptyCrop { .. }
-                | ModelError::RefinementFailed(_),
-            ) => {}
+            Err(e) if e.is_no_decision() => {}
             Err(e) => return Err(e.into()),
         }
         Ok(true)

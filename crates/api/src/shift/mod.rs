@@ -247,12 +247,7 @@ pub fn run_shifts(
                         (frame.centre_in(&init) - frame.centre_in(&case.cam_from_obj_gt)).norm();
                     let p = match predictor.predict(&cloud, &init, seed) {
                         Ok(p) => p,
-                        Err(
-                            e @ (ModelError::TooFewPoints { .. }
-                            | ModelError::EmptyCrop { .. }
-                            | ModelError::DegenerateCrop { .. }
-                            | ModelError::RefinementFailed(_)),
-                        ) => {
+                        Err(e) if e.is_no_decision() => {
                             let gated = matches!(
                                 e,
                                 ModelError::RefinementFailed(

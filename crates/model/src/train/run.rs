@@ -233,13 +233,7 @@ impl ValidationSet {
                     let truth = case.truth(&x.halves, &grid, &frame);
                     cases.push((x, truth));
                 }
-                Err(
-                    ModelError::TooFewPoints { .. }
-                    | ModelError::EmptyCrop { .. }
-                    | ModelError::RefinementFailed(_),
-                ) => {
-                    return Ok(false);
-                }
+                Err(e) if e.is_no_decision() => return Ok(false),
                 Err(e) => return Err(e),
             }
             Ok(true)

@@ -250,7 +250,7 @@ pub fn draw_sample(
                 });
             }
             // The noise moved the crop off a sparse view: draw another.
-            Err(ModelError::TooFewPoints { .. } | ModelError::EmptyCrop { .. }) => continue,
+            Err(e) if e.is_no_decision() => continue,
             Err(e) => return Err(e),
         }
     }
