@@ -21,7 +21,7 @@ use opde_data::bop::BopDataset;
 use opde_eval::{
     Evaluation, Outcome, PoseDistribution, Rule, ScoredCase, Unscored, plot_distribution,
 };
-use opde_geom::refine::{RefineError, ViewClass};
+use opde_geom::refine::ViewClass;
 use opde_geom::{Bin, PointCloud, PoseNoise, crop_sphere};
 use opde_model::bop_views::{Case, CaseDraw, ImageViews, split_views};
 use opde_model::{ModelError, Prediction, Predictor};
@@ -406,9 +406,7 @@ fn run_cases(
 /// stop the run.
 pub(crate) fn unscored_reason(e: &ModelError) -> Option<Unscored> {
     match e {
-        ModelError::RefinementFailed(
-            RefineError::Unpinned { .. } | RefineError::NotThere { .. },
-        ) => Some(Unscored::OutsideEnvelope),
+        e if e.envelope_gate().is_some() => Some(Unscored::OutsideEnvelope),
         ModelError::RefinementFailed(_) => Some(Unscored::RefinementFailed),
         e if e.is_no_decision() => Some(Unscored::Sparse),
         _ => None,
@@ -626,6 +624,7 @@ fn dump_wrong(
 #[cfg(test)]
 mod tests {
     use opde_eval::Policy;
+    use opde_geom::refine::RefineError;
 
     use super::*;
 

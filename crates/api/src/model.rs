@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use opde_data::bop::BopDataset;
 use opde_data::{InitialPose, ObjectSpec};
 use opde_eval::{Outcome, Policy, Rule, Window};
-use opde_geom::refine::RefineError;
 use opde_geom::{CandidateGrid, Pose};
 use opde_model::evidence_store::NotStored;
 use opde_model::{Device, ModelError, ModelMeta, Prediction, Predictor, TableSource, check_object};
@@ -264,14 +263,9 @@ pub struct NoDecision {
 
 impl From<ModelError> for NoDecision {
     fn from(error: ModelError) -> Self {
-        // The envelope's gates refuse inside the refinement, but what a person needs to read is
-        // the gate, not "refinement failed".
-        let reason = match &error {
-            ModelError::RefinementFailed(
-                e @ (RefineError::Unpinned { .. } | RefineError::NotThere { .. }),
-            ) => e.to_string(),
-            _ => error.to_string(),
-        };
+        let reason = error
+            .envelope_gate()
+            .map_or_else(|| error.to_string(), ToString::to_string);
         Self { reason, error }
     }
 }

@@ -113,14 +113,17 @@ impl Obstacles {
         gripper: &Gripper,
         owner: impl Fn(&Point3<f32>) -> Option<usize>,
     ) -> Option<BTreeSet<usize>> {
+        // Each point's owner once, not once per heading.
+        let owners: Vec<Option<usize>> = self.near.iter().map(|(_, p)| owner(p)).collect();
         headings()
             .filter_map(|heading| {
                 let mut parts = BTreeSet::new();
                 let mut unowned = 0;
-                for p in self.at(heading) {
-                    match owner(p) {
+                let in_the_way = self.near.iter().zip(&owners);
+                for (_, o) in in_the_way.filter(|((d, _), _)| self.in_the_way(*d, heading)) {
+                    match o {
                         Some(i) => {
-                            parts.insert(i);
+                            parts.insert(*i);
                         }
                         None => unowned += 1,
                     }
@@ -182,9 +185,14 @@ impl GraspGeometry<'_> {
         view: &DepthView,
         gripper: &Gripper,
     ) -> bool {
-        self.obstacles(world_from_obj, view, gripper)
+        let in_the_way = self
+            .obstacles(world_from_obj, view, gripper)
             .at(heading)
-            .count()
-            < gripper.blocking_px
+            .count();
+        Approach {
+            heading,
+            in_the_way,
+        }
+        .is_free(gripper)
     }
 }

@@ -522,14 +522,11 @@ impl<'a> Cell<'a> {
         let g = self.geometry();
         let believed = &action.world_from_obj_believed;
         let c = g.grasp_point(believed);
+        let top = g.z_range(believed).0;
         let (s, co) = action.heading.sin_cos();
         let out = g.radius_mm + self.config.gripper.finger_mm / 2.0;
         let fingers = [1.0, -1.0].map(|side| {
-            let p = Point3::new(
-                c.x + side * out * co,
-                c.y + side * out * s,
-                g.z_range(believed).0,
-            );
+            let p = Point3::new(c.x + side * out * co, c.y + side * out * s, top);
             cam.intrinsics.project(&(self.cam_from_world * p))
         });
         panel(

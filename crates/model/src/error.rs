@@ -75,6 +75,19 @@ impl ModelError {
                 | ModelError::RefinementFailed(_)
         )
     }
+
+    /// The certificate's envelope gate that refused the pose, when one did (inside the
+    /// refinement: the view does not pin the axis, or the crop does not look like the part):
+    /// what a person needs to read, rather than "refinement failed".
+    pub fn envelope_gate(&self) -> Option<&opde_geom::refine::RefineError> {
+        use opde_geom::refine::RefineError;
+        match self {
+            ModelError::RefinementFailed(
+                e @ (RefineError::Unpinned { .. } | RefineError::NotThere { .. }),
+            ) => Some(e),
+            _ => None,
+        }
+    }
 }
 
 impl From<opde_data::DataError> for ModelError {

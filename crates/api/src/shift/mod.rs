@@ -24,10 +24,9 @@ use std::path::PathBuf;
 
 use opde_data::bop::BopDataset;
 use opde_eval::{Rule, Tally};
-use opde_geom::refine::RefineError;
 use opde_geom::{CropSource, PoseNoise, SceneCloud};
+use opde_model::Prediction;
 use opde_model::bop_views::{Case, case_seed, split_views};
-use opde_model::{ModelError, Prediction};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -248,12 +247,7 @@ pub fn run_shifts(
                     let p = match predictor.predict(&cloud, &init, seed) {
                         Ok(p) => p,
                         Err(e) if e.is_no_decision() => {
-                            let gated = matches!(
-                                e,
-                                ModelError::RefinementFailed(
-                                    RefineError::Unpinned { .. } | RefineError::NotThere { .. }
-                                )
-                            );
+                            let gated = e.envelope_gate().is_some();
                             // The error's sentence, quoted for the CSV.
                             let reason = e.to_string().replace('"', "'");
                             return Ok(Some(Judged {
