@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
-use opde_api::calibrate::Targets;
+use opde_api::calibrate::{EnvelopeShares, Targets};
 use opde_geom::PoseNoise;
 
 #[derive(Debug, Parser)]
@@ -593,9 +593,11 @@ pub struct CalibrateArgs {
     /// coverage, printed only (model.json keeps the global pair).
     #[arg(long)]
     pub view_temperatures: bool,
-    /// The certificate's envelope: Q fits the gate on --split so that it lets through that share
-    /// of its cases (the view pins the fitted axis at least that tightly), and certifies the
-    /// thresholds behind it; `none` for no gate (docs/robustness.md).
+    /// The certificate's envelope: Q fits the gates on --split so that each lets through that
+    /// share of its cases (the view pins the fitted axis at least that tightly; no more of the
+    /// rays through the fitted part see behind it), and certifies the thresholds behind them;
+    /// `position=Q,behind=Q` chooses each gate's share apart (`0.995,behind=0.985` too); `none`
+    /// for no gate (docs/robustness.md).
     #[arg(long, default_value = "0.97", value_parser = parse_envelope)]
     pub envelope: EnvelopeShare,
     /// Print the fit and the tables, but leave model.json as it is.
@@ -788,16 +790,10 @@ pub struct ServeArgs {
     pub read_timeout_s: f64,
 }
 
-/// `--envelope Q|none`.
+/// `--envelope Q|position=Q,behind=Q|none`.
 #[derive(Debug, Clone, Copy)]
-pub struct EnvelopeShare(pub Option<f32>);
+pub struct EnvelopeShare(pub Option<EnvelopeShares>);
 
 fn parse_envelope(s: &str) -> Result<EnvelopeShare, String> {
-    match s {
-        "none" => Ok(EnvelopeShare(None)),
-        _ => match s.parse::<f32>() {
-            Ok(q) if q > 0.0 && q <= 1.0 => Ok(EnvelopeShare(Some(q))),
-            _ => Err(format!("expected a share in (0, 1] or none, got {s:?}")),
-        },
-    }
+    EnvelopeShares::parse(s).map(EnvelopeShare)
 }

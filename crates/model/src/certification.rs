@@ -99,8 +99,22 @@ pub struct Envelope {
     /// pose. `None` in an envelope made before this gate.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub behind_share: Option<f32>,
-    /// The share of the fitting split's scored cases within each bound.
+    /// The largest share of the rays through the *better-fitting* half's part that see behind
+    /// it (`opde_model::best_half_behind_share`): beyond it, the crop does not look like this
+    /// part either way up. Unlike `behind_share` it does not refuse a part whose wrong end's body
+    /// overhangs the background. `None`: no such gate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_half_behind_share: Option<f32>,
+    /// The share within `best_half_behind_share`, when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_half_quantile: Option<f32>,
+    /// The share of the fitting split's scored cases within each bound (the position bound's
+    /// alone when `behind_quantile` is set).
     pub quantile: f32,
+    /// The share within the behind bound, when it was chosen apart from the position bound's
+    /// (`opde calibrate --envelope position=Q,behind=Q`); `None`: `quantile`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub behind_quantile: Option<f32>,
     pub data: DataRef,
 }
 
@@ -112,10 +126,33 @@ impl Envelope {
                 b * 100.0
             )
         });
+        let best = self.best_half_behind_share.map_or(String::new(), |b| {
+            format!(
+                "{} at most {:.1} % of the rays through the better-fitting half's part see behind it",
+                if behind.is_empty() { " and" } else { "," },
+                b * 100.0
+            )
+        });
+        let pct = |q: f32| {
+            let s = format!("{:.1}", q * 100.0);
+            s.strip_suffix(".0").map_or(s.clone(), str::to_string)
+        };
+        let mut shares = vec![self.quantile];
+        if self.behind_share.is_some() {
+            shares.push(self.behind_quantile.unwrap_or(self.quantile));
+        }
+        if self.best_half_behind_share.is_some() {
+            shares.push(self.best_half_quantile.unwrap_or(self.quantile));
+        }
+        let shares = if shares.iter().all(|&q| q == self.quantile) {
+            format!("each bound the {} %", pct(self.quantile))
+        } else {
+            let listed: Vec<String> = shares.iter().map(|&q| format!("{} %", pct(q))).collect();
+            format!("the bounds the {}", listed.join(", "))
+        };
         format!(
-            "the view pins the fitted axis to ±{:.3} mm or better{behind} (each bound the {:.0} % of {} it covered)",
+            "the view pins the fitted axis to ±{:.3} mm or better{behind}{best} ({shares} of {} it covered)",
             self.position_sd_mm,
-            self.quantile * 100.0,
             self.data.describe()
         )
     }
@@ -136,14 +173,22 @@ impl Certification {
         if let Some(e) = &self.envelope {
             let share = |x: f32| (0.0..=1.0).contains(&x);
             let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
+            let positive_share = |q: f32| share(q) && q > 0.0;
             if !(spread
                 && e.behind_share.is_none_or(share)
-                && share(e.quantile)
-                && e.quantile > 0.0)
+                && positive_share(e.quantile)
+                && e.behind_quantile.is_none_or(positive_share)
+                && e.best_half_behind_share.is_none_or(share)
+                && e.best_half_quantile.is_none_or(positive_share))
             {
                 return Some(format!(
-                    "the envelope's bounds (±{} mm, {:?} behind, share {}) must be a positive spread and shares within [0, 1]",
-                    e.position_sd_mm, e.behind_share, e.quantile
+                    "the envelope's bounds (±{} mm, {:?} and {:?} behind, shares {}, {:?} and {:?}) must be a positive spread and shares within [0, 1]",
+                    e.position_sd_mm,
+                    e.behind_share,
+                    e.best_half_behind_share,
+                    e.quantile,
+                    e.behind_quantile,
+                    e.best_half_quantile
                 ));
             }
         }

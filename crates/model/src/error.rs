@@ -83,7 +83,9 @@ impl ModelError {
         use opde_geom::refine::RefineError;
         match self {
             ModelError::RefinementFailed(
-                e @ (RefineError::Unpinned { .. } | RefineError::NotThere { .. }),
+                e @ (RefineError::Unpinned { .. }
+                | RefineError::NotThere { .. }
+                | RefineError::NeitherHalfThere { .. }),
             ) => Some(e),
             _ => None,
         }

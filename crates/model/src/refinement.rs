@@ -29,7 +29,7 @@ pub struct AxisRefiner {
     pub config: RefineConfig,
     /// The certificate's envelope, whose gates refuse a fit the view pins more loosely
     /// (`RefineError::Unpinned`) or whose rays see behind the part more often
-    /// (`RefineError::NotThere`) than in the certified cases.
+    /// (`RefineError::NotThere`, `RefineError::NeitherHalfThere`) than in the certified cases.
     pub envelope: Option<Envelope>,
 }
 
@@ -172,6 +172,21 @@ impl FitMeasure {
     }
 }
 
+/// The share of the rays that see behind the part through the better-fitting half's body (the
+/// smaller of the halves' `behind_share`; NaN when any is NaN, infinite without fits).
+pub fn best_half_behind_share(measures: &[FitMeasure]) -> f32 {
+    measures
+        .iter()
+        .map(|m| m.behind_share)
+        .fold(f32::INFINITY, |a, b| {
+            if a.is_nan() || b.is_nan() {
+                f32::NAN
+            } else {
+                a.min(b)
+            }
+        })
+}
+
 /// The envelope's gates on a pose's fits (the larger of the halves' measures). A NaN measure is
 /// outside (`within` is false for it), and so is an infinite one.
 pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
@@ -197,6 +212,12 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         let share = worst(|m| m.behind_share);
         if !within(share, limit) {
             return Err(RefineError::NotThere { share, limit });
+        }
+    }
+    if let Some(limit) = e.best_half_behind_share {
+        let share = best_half_behind_share(measures);
+        if !within(share, limit) {
+            return Err(RefineError::NeitherHalfThere { share, limit });
         }
     }
     Ok(())

@@ -6,7 +6,10 @@ use opde_data::bop::SplitDigest;
 use opde_geom::nalgebra::Translation3;
 use opde_geom::refine::RefineError;
 use opde_geom::{PoseNoise, crop_sphere_indices, perturbed_pose};
-use opde_model::{AxisRefiner, Certification, DataRef, Envelope, FitMeasure, ModelConfig, gate};
+use opde_model::{
+    AxisRefiner, Certification, DataRef, Envelope, FitMeasure, ModelConfig, best_half_behind_share,
+    gate,
+};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -16,6 +19,9 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
         position_sd_mm,
         behind_share,
         quantile: 0.97,
+        behind_quantile: None,
+        best_half_behind_share: None,
+        best_half_quantile: None,
         data: DataRef::Digest(SplitDigest {
             dataset: "d".into(),
             split: "val".into(),
@@ -59,6 +65,63 @@ proptest! {
     }
 }
 
+fn best_half_envelope(position_sd_mm: f32, best_half: f32) -> Envelope {
+    Envelope {
+        behind_share: None,
+        best_half_behind_share: Some(best_half),
+        best_half_quantile: Some(0.97),
+        quantile: 0.99,
+        ..envelope(position_sd_mm, None)
+    }
+}
+
+proptest! {
+    #[test]
+    fn the_best_half_gate_passes_a_pose_when_either_half_lies_inside(
+        share in 0.0f32..1.0, ba in 0.0f32..1.0, bb in 0.0f32..1.0,
+    ) {
+        let e = best_half_envelope(1.0, share);
+        let verdict = gate(&[measure(0.01, ba), measure(0.01, bb)], &e);
+        prop_assert_eq!(verdict.is_ok(), ba.min(bb) <= share);
+        if let Err(e) = verdict {
+            let neither = matches!(e, RefineError::NeitherHalfThere { .. });
+            prop_assert!(neither);
+        }
+        // The halves' order does not matter, and one fit for both halves is its own best.
+        prop_assert_eq!(
+            best_half_behind_share(&[measure(0.01, ba), measure(0.01, bb)]),
+            best_half_behind_share(&[measure(0.01, bb), measure(0.01, ba)])
+        );
+        prop_assert_eq!(best_half_behind_share(&[measure(0.01, ba)]), ba);
+    }
+}
+
+/// object-1's wrong end overhangs the background: with two fits, the worse half's body sees
+/// behind it on 10–30 % of its rays (median 0.12 on o1-cert/val), the right half's about 1 %.
+/// The gate on the worse half refused about 4 % of the part's own poses at the certificate's
+/// noise; the gate on the better half passes them and still refuses a fit that neither half's
+/// body explains (a pose slid 26 mm along a pin: 23–86 % of the rays).
+#[test]
+fn regression_a_part_whose_wrong_end_overhangs_the_background_was_refused() {
+    let own = [measure(0.02, 0.24), measure(0.02, 0.009)];
+    assert!(gate(&own, &envelope(0.139, Some(0.232))).is_err());
+    assert!(gate(&own, &best_half_envelope(0.209, 0.048)).is_ok());
+    let slid = [measure(0.12, 0.2344)];
+    let why = gate(&slid, &best_half_envelope(0.209, 0.048)).expect_err("refused");
+    assert!(
+        why.to_string().contains("either way up") && why.to_string().contains("23 %"),
+        "{why}"
+    );
+    assert!(best_half_behind_share(&[measure(0.02, f32::NAN), measure(0.02, 0.0)]).is_nan());
+    assert!(
+        gate(
+            &[measure(0.02, f32::NAN)],
+            &best_half_envelope(0.209, 0.048)
+        )
+        .is_err()
+    );
+}
+
 #[test]
 fn a_nan_or_infinite_measure_is_outside_and_an_envelope_without_the_behind_bound_skips_it() {
     for bad in [f32::NAN, f32::INFINITY] {
@@ -96,6 +159,24 @@ fn a_certification_written_before_envelopes_reads_and_says_it_records_none() {
     let back: Certification =
         serde_json::from_str(&serde_json::to_string(&with).expect("JSON")).expect("reads");
     assert_eq!(back, with);
+    // An envelope written before per-gate shares has no keys for them, and reads.
+    let json = serde_json::to_string(&with).expect("JSON");
+    assert!(
+        !json.contains("best_half") && !json.contains("behind_quantile"),
+        "{json}"
+    );
+    let mut best = c.clone();
+    best.envelope = Some(best_half_envelope(0.209, 0.048));
+    let best_back: Certification =
+        serde_json::from_str(&serde_json::to_string(&best).expect("JSON")).expect("reads");
+    assert_eq!(best_back, best);
+    let covers = best_back.covers();
+    assert!(
+        covers.contains("better-fitting half")
+            && covers.contains("4.8 %")
+            && covers.contains("the bounds the 99 %, 97 %"),
+        "{covers}"
+    );
     assert!(
         back.covers().contains("±0.033 mm") && back.covers().contains("4.2 %"),
         "{}",
@@ -177,4 +258,60 @@ fn a_damaged_envelope_makes_the_certification_invalid() {
     }
     c.envelope = Some(envelope(0.03, None));
     assert_eq!(c.invalid(), None);
+    for (bound, q) in [(1.5, Some(0.97)), (0.05, Some(0.0)), (f32::NAN, None)] {
+        let mut e = best_half_envelope(0.03, bound);
+        e.best_half_quantile = q;
+        c.envelope = Some(e);
+        assert!(
+            c.invalid().is_some_and(|w| w.contains("envelope")),
+            "{bound} {q:?}"
+        );
+    }
+}
+
+/// On a simulated Zivid bin of object-1 pins, with the best-half gate at the bounds object-1 is
+/// certified with: the pins' own noisy poses pass, and a pose slid 26 mm along a pin's axis
+/// (the decoys beside a part that came out certain and wrong on o1-cert/val) never does.
+#[test]
+fn the_best_half_gate_refuses_a_pose_slid_along_a_pin_and_passes_its_own() {
+    let object = crate::fixture::builtin("object-1");
+    let frame = object.spec.frame();
+    let mut refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    refiner.envelope = Some(best_half_envelope(0.33, 0.05));
+    let crop_mm = ModelConfig::cpu().crop_factor * object.spec.radius_mm;
+    let (scene, cloud) = crate::fixture::zivid_bin(&object, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (mut own, mut own_passed, mut slid, mut slid_passed) = (0, 0, 0, 0);
+    for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
+        let init = perturbed_pose(
+            &inst.cam_from_obj,
+            &frame,
+            false,
+            0.0,
+            &PoseNoise::default(),
+            &mut rng,
+        );
+        let axis = (init * frame.obj_from_sym()).rotation * opde_geom::nalgebra::Vector3::z();
+        for (pose, is_slid) in [
+            (init, false),
+            (Translation3::from(axis * 26.0) * init, true),
+            (Translation3::from(axis * -26.0) * init, true),
+        ] {
+            let inside = crop_sphere_indices(&cloud, &frame.centre_in(&pose), crop_mm);
+            let passed = refiner.fit_halves(&cloud, &inside, &pose, &frame).is_ok();
+            if is_slid {
+                slid += 1;
+                slid_passed += usize::from(passed);
+            } else {
+                own += 1;
+                own_passed += usize::from(passed);
+            }
+        }
+    }
+    assert!(own >= 5, "too few visible parts: {own}");
+    assert!(
+        own_passed * 10 >= own * 8,
+        "the pins' own poses: {own_passed} of {own} passed"
+    );
+    assert_eq!(slid_passed, 0, "{slid_passed} of {slid} slid poses passed");
 }

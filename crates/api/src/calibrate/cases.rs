@@ -22,6 +22,9 @@ pub struct HeldOut {
     /// The share of the rays through the fitted part that see behind it (the larger of the
     /// halves'; 0 without refinement).
     pub behind_share: f32,
+    /// The same share through the better-fitting half's part (the smaller; 0 without
+    /// refinement).
+    pub best_half_behind_share: f32,
     pub network: Vec<f32>,
     pub evidence: Option<Vec<f32>>,
     pub case: CalibrationCase,
@@ -82,6 +85,11 @@ pub(super) fn held_out(
                     points: x.points_in_crop,
                     position_sd_mm: x.fits.iter().map(|f| f.position_sd_mm).fold(0.0, f32::max),
                     behind_share: x.fits.iter().map(|f| f.behind_share).fold(0.0, f32::max),
+                    best_half_behind_share: if x.fits.is_empty() {
+                        0.0
+                    } else {
+                        opde_model::best_half_behind_share(&x.fits)
+                    },
                     network,
                     evidence,
                     case: CalibrationCase::new(logits, grid.index(truth))?,

@@ -8,24 +8,96 @@ use opde_model::{DataRef, Envelope};
 use super::cases::HeldOut;
 use crate::error::{ApiError, Result};
 
-/// The envelope covering share `quantile` of `cases` (the fitting split's scored cases).
-pub fn fit(cases: &[HeldOut], quantile: f32, data: SplitDigest) -> Result<Envelope> {
-    if !(quantile > 0.0 && quantile <= 1.0) {
+/// The share of the fitting split's scored cases each of the envelope's gates lets through
+/// (`opde calibrate --envelope`); a gate without a share is not fitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvelopeShares {
+    /// The view must pin the fitted axis as tightly as for this share of the cases.
+    pub position: f32,
+    /// At most as many rays may see behind the worse-fitting half's part.
+    pub behind: Option<f32>,
+    /// At most as many rays may see behind the better-fitting half's part.
+    pub best_half: Option<f32>,
+}
+
+impl EnvelopeShares {
+    /// The position and behind gates at one share (the envelope before per-gate shares).
+    pub fn both(share: f32) -> Self {
+        Self {
+            position: share,
+            behind: Some(share),
+            best_half: None,
+        }
+    }
+
+    /// `Q` (the position and behind gates), or gates named with their shares:
+    /// `position=Q,behind=Q|none,best-half=Q|none`, a plain `Q` among them for the position and
+    /// behind gates not named (`0.99,best-half=0.97`); `none` for no envelope (`Ok(None)`).
+    pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
+        if s == "none" {
+            return Ok(None);
+        }
+        let share = |v: &str| match v.trim().parse::<f32>() {
+            Ok(q) if q > 0.0 && q <= 1.0 => Ok(q),
+            _ => Err(format!("expected a share in (0, 1], got {v:?}")),
+        };
+        let optional = |v: &str| match v.trim() {
+            "none" => Ok(None),
+            v => share(v).map(Some),
+        };
+        let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
+        for part in s.split(',') {
+            match part.split_once('=') {
+                Some(("position", v)) if position.is_none() => position = Some(share(v)?),
+                Some(("behind", v)) if behind.is_none() => behind = Some(optional(v)?),
+                Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
+                None if plain.is_none() => plain = Some(share(part)?),
+                _ => {
+                    return Err(format!(
+                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none (each gate once), got {s:?}"
+                    ));
+                }
+            }
+        }
+        let Some(position) = position.or(plain) else {
+            return Err(format!(
+                "{s:?} gives the position gate no share: name it (position=Q) or give a plain Q"
+            ));
+        };
+        Ok(Some(Self {
+            position,
+            behind: behind.unwrap_or(plain),
+            best_half: best_half.flatten(),
+        }))
+    }
+}
+
+/// The envelope whose gates each cover their share of `cases` (the fitting split's scored
+/// cases).
+pub fn fit(cases: &[HeldOut], shares: EnvelopeShares, data: SplitDigest) -> Result<Envelope> {
+    let all = [Some(shares.position), shares.behind, shares.best_half];
+    if let Some(q) = all.into_iter().flatten().find(|q| !(*q > 0.0 && *q <= 1.0)) {
         return Err(ApiError::settings(format!(
-            "--envelope must be within (0, 1], got {quantile}"
+            "--envelope shares must be within (0, 1], got {q}"
         )));
     }
-    let position_sd_mm = quantile_of(cases.iter().map(|c| c.position_sd_mm).collect(), quantile)
+    let position_sd_mm = quantile_of(cases.iter().map(|c| c.position_sd_mm).collect(), shares.position)
         .ok_or_else(|| {
             ApiError::settings(
                 "the fitting split has no scored case to fit the envelope on: add val scenes, or calibrate with --envelope none",
             )
         })?;
-    let behind_share = quantile_of(cases.iter().map(|c| c.behind_share).collect(), quantile);
+    let bound = |q: Option<f32>, of: fn(&HeldOut) -> f32| {
+        q.and_then(|q| quantile_of(cases.iter().map(of).collect(), q))
+    };
+    let apart = |q: Option<f32>| q.filter(|&q| q != shares.position);
     Ok(Envelope {
         position_sd_mm,
-        behind_share,
-        quantile,
+        behind_share: bound(shares.behind, |c| c.behind_share),
+        best_half_behind_share: bound(shares.best_half, |c| c.best_half_behind_share),
+        quantile: shares.position,
+        behind_quantile: apart(shares.behind),
+        best_half_quantile: shares.best_half,
         data: DataRef::Digest(data),
     })
 }
@@ -38,11 +110,129 @@ pub fn quantile_of(mut values: Vec<f32>, q: f32) -> Option<f32> {
         return None;
     }
     values.sort_by(f32::total_cmp);
-    let k = ((q as f64 * values.len() as f64).ceil() as usize).clamp(1, values.len());
+    // q as written (0.99), not its f32 (0.99000001): ⌈0.99 · 100⌉ is 99, not 100.
+    let q: f64 = q.to_string().parse().unwrap_or(f64::from(q));
+    let k = ((q * values.len() as f64 - 1e-9).ceil() as usize).clamp(1, values.len());
     Some(values[k - 1])
 }
 
 /// Whether a held-out case lies inside `e` (the gate's own comparisons).
 pub fn inside(c: &HeldOut, e: &Envelope) -> bool {
-    c.position_sd_mm <= e.position_sd_mm && e.behind_share.is_none_or(|b| c.behind_share <= b)
+    c.position_sd_mm <= e.position_sd_mm
+        && e.behind_share.is_none_or(|b| c.behind_share <= b)
+        && e.best_half_behind_share
+            .is_none_or(|b| c.best_half_behind_share <= b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opde_eval::CalibrationCase;
+
+    fn case(position_sd_mm: f32, behind: f32, best: f32) -> HeldOut {
+        HeldOut {
+            scene: 0,
+            points: 1000,
+            position_sd_mm,
+            behind_share: behind,
+            best_half_behind_share: best,
+            network: Vec::new(),
+            evidence: None,
+            case: CalibrationCase::new(vec![0.0; 4], 0).expect("case"),
+        }
+    }
+
+    fn digest() -> SplitDigest {
+        SplitDigest {
+            dataset: "d".into(),
+            split: "val".into(),
+            seed: Some(1),
+            scenes: 2,
+            files: 4,
+            sha256: "ab".repeat(32),
+        }
+    }
+
+    /// `0.99_f32 as f64` is 0.990000009…, so the 0.99 quantile of 100 values took the 100th
+    /// (the largest) instead of the 99th wherever q · n is whole.
+    #[test]
+    fn regression_a_quantile_of_a_whole_share_took_one_value_too_many() {
+        let values: Vec<f32> = (1..=100).map(|i| i as f32).collect();
+        assert_eq!(quantile_of(values.clone(), 0.99), Some(99.0));
+        assert_eq!(quantile_of(values.clone(), 0.97), Some(97.0));
+        assert_eq!(quantile_of(values.clone(), 0.975), Some(98.0));
+        assert_eq!(quantile_of(values.clone(), 1.0), Some(100.0));
+        assert_eq!(quantile_of(values, 0.001), Some(1.0));
+    }
+
+    #[test]
+    fn the_envelope_flag_names_each_gate_or_one_share_for_the_old_two() {
+        let parse = |s| EnvelopeShares::parse(s).expect(s);
+        assert_eq!(parse("none"), None);
+        assert_eq!(parse("0.97"), Some(EnvelopeShares::both(0.97)));
+        let per_gate = EnvelopeShares {
+            position: 0.995,
+            behind: None,
+            best_half: Some(0.97),
+        };
+        assert_eq!(
+            parse("position=0.995,behind=none,best-half=0.97"),
+            Some(per_gate)
+        );
+        assert_eq!(parse("0.995,behind=none,best-half=0.97"), Some(per_gate));
+        assert_eq!(
+            parse("0.99,best-half=0.97").map(|s| (s.behind, s.best_half)),
+            Some((Some(0.99), Some(0.97)))
+        );
+        for bad in [
+            "1.5",
+            "position=0",
+            "behind=0.9",
+            "0.9,0.8",
+            "position=0.9,position=0.8",
+            "tilt=0.9",
+            "best-half=x",
+        ] {
+            assert!(EnvelopeShares::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn each_gate_is_fitted_at_its_own_share_and_a_gate_without_one_is_left_out() {
+        let cases: Vec<HeldOut> = (1..=100)
+            .map(|i| {
+                let x = i as f32 / 100.0;
+                case(x, x / 2.0, x / 10.0)
+            })
+            .collect();
+        let e = fit(
+            &cases,
+            EnvelopeShares {
+                position: 0.99,
+                behind: None,
+                best_half: Some(0.9),
+            },
+            digest(),
+        )
+        .expect("fits");
+        assert_eq!(e.position_sd_mm, 0.99);
+        assert_eq!(e.behind_share, None);
+        assert!(
+            e.best_half_behind_share
+                .is_some_and(|b| (b - 0.09).abs() < 1e-6)
+        );
+        assert_eq!((e.quantile, e.best_half_quantile), (0.99, Some(0.9)));
+        assert!(inside(&case(0.5, 0.9, 0.08), &e));
+        assert!(!inside(&case(0.5, 0.0, 0.095), &e));
+        assert!(!inside(&case(0.995, 0.0, 0.0), &e));
+        let old = fit(&cases, EnvelopeShares::both(0.5), digest()).expect("fits");
+        assert_eq!(
+            (
+                old.behind_share,
+                old.behind_quantile,
+                old.best_half_behind_share
+            ),
+            (Some(0.25), None, None)
+        );
+    }
 }

@@ -66,6 +66,8 @@ pub enum ReflectionEvidence {
 /// docs/robustness.md). Chosen there, never on a test split.
 pub const DEFAULT_ENVELOPE: f32 = 0.97;
 
+pub use envelope::EnvelopeShares;
+
 /// `--target`: the precision every rule must reach and per-rule ones.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Targets {
@@ -148,7 +150,7 @@ pub struct CalibrateSettings {
     pub view_temperatures: bool,
     /// The envelope (docs/robustness.md): the share of the fitting split's scored cases whose
     /// view pins the axis at least as well as the gate then demands; `None`: no envelope.
-    pub envelope: Option<f32>,
+    pub envelope: Option<EnvelopeShares>,
     /// Compute and report, but leave the model folder as it was.
     pub dry_run: bool,
 }
@@ -175,7 +177,7 @@ impl CalibrateSettings {
             seed: 1,
             pose_noise: PoseNoise::default(),
             view_temperatures: false,
-            envelope: Some(DEFAULT_ENVELOPE),
+            envelope: Some(EnvelopeShares::both(DEFAULT_ENVELOPE)),
             dry_run: false,
         }
     }

@@ -148,6 +148,15 @@ pub enum RefineError {
         limit * 100.0
     )]
     NotThere { share: f32, limit: f32 },
+    /// The certificate's envelope: the crop must show the part, one way up or the other, where
+    /// the fit puts it (the better-fitting half's rays; a part with distinct ends shows
+    /// background behind its wrong end's body).
+    #[error(
+        "outside the certificate's envelope: the crop does not look like this part at this pose either way up ({:.0} % of the rays through the better-fitting half's part see behind it, at most {:.0} % in the cases the thresholds were certified for)",
+        share * 100.0,
+        limit * 100.0
+    )]
+    NeitherHalfThere { share: f32, limit: f32 },
 }
 
 /// The refined symmetry frame and what it rests on.
