@@ -596,7 +596,8 @@ pub struct CalibrateArgs {
     /// The certificate's envelope: Q fits the gates on --split so that each lets through that
     /// share of its cases (the view pins the fitted axis at least that tightly; no more of the
     /// rays through the fitted part see behind it), and certifies the thresholds behind them;
-    /// `position=Q,behind=Q` chooses each gate's share apart (`0.995,behind=0.985` too); `none`
+    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none` chooses each gate's share
+    /// apart (a plain Q among them for position and behind); `none`
     /// for no gate (docs/robustness.md).
     #[arg(long, default_value = "0.97", value_parser = parse_envelope)]
     pub envelope: EnvelopeShare,

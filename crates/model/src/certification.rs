@@ -108,6 +108,20 @@ pub struct Envelope {
     /// The share within `best_half_behind_share`, when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub best_half_quantile: Option<f32>,
+    /// The coarsest sampling of the part (mm per pixel at its distance, `FitMeasure::pitch_mm`;
+    /// the fitting split's quantile with 10 % slack, `opde_api::calibrate::PITCH_SLACK`):
+    /// beyond it, the view comes from another camera or distance than certified. `None`: not
+    /// gated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_mm: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch_quantile: Option<f32>,
+    /// The largest surface residual RMS about the better-fitting half's part
+    /// (`opde_model::best_half_rms_mm`): beyond it, the sensor is noisier than certified.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_mm: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_quantile: Option<f32>,
     /// The share of the fitting split's scored cases within each bound (the position bound's
     /// alone when `behind_quantile` is set).
     pub quantile: f32,
@@ -119,42 +133,76 @@ pub struct Envelope {
 }
 
 impl Envelope {
+    /// The gates' bounds with the share of the fitting split each covered, in words.
     pub fn describe(&self) -> String {
-        let behind = self.behind_share.map_or(String::new(), |b| {
+        let mut clauses = vec![(
             format!(
-                " and at most {:.1} % of the rays through the fitted part see behind it",
-                b * 100.0
-            )
-        });
-        let best = self.best_half_behind_share.map_or(String::new(), |b| {
-            format!(
-                "{} at most {:.1} % of the rays through the better-fitting half's part see behind it",
-                if behind.is_empty() { " and" } else { "," },
-                b * 100.0
-            )
-        });
+                "the view pins the fitted axis to ±{:.3} mm or better",
+                self.position_sd_mm
+            ),
+            self.quantile,
+        )];
+        let share = |q: Option<f32>| q.unwrap_or(self.quantile);
+        if let Some(b) = self.behind_share {
+            clauses.push((
+                format!(
+                    "at most {:.1} % of the rays through the fitted part see behind it",
+                    b * 100.0
+                ),
+                share(self.behind_quantile),
+            ));
+        }
+        if let Some(b) = self.best_half_behind_share {
+            clauses.push((
+                format!(
+                    "at most {:.1} % of the rays through the better-fitting half's part see behind it",
+                    b * 100.0
+                ),
+                share(self.best_half_quantile),
+            ));
+        }
+        if let Some(p) = self.pitch_mm {
+            clauses.push((
+                format!("the view samples the part every {p:.3} mm or finer"),
+                share(self.pitch_quantile),
+            ));
+        }
+        if let Some(r) = self.rms_mm {
+            clauses.push((
+                format!("the surface residuals stay within {r:.3} mm RMS"),
+                share(self.rms_quantile),
+            ));
+        }
         let pct = |q: f32| {
             let s = format!("{:.1}", q * 100.0);
             s.strip_suffix(".0").map_or(s.clone(), str::to_string)
         };
-        let mut shares = vec![self.quantile];
-        if self.behind_share.is_some() {
-            shares.push(self.behind_quantile.unwrap_or(self.quantile));
-        }
-        if self.best_half_behind_share.is_some() {
-            shares.push(self.best_half_quantile.unwrap_or(self.quantile));
-        }
-        let shares = if shares.iter().all(|&q| q == self.quantile) {
+        let shares = if clauses.iter().all(|(_, q)| *q == self.quantile) {
             format!("each bound the {} %", pct(self.quantile))
         } else {
-            let listed: Vec<String> = shares.iter().map(|&q| format!("{} %", pct(q))).collect();
+            let listed: Vec<String> = clauses
+                .iter()
+                .map(|(_, q)| format!("{} %", pct(*q)))
+                .collect();
             format!("the bounds the {}", listed.join(", "))
         };
-        format!(
-            "the view pins the fitted axis to ±{:.3} mm or better{behind}{best} ({shares} of {} it covered)",
-            self.position_sd_mm,
-            self.data.describe()
-        )
+        let words: Vec<&str> = clauses.iter().map(|(c, _)| c.as_str()).collect();
+        let joined = match words.split_last() {
+            Some((last, [])) => (*last).to_string(),
+            Some((last, rest)) => format!("{} and {last}", rest.join(", ")),
+            None => String::new(),
+        };
+        format!("{joined} ({shares} of {} it covered)", self.data.describe())
+    }
+
+    /// Every bound with its share, for validation.
+    fn bounds(&self) -> [(Option<f32>, Option<f32>); 4] {
+        [
+            (self.behind_share, self.behind_quantile),
+            (self.best_half_behind_share, self.best_half_quantile),
+            (self.pitch_mm, self.pitch_quantile),
+            (self.rms_mm, self.rms_quantile),
+        ]
     }
 }
 
@@ -174,21 +222,26 @@ impl Certification {
             let share = |x: f32| (0.0..=1.0).contains(&x);
             let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
             let positive_share = |q: f32| share(q) && q > 0.0;
+            let positive = |x: f32| x.is_finite() && x > 0.0;
+            let [behind, best_half, pitch, rms] = e.bounds();
+            let shares_ok = e.bounds().iter().all(|(_, q)| q.is_none_or(positive_share));
             if !(spread
-                && e.behind_share.is_none_or(share)
+                && behind.0.is_none_or(share)
+                && best_half.0.is_none_or(share)
+                && pitch.0.is_none_or(positive)
+                && rms.0.is_none_or(positive)
                 && positive_share(e.quantile)
-                && e.behind_quantile.is_none_or(positive_share)
-                && e.best_half_behind_share.is_none_or(share)
-                && e.best_half_quantile.is_none_or(positive_share))
+                && shares_ok)
             {
                 return Some(format!(
-                    "the envelope's bounds (±{} mm, {:?} and {:?} behind, shares {}, {:?} and {:?}) must be a positive spread and shares within [0, 1]",
+                    "the envelope's bounds (±{} mm, {:?} and {:?} behind, {:?} mm per pixel, {:?} mm RMS; shares {} and {:?}) must be positive spreads and shares within [0, 1]",
                     e.position_sd_mm,
                     e.behind_share,
                     e.best_half_behind_share,
+                    e.pitch_mm,
+                    e.rms_mm,
                     e.quantile,
-                    e.behind_quantile,
-                    e.best_half_quantile
+                    e.bounds().map(|(_, q)| q)
                 ));
             }
         }

@@ -85,7 +85,9 @@ impl ModelError {
             ModelError::RefinementFailed(
                 e @ (RefineError::Unpinned { .. }
                 | RefineError::NotThere { .. }
-                | RefineError::NeitherHalfThere { .. }),
+                | RefineError::NeitherHalfThere { .. }
+                | RefineError::Coarser { .. }
+                | RefineError::Noisier { .. }),
             ) => Some(e),
             _ => None,
         }

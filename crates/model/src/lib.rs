@@ -28,4 +28,6 @@ pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
-pub use refinement::{AxisRefiner, BodyProfile, FitMeasure, best_half_behind_share, gate};
+pub use refinement::{
+    AxisRefiner, BodyProfile, FitMeasure, best_half_behind_share, best_half_rms_mm, gate,
+};

@@ -29,7 +29,8 @@ pub struct AxisRefiner {
     pub config: RefineConfig,
     /// The certificate's envelope, whose gates refuse a fit the view pins more loosely
     /// (`RefineError::Unpinned`) or whose rays see behind the part more often
-    /// (`RefineError::NotThere`, `RefineError::NeitherHalfThere`) than in the certified cases.
+    /// (`RefineError::NotThere`, `RefineError::NeitherHalfThere`), or whose view is coarser or
+    /// noisier (`RefineError::Coarser`, `RefineError::Noisier`) than in the certified cases.
     pub envelope: Option<Envelope>,
 }
 
@@ -107,7 +108,7 @@ impl AxisRefiner {
         let init = AxisHalves::unrefined(cam_from_obj_init, frame);
         let measures: Vec<FitMeasure> = fits
             .iter()
-            .map(|f| FitMeasure::of(f, &init, &self.probe, &points))
+            .map(|f| FitMeasure::of(f, &init, &self.probe, &points, &view.pinhole))
             .collect();
         if let Some(e) = &self.envelope {
             gate(&measures, e)?;
@@ -138,6 +139,10 @@ pub struct FitMeasure {
     /// rays seeing behind the body at the refined pose.
     pub initial_depth_median_mm: f32,
     pub behind_share: f32,
+    /// How finely the view samples the part: one pixel at the fitted axis's distance (mm;
+    /// the depth over the pixel grid's focal length). 0 in a measure written before it.
+    #[serde(default)]
+    pub pitch_mm: f32,
     /// Whether the fit comes from the refinement's second try, the coarse start
     /// ([`opde_geom::refine::CoarseStart`]).
     #[serde(default)]
@@ -152,6 +157,7 @@ impl FitMeasure {
         init: &AxisHalves,
         probe: &DepthProbe,
         points: &[opde_geom::nalgebra::Point3<f32>],
+        pinhole: &opde_geom::refine::Pinhole,
     ) -> Self {
         let z = |p: &Pose| p.rotation * opde_geom::nalgebra::Vector3::z();
         let (fz, fo) = (z(&fit.cam_from_sym), fit.cam_from_sym.translation.vector);
@@ -167,6 +173,7 @@ impl FitMeasure {
             tilt_sd_deg: tilt_sd_rad.to_degrees(),
             initial_depth_median_mm: probe.agreement(half, points).median_abs_mm,
             behind_share: probe.agreement(&fit.cam_from_sym, points).behind_share,
+            pitch_mm: fo.z / (0.5 * (pinhole.fx + pinhole.fy)),
             coarse_start: fit.coarse_start,
         }
     }
@@ -175,16 +182,23 @@ impl FitMeasure {
 /// The share of the rays that see behind the part through the better-fitting half's body (the
 /// smaller of the halves' `behind_share`; NaN when any is NaN, infinite without fits).
 pub fn best_half_behind_share(measures: &[FitMeasure]) -> f32 {
-    measures
-        .iter()
-        .map(|m| m.behind_share)
-        .fold(f32::INFINITY, |a, b| {
-            if a.is_nan() || b.is_nan() {
-                f32::NAN
-            } else {
-                a.min(b)
-            }
-        })
+    least(measures, |m| m.behind_share)
+}
+
+/// The better-fitting half's surface residuals (the smaller of the halves' `rms_mm`; NaN when
+/// any is NaN, infinite without fits).
+pub fn best_half_rms_mm(measures: &[FitMeasure]) -> f32 {
+    least(measures, |m| m.rms_mm)
+}
+
+fn least(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
+    measures.iter().map(f).fold(f32::INFINITY, |a, b| {
+        if a.is_nan() || b.is_nan() {
+            f32::NAN
+        } else {
+            a.min(b)
+        }
+    })
 }
 
 /// The envelope's gates on a pose's fits (the larger of the halves' measures). A NaN measure is
@@ -218,6 +232,18 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         let share = best_half_behind_share(measures);
         if !within(share, limit) {
             return Err(RefineError::NeitherHalfThere { share, limit });
+        }
+    }
+    if let Some(limit_mm) = e.pitch_mm {
+        let pitch_mm = worst(|m| m.pitch_mm);
+        if !within(pitch_mm, limit_mm) {
+            return Err(RefineError::Coarser { pitch_mm, limit_mm });
+        }
+    }
+    if let Some(limit_mm) = e.rms_mm {
+        let rms_mm = best_half_rms_mm(measures);
+        if !within(rms_mm, limit_mm) {
+            return Err(RefineError::Noisier { rms_mm, limit_mm });
         }
     }
     Ok(())

@@ -8,8 +8,10 @@ use opde_geom::refine::RefineError;
 use opde_geom::{PoseNoise, crop_sphere_indices, perturbed_pose};
 use opde_model::{
     AxisRefiner, Certification, DataRef, Envelope, FitMeasure, ModelConfig, best_half_behind_share,
-    gate,
+    best_half_rms_mm, gate,
 };
+use opde_synth::camera::CameraConfig;
+use opde_synth::noise::NoiseConfig;
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -22,6 +24,10 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
         behind_quantile: None,
         best_half_behind_share: None,
         best_half_quantile: None,
+        pitch_mm: None,
+        pitch_quantile: None,
+        rms_mm: None,
+        rms_quantile: None,
         data: DataRef::Digest(SplitDigest {
             dataset: "d".into(),
             split: "val".into(),
@@ -31,6 +37,15 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
             sha256: "cd".repeat(32),
         }),
     }
+}
+
+/// A part's pose as the paper's estimator gives it (its noise, the true end).
+fn paper_noise_pose(
+    cam_from_obj: &opde_geom::Pose,
+    frame: &opde_geom::SymmetryFrame,
+    rng: &mut ChaCha8Rng,
+) -> opde_geom::Pose {
+    perturbed_pose(cam_from_obj, frame, false, 0.0, &PoseNoise::default(), rng)
 }
 
 fn measure(position_sd_mm: f32, behind_share: f32) -> FitMeasure {
@@ -44,6 +59,7 @@ fn measure(position_sd_mm: f32, behind_share: f32) -> FitMeasure {
         tilt_sd_deg: 0.1,
         initial_depth_median_mm: 1.0,
         behind_share,
+        pitch_mm: 0.27,
         coarse_start: false,
     }
 }
@@ -198,14 +214,7 @@ fn the_gates_refuse_decoys_beside_a_part_that_the_refinement_accepts() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let (mut own, mut own_passed, mut decoys, mut decoys_passed) = (0, 0, 0, 0);
     for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
-        let init = perturbed_pose(
-            &inst.cam_from_obj,
-            &frame,
-            false,
-            0.0,
-            &PoseNoise::default(),
-            &mut rng,
-        );
+        let init = paper_noise_pose(&inst.cam_from_obj, &frame, &mut rng);
         let centre = frame.centre_in(&init);
         let across = centre
             .coords
@@ -283,14 +292,7 @@ fn the_best_half_gate_refuses_a_pose_slid_along_a_pin_and_passes_its_own() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let (mut own, mut own_passed, mut slid, mut slid_passed) = (0, 0, 0, 0);
     for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
-        let init = perturbed_pose(
-            &inst.cam_from_obj,
-            &frame,
-            false,
-            0.0,
-            &PoseNoise::default(),
-            &mut rng,
-        );
+        let init = paper_noise_pose(&inst.cam_from_obj, &frame, &mut rng);
         let axis = (init * frame.obj_from_sym()).rotation * opde_geom::nalgebra::Vector3::z();
         for (pose, is_slid) in [
             (init, false),
@@ -314,4 +316,90 @@ fn the_best_half_gate_refuses_a_pose_slid_along_a_pin_and_passes_its_own() {
         "the pins' own poses: {own_passed} of {own} passed"
     );
     assert_eq!(slid_passed, 0, "{slid_passed} of {slid} slid poses passed");
+}
+
+fn sensor_envelope(pitch_mm: f32, rms_mm: f32) -> Envelope {
+    Envelope {
+        pitch_mm: Some(pitch_mm),
+        pitch_quantile: Some(1.0),
+        rms_mm: Some(rms_mm),
+        rms_quantile: Some(0.995),
+        ..envelope(1.0, None)
+    }
+}
+
+proptest! {
+    #[test]
+    fn the_sensor_gates_refuse_a_coarser_view_and_a_noisier_surface_on_the_better_half(
+        pitch in 0.05f32..2.0, limit in 0.05f32..2.0, ra in 0.0f32..0.5, rb in 0.0f32..0.5,
+        rms_limit in 0.01f32..0.5,
+    ) {
+        let with = |p: f32, rms: f32| FitMeasure { pitch_mm: p, rms_mm: rms, ..measure(0.01, 0.0) };
+        let fits = [with(pitch, ra), with(pitch, rb)];
+        let verdict = gate(&fits, &sensor_envelope(limit, rms_limit));
+        prop_assert_eq!(best_half_rms_mm(&fits), ra.min(rb));
+        prop_assert_eq!(verdict.is_ok(), pitch <= limit && ra.min(rb) <= rms_limit);
+        match verdict {
+            Err(RefineError::Coarser { .. }) => prop_assert!(pitch > limit),
+            Err(RefineError::Noisier { .. }) => prop_assert!(pitch <= limit),
+            Err(e) => prop_assert!(false, "unexpected {e}"),
+            Ok(()) => {}
+        }
+    }
+}
+
+/// The dataset conditions on fresh splits (session 26): the 640 × 480 camera and twice the
+/// sensor noise were decided as if certified (object-2's pose 2 wrong in 40, its reflection 1
+/// in 25), though the view differs in what `opde predict` sees: how finely it samples the part
+/// and how rough its surface is. On the same four bins seen three ways, with bounds like
+/// object-2's: the Zivid view's own poses pass; the small camera's are refused as coarser,
+/// the noisier sensor's as noisier.
+#[test]
+fn regression_another_camera_or_a_noisier_sensor_was_decided_as_if_certified() {
+    let object = crate::fixture::builtin("object-2");
+    let frame = object.spec.frame();
+    let mut refiner = AxisRefiner::from_mesh(&object.mesh, &frame).unwrap();
+    refiner.envelope = Some(sensor_envelope(0.28, 0.17));
+    let crop_mm = ModelConfig::cpu().crop_factor * object.spec.radius_mm;
+    let noisier = NoiseConfig::default().scaled(2.0);
+    for (name, camera, noise) in [
+        ("zivid", CameraConfig::zivid(), NoiseConfig::default()),
+        (
+            "small camera",
+            CameraConfig::small(),
+            NoiseConfig::default(),
+        ),
+        ("twice the noise", CameraConfig::zivid(), noisier),
+    ] {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut fitted, mut passed, mut coarser, mut noisier) = (0, 0, 0, 0);
+        for scene_id in 0..4 {
+            let (scene, cloud) = crate::fixture::bin_seen_by(&object, scene_id, &camera, &noise);
+            for inst in scene.instances.iter().filter(|i| i.visib_fract() >= 0.5) {
+                let init = paper_noise_pose(&inst.cam_from_obj, &frame, &mut rng);
+                let inside = crop_sphere_indices(&cloud, &frame.centre_in(&init), crop_mm);
+                match refiner.fit_halves(&cloud, &inside, &init, &frame) {
+                    Ok(_) => passed += 1,
+                    Err(opde_model::ModelError::RefinementFailed(RefineError::Coarser {
+                        ..
+                    })) => coarser += 1,
+                    Err(opde_model::ModelError::RefinementFailed(RefineError::Noisier {
+                        ..
+                    })) => noisier += 1,
+                    Err(_) => continue,
+                }
+                fitted += 1;
+            }
+        }
+        assert!(fitted >= 5, "{name}: only {fitted} poses fitted");
+        let (expected, got) = match name {
+            "zivid" => ("pass", passed),
+            "small camera" => ("coarser", coarser),
+            _ => ("noisier", noisier),
+        };
+        assert!(
+            got * 10 >= fitted * 8,
+            "{name}: {got} of {fitted} fitted poses {expected} (passed {passed}, coarser {coarser}, noisier {noisier})"
+        );
+    }
 }

@@ -61,15 +61,29 @@ pub fn builtin(name: &str) -> SynthObject {
 /// One generated Zivid bin of 12 `object`s with the default noise (seeded by `scene_id`), and
 /// its camera-frame cloud with the depth image's normals.
 pub fn zivid_bin(object: &SynthObject, scene_id: u32) -> (Scene, PointCloud) {
-    let camera = CameraConfig::zivid();
+    bin_seen_by(
+        object,
+        scene_id,
+        &CameraConfig::zivid(),
+        &NoiseConfig::default(),
+    )
+}
+
+/// [`zivid_bin`] seen by `camera` with the sensor noise `noise`.
+pub fn bin_seen_by(
+    object: &SynthObject,
+    scene_id: u32,
+    camera: &CameraConfig,
+    noise: &NoiseConfig,
+) -> (Scene, PointCloud) {
     let recipe = SceneRecipe {
         object,
         distractor: None,
         instances: (12, 12),
         distractors: (0, 0),
         bin: &BinConfig::default(),
-        camera: &camera,
-        noise: &NoiseConfig::default(),
+        camera,
+        noise,
         depth_scale: DEPTH_SCALE,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(40 + scene_id as u64);

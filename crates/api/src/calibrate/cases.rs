@@ -25,6 +25,11 @@ pub struct HeldOut {
     /// The same share through the better-fitting half's part (the smaller; 0 without
     /// refinement).
     pub best_half_behind_share: f32,
+    /// How coarsely the view samples the part (mm per pixel, the larger of the halves'; 0
+    /// without refinement).
+    pub pitch_mm: f32,
+    /// The better-fitting half's surface residuals (mm RMS; 0 without refinement).
+    pub best_half_rms_mm: f32,
     pub network: Vec<f32>,
     pub evidence: Option<Vec<f32>>,
     pub case: CalibrationCase,
@@ -89,6 +94,12 @@ pub(super) fn held_out(
                         0.0
                     } else {
                         opde_model::best_half_behind_share(&x.fits)
+                    },
+                    pitch_mm: x.fits.iter().map(|f| f.pitch_mm).fold(0.0, f32::max),
+                    best_half_rms_mm: if x.fits.is_empty() {
+                        0.0
+                    } else {
+                        opde_model::best_half_rms_mm(&x.fits)
                     },
                     network,
                     evidence,

@@ -18,6 +18,10 @@ pub struct EnvelopeShares {
     pub behind: Option<f32>,
     /// At most as many rays may see behind the better-fitting half's part.
     pub best_half: Option<f32>,
+    /// The view may sample the part no more coarsely (mm per pixel at its distance).
+    pub pitch: Option<f32>,
+    /// The better-fitting half's surface residuals may be no larger.
+    pub rms: Option<f32>,
 }
 
 impl EnvelopeShares {
@@ -27,12 +31,15 @@ impl EnvelopeShares {
             position: share,
             behind: Some(share),
             best_half: None,
+            pitch: None,
+            rms: None,
         }
     }
 
     /// `Q` (the position and behind gates), or gates named with their shares:
-    /// `position=Q,behind=Q|none,best-half=Q|none`, a plain `Q` among them for the position and
-    /// behind gates not named (`0.99,best-half=0.97`); `none` for no envelope (`Ok(None)`).
+    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none`, a plain `Q` among
+    /// them for the position and behind gates not named (`0.99,best-half=0.97`); `none` for no
+    /// envelope (`Ok(None)`).
     pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
         if s == "none" {
             return Ok(None);
@@ -46,15 +53,18 @@ impl EnvelopeShares {
             v => share(v).map(Some),
         };
         let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
+        let (mut pitch, mut rms) = (None, None);
         for part in s.split(',') {
             match part.split_once('=') {
                 Some(("position", v)) if position.is_none() => position = Some(share(v)?),
                 Some(("behind", v)) if behind.is_none() => behind = Some(optional(v)?),
                 Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
+                Some(("pitch", v)) if pitch.is_none() => pitch = Some(optional(v)?),
+                Some(("rms", v)) if rms.is_none() => rms = Some(optional(v)?),
                 None if plain.is_none() => plain = Some(share(part)?),
                 _ => {
                     return Err(format!(
-                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none (each gate once), got {s:?}"
+                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none (each gate once), got {s:?}"
                     ));
                 }
             }
@@ -68,14 +78,29 @@ impl EnvelopeShares {
             position,
             behind: behind.unwrap_or(plain),
             best_half: best_half.flatten(),
+            pitch: pitch.flatten(),
+            rms: rms.flatten(),
         }))
     }
 }
 
+/// The pitch bound's slack beyond the fitting split's quantile: the gate is for another camera or
+/// distance, which change the pitch by tens of percent (the 640 × 480 camera at the same
+/// distance: ×1.9), not for a view a few millimetres farther than the fitting split's farthest
+/// (o2-cert/cal's coarsest pitch lies 1.1 % beyond o2-cert/val's, and 2.3 % of its cases beyond
+/// val's coarsest: the camera's distance is drawn per scene).
+pub const PITCH_SLACK: f32 = 1.1;
+
 /// The envelope whose gates each cover their share of `cases` (the fitting split's scored
 /// cases).
 pub fn fit(cases: &[HeldOut], shares: EnvelopeShares, data: SplitDigest) -> Result<Envelope> {
-    let all = [Some(shares.position), shares.behind, shares.best_half];
+    let all = [
+        Some(shares.position),
+        shares.behind,
+        shares.best_half,
+        shares.pitch,
+        shares.rms,
+    ];
     if let Some(q) = all.into_iter().flatten().find(|q| !(*q > 0.0 && *q <= 1.0)) {
         return Err(ApiError::settings(format!(
             "--envelope shares must be within (0, 1], got {q}"
@@ -98,6 +123,10 @@ pub fn fit(cases: &[HeldOut], shares: EnvelopeShares, data: SplitDigest) -> Resu
         quantile: shares.position,
         behind_quantile: apart(shares.behind),
         best_half_quantile: shares.best_half,
+        pitch_mm: bound(shares.pitch, |c| c.pitch_mm).map(|p| p * PITCH_SLACK),
+        pitch_quantile: shares.pitch,
+        rms_mm: bound(shares.rms, |c| c.best_half_rms_mm),
+        rms_quantile: shares.rms,
         data: DataRef::Digest(data),
     })
 }
@@ -122,6 +151,8 @@ pub fn inside(c: &HeldOut, e: &Envelope) -> bool {
         && e.behind_share.is_none_or(|b| c.behind_share <= b)
         && e.best_half_behind_share
             .is_none_or(|b| c.best_half_behind_share <= b)
+        && e.pitch_mm.is_none_or(|p| c.pitch_mm <= p)
+        && e.rms_mm.is_none_or(|r| c.best_half_rms_mm <= r)
 }
 
 #[cfg(test)]
@@ -136,6 +167,8 @@ mod tests {
             position_sd_mm,
             behind_share: behind,
             best_half_behind_share: best,
+            pitch_mm: 0.25,
+            best_half_rms_mm: 0.1,
             network: Vec::new(),
             evidence: None,
             case: CalibrationCase::new(vec![0.0; 4], 0).expect("case"),
@@ -174,6 +207,8 @@ mod tests {
             position: 0.995,
             behind: None,
             best_half: Some(0.97),
+            pitch: None,
+            rms: None,
         };
         assert_eq!(
             parse("position=0.995,behind=none,best-half=0.97"),
@@ -211,6 +246,8 @@ mod tests {
                 position: 0.99,
                 behind: None,
                 best_half: Some(0.9),
+                pitch: None,
+                rms: Some(1.0),
             },
             digest(),
         )
@@ -225,6 +262,22 @@ mod tests {
         assert!(inside(&case(0.5, 0.9, 0.08), &e));
         assert!(!inside(&case(0.5, 0.0, 0.095), &e));
         assert!(!inside(&case(0.995, 0.0, 0.0), &e));
+        assert_eq!((e.pitch_mm, e.rms_mm), (None, Some(0.1)));
+        let pitched = fit(
+            &cases,
+            EnvelopeShares {
+                pitch: Some(1.0),
+                ..EnvelopeShares::both(0.9)
+            },
+            digest(),
+        )
+        .expect("fits");
+        assert_eq!(pitched.pitch_mm, Some(0.25 * PITCH_SLACK));
+        let sensor = EnvelopeShares::parse("0.99,pitch=0.995,rms=0.995").expect("parses");
+        assert_eq!(
+            sensor.map(|s| (s.pitch, s.rms)),
+            Some((Some(0.995), Some(0.995)))
+        );
         let old = fit(&cases, EnvelopeShares::both(0.5), digest()).expect("fits");
         assert_eq!(
             (

@@ -66,7 +66,7 @@ pub enum ReflectionEvidence {
 /// docs/robustness.md). Chosen there, never on a test split.
 pub const DEFAULT_ENVELOPE: f32 = 0.97;
 
-pub use envelope::EnvelopeShares;
+pub use envelope::{EnvelopeShares, PITCH_SLACK};
 
 /// `--target`: the precision every rule must reach and per-rule ones.
 #[derive(Debug, Clone, PartialEq)]

@@ -157,6 +157,18 @@ pub enum RefineError {
         limit * 100.0
     )]
     NeitherHalfThere { share: f32, limit: f32 },
+    /// The certificate's envelope: the view must sample the part as finely as the camera the
+    /// thresholds were certified with (mm per pixel at the part's distance).
+    #[error(
+        "outside the certificate's envelope: the view samples the part every {pitch_mm:.3} mm (one pixel at its distance), coarser than the {limit_mm:.3} mm the thresholds were certified for: another camera, the part farther away, or a thinned cloud"
+    )]
+    Coarser { pitch_mm: f32, limit_mm: f32 },
+    /// The certificate's envelope: the crop's surface must be as clean as the sensor's the
+    /// thresholds were certified with (the better-fitting half's residuals).
+    #[error(
+        "outside the certificate's envelope: the crop's surface residuals are {rms_mm:.3} mm RMS even about the better-fitting half's part, beyond the {limit_mm:.3} mm of the cases the thresholds were certified for: a noisier sensor than certified, or not this part"
+    )]
+    Noisier { rms_mm: f32, limit_mm: f32 },
 }
 
 /// The refined symmetry frame and what it rests on.
