@@ -41,12 +41,14 @@ def model(model_dir):
 
 @pytest.fixture(scope="session")
 def bin_scene(tmp_path_factory):
-    """A bin of 8 × object-2 seen by the small camera: the depth PNG, its camera file, and one
-    initial pose per part (the truth, every other one turned half a revolution)."""
+    """A bin of 8 × object-2 seen by the Zivid-like camera the shipped model is certified for (a
+    view from the small camera is outside its envelope: every pose would be refused), the depth
+    PNG, its camera file, and one initial pose per part (the truth, every other one turned half a
+    revolution)."""
     root = tmp_path_factory.mktemp("bin")
     run_opde(
         "synth", "--object", "builtin:object-2", "--scenes", "1", "--test-fraction", "1",
-        "--camera", "small", "--instances", "8", "--seed", "31", "--out", str(root / "data"),
+        "--instances", "8", "--seed", "31", "--out", str(root / "data"),
     )
     scene = root / "data" / "test" / "000000"
     gt = json.loads((scene / "scene_gt.json").read_text())["0"]

@@ -138,7 +138,7 @@ pub enum RefineError {
     /// The certificate's envelope: the view must pin the fitted axis as well as it did for the
     /// cases the thresholds were certified on.
     #[error(
-        "outside the certificate's envelope: the view pins the fitted axis only to ±{position_sd_mm:.3} mm, looser than the ±{limit_mm:.3} mm the thresholds were certified for, so the initial pose rather than the view would place the axis"
+        "outside the certificate's envelope: the view pins the fitted axis only to ±{position_sd_mm:.4} mm, looser than the ±{limit_mm:.4} mm the thresholds were certified for, so the initial pose rather than the view would place the axis"
     )]
     Unpinned { position_sd_mm: f32, limit_mm: f32 },
     /// The certificate's envelope: the crop must show the part where the fit puts it.
