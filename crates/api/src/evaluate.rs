@@ -551,16 +551,16 @@ impl ByView {
 }
 
 /// A wrong certain decision: the case, its true bin, the rule and what it decided.
-struct Wrong<'a> {
-    case: &'a Case,
-    truth: Bin,
-    rule: &'a str,
-    outcome: &'a Outcome,
+pub(crate) struct Wrong<'a> {
+    pub(crate) case: &'a Case,
+    pub(crate) truth: Bin,
+    pub(crate) rule: &'a str,
+    pub(crate) outcome: &'a Outcome,
 }
 
 /// Writes one wrong certain decision: `<scene>-<image>-<instance>-<seed>-<rule>.png` (Fig. 1),
 /// `….ply` (the crop the model saw, camera frame, mm) and `….json` (the case).
-fn dump_wrong(
+pub(crate) fn dump_wrong(
     dir: &Path,
     predictor: &Predictor,
     cloud: &PointCloud,

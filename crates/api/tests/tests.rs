@@ -1,6 +1,7 @@
 //! opde-api's tests: one module per concern.
 
 mod demo;
+mod ends_gate;
 mod grid;
 mod onboard;
 mod scene;

@@ -477,7 +477,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub also: Vec<String>,
     /// Write, for every certain decision that is wrong, its Fig. 1 plot, its crop (PLY, camera
-    /// frame, mm) and its case (initial and true pose) into this folder.
+    /// frame, mm) and its case (initial and true pose) into this folder; with --shift, the
+    /// pose conditions' (the condition in the file name; a decoy has no true bin of its own).
     #[arg(long)]
     pub dump_wrong: Option<PathBuf>,
     /// Run the shift suite instead (docs/robustness.md): comma-separated conditions noise-xK
@@ -597,7 +598,8 @@ pub struct CalibrateArgs {
     /// share of its cases (the view pins the fitted axis at least that tightly; no more of the
     /// rays through the fitted part see behind it), and certifies the thresholds behind them;
     /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none` chooses each gate's share
-    /// apart (a plain Q among them for position and behind); `none`
+    /// apart (a plain Q among them for position and behind); the ends gate (the part's geometry
+    /// must favour the end the network reads) is on unless `ends=none`; `none`
     /// for no gate (docs/robustness.md).
     #[arg(long, default_value = "0.97", value_parser = parse_envelope)]
     pub envelope: EnvelopeShare,
@@ -791,7 +793,7 @@ pub struct ServeArgs {
     pub read_timeout_s: f64,
 }
 
-/// `--envelope Q|position=Q,behind=Q|none`.
+/// `--envelope Q|position=Q,behind=Q|none,…,ends=agree|none`.
 #[derive(Debug, Clone, Copy)]
 pub struct EnvelopeShare(pub Option<EnvelopeShares>);
 

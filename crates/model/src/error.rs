@@ -23,6 +23,12 @@ pub enum ModelError {
     Geometry(#[from] GeomError),
     #[error("refinement failed: {0}")]
     RefinementFailed(#[from] opde_geom::refine::RefineError),
+    /// The certificate's envelope: the part's geometry (the evidence) must favour the end the
+    /// distribution makes likelier, as in every case the thresholds were certified on.
+    #[error(
+        "outside the certificate's envelope: the network reads one end and the crop's geometry favours the other (the part's mesh gives the network's end {margin_nats:.0} nats of log-odds; the thresholds were certified where the two agree): something against the part, such as a neighbour or clutter at its end, may look like its cue"
+    )]
+    EndsDisagree { margin_nats: f32 },
     #[error("the network produced unusable scores: {0} (damaged weights?)")]
     Numerics(String),
     /// The model config's values (from model.json, run.json or the settings) are out of range
@@ -73,13 +79,14 @@ impl ModelError {
                 | ModelError::TooFewPoints { .. }
                 | ModelError::DegenerateCrop { .. }
                 | ModelError::RefinementFailed(_)
+                | ModelError::EndsDisagree { .. }
         )
     }
 
-    /// The certificate's envelope gate that refused the pose, when one did (inside the
-    /// refinement: the view does not pin the axis, or the crop does not look like the part):
-    /// what a person needs to read, rather than "refinement failed".
-    pub fn envelope_gate(&self) -> Option<&opde_geom::refine::RefineError> {
+    /// The certificate's envelope gate that refused the pose, when one did (the view does not
+    /// pin the axis, the crop does not look like the part, another sensor, or the geometry reads
+    /// the other end): what a person needs to read, rather than "refinement failed".
+    pub fn envelope_gate(&self) -> Option<&(dyn std::error::Error + 'static)> {
         use opde_geom::refine::RefineError;
         match self {
             ModelError::RefinementFailed(
@@ -89,6 +96,7 @@ impl ModelError {
                 | RefineError::Coarser { .. }
                 | RefineError::Noisier { .. }),
             ) => Some(e),
+            e @ ModelError::EndsDisagree { .. } => Some(e),
             _ => None,
         }
     }

@@ -120,6 +120,25 @@ impl EvidenceTerm {
     }
 }
 
+/// The geometric evidence's log-odds (nats) of end `likelier` against the other: the log-sum-exp
+/// of the evidence's log-likelihoods over that reflection half's revolutions minus the other
+/// half's (`evidence`: `[2 · B]`, half `r` at `r·B .. (r+1)·B`). Positive when the part's
+/// geometry favours that end too; NaN for a grid that is not two halves, a NaN score, or both
+/// halves impossible.
+///
+/// The envelope's ends gate (`Envelope::ends_agree`) refuses a distribution whose likelier end
+/// the evidence does not favour: the network read the end from something the mesh does not
+/// explain (a block of clutter or a neighbour against the part's plain end, taken for its cue).
+pub fn ends_margin_nats(likelier: usize, evidence: &[f32]) -> f32 {
+    if likelier > 1 || evidence.is_empty() || !evidence.len().is_multiple_of(2) {
+        return f32::NAN;
+    }
+    let per = evidence.len() / 2;
+    let half = |r: usize| log_sum_exp(evidence[r * per..(r + 1) * per].iter().map(|&e| e as f64));
+    // Both halves −∞ (nothing explained either way) give NaN: no evidence for the end.
+    (half(likelier) - half(1 - likelier)) as f32
+}
+
 /// Where a model's cost table came from when it loaded.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TableSource {

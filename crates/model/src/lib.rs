@@ -24,7 +24,7 @@ pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_mode
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;
-pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource};
+pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource, ends_margin_nats};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};

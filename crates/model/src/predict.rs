@@ -65,6 +65,9 @@ pub struct Prediction {
     pub halves: AxisHalves,
     /// What each half's axis fit did (empty without refinement).
     pub fits: Vec<crate::FitMeasure>,
+    /// The geometric evidence's log-odds for the likelier end (`opde_model::ends_margin_nats`);
+    /// `None` for a model without the evidence term.
+    pub ends_margin_nats: Option<f32>,
     pub times: StageTimes,
 }
 
@@ -227,11 +230,14 @@ impl Predictor {
     /// model's evidence term when it has one; and the times.
     pub fn logits(&self, x: &PreparedInput) -> Result<(Vec<f32>, StageTimes), ModelError> {
         let (network, evidence, times) = self.scores(x)?;
-        let logits = match (&self.evidence, evidence) {
-            (Some((term, _)), Some(e)) => term.combine(&network, &e, 2),
+        Ok((self.combined(network, evidence.as_deref()), times))
+    }
+
+    fn combined(&self, network: Vec<f32>, evidence: Option<&[f32]>) -> Vec<f32> {
+        match (&self.evidence, evidence) {
+            (Some((term, _)), Some(e)) => term.combine(&network, e, 2),
             _ => network,
-        };
-        Ok((logits, times))
+        }
     }
 
     /// The network's raw logits (zeros when the model scores by the evidence alone) and, for a
@@ -309,20 +315,46 @@ impl Predictor {
     }
 
     /// Scores a prepared input (the whole grid), with the model's calibrated temperatures.
+    /// A model whose envelope gates the ends refuses a distribution whose likelier end the
+    /// evidence does not favour ([`ModelError::EndsDisagree`]).
     pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
-        let (mut logits, times) = self.logits(x)?;
+        let (network, evidence, times) = self.scores(x)?;
+        let mut logits = self.combined(network, evidence.as_deref());
         let t = self.meta.temperatures();
         if t != Temperatures::default() {
             logits = t.apply(&logits, 2);
         }
         let distribution = PoseDistribution::from_logits(self.grid, &logits)
             .map_err(|e| ModelError::Numerics(e.to_string()))?;
+        let likelier =
+            usize::from(distribution.reflection_mass(1) > distribution.reflection_mass(0));
+        let ends_margin = evidence
+            .as_deref()
+            .map(|e| crate::ends_margin_nats(likelier, e));
+        let gates_ends = self
+            .refiner
+            .as_ref()
+            .and_then(|r| r.envelope.as_ref())
+            .is_some_and(|e| e.ends_agree_share.is_some());
+        if gates_ends {
+            match ends_margin {
+                // NaN (no evidence either way) is outside too.
+                Some(m) if m >= 0.0 => {}
+                Some(margin_nats) => return Err(ModelError::EndsDisagree { margin_nats }),
+                None => {
+                    return Err(ModelError::DamagedModel(
+                        "the certificate's envelope gates the ends by the geometric evidence, which this model does not score with: calibrate it again (`opde calibrate`)".into(),
+                    ));
+                }
+            }
+        }
         Ok(Prediction {
             distribution,
             points_in_crop: x.points_in_crop,
             centre_cam: x.centre_cam,
             halves: x.halves,
             fits: x.fits.clone(),
+            ends_margin_nats: ends_margin,
             times,
         })
     }

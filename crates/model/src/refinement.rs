@@ -191,12 +191,28 @@ pub fn best_half_rms_mm(measures: &[FitMeasure]) -> f32 {
     least(measures, |m| m.rms_mm)
 }
 
+/// The smallest of the fits' measure `f`: NaN when any is NaN (`f32::min` would drop it),
+/// infinite without fits.
 fn least(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
-    measures.iter().map(f).fold(f32::INFINITY, |a, b| {
+    fold_keeping_nan(measures, f, f32::INFINITY, f32::min)
+}
+
+/// The largest of the fits' measure `f`: NaN when any is NaN, 0 without fits.
+fn most(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
+    fold_keeping_nan(measures, f, 0.0, f32::max)
+}
+
+fn fold_keeping_nan(
+    measures: &[FitMeasure],
+    f: fn(&FitMeasure) -> f32,
+    start: f32,
+    pick: fn(f32, f32) -> f32,
+) -> f32 {
+    measures.iter().map(f).fold(start, |a, b| {
         if a.is_nan() || b.is_nan() {
             f32::NAN
         } else {
-            a.min(b)
+            pick(a, b)
         }
     })
 }
@@ -204,17 +220,8 @@ fn least(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
 /// The envelope's gates on a pose's fits (the larger of the halves' measures). A NaN measure is
 /// outside (`within` is false for it), and so is an infinite one.
 pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
-    // `f32::max` would drop a NaN: a NaN anywhere makes the worst NaN, which is outside.
-    let worst = |f: fn(&FitMeasure) -> f32| {
-        measures.iter().map(f).fold(0.0f32, |a, b| {
-            if a.is_nan() || b.is_nan() {
-                f32::NAN
-            } else {
-                a.max(b)
-            }
-        })
-    };
-    let position_sd_mm = worst(|m| m.position_sd_mm);
+    // A NaN anywhere makes the worst NaN, which is outside.
+    let position_sd_mm = most(measures, |m| m.position_sd_mm);
     let within = |x: f32, limit: f32| x.is_finite() && x <= limit;
     if !within(position_sd_mm, e.position_sd_mm) {
         return Err(RefineError::Unpinned {
@@ -223,7 +230,7 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         });
     }
     if let Some(limit) = e.behind_share {
-        let share = worst(|m| m.behind_share);
+        let share = most(measures, |m| m.behind_share);
         if !within(share, limit) {
             return Err(RefineError::NotThere { share, limit });
         }
@@ -235,7 +242,7 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         }
     }
     if let Some(limit_mm) = e.pitch_mm {
-        let pitch_mm = worst(|m| m.pitch_mm);
+        let pitch_mm = most(measures, |m| m.pitch_mm);
         if !within(pitch_mm, limit_mm) {
             return Err(RefineError::Coarser { pitch_mm, limit_mm });
         }

@@ -8,7 +8,7 @@ use opde_geom::refine::RefineError;
 use opde_geom::{PoseNoise, crop_sphere_indices, perturbed_pose};
 use opde_model::{
     AxisRefiner, Certification, DataRef, Envelope, FitMeasure, ModelConfig, best_half_behind_share,
-    best_half_rms_mm, gate,
+    best_half_rms_mm, ends_margin_nats, gate,
 };
 use opde_synth::camera::CameraConfig;
 use opde_synth::noise::NoiseConfig;
@@ -28,6 +28,7 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
         pitch_quantile: None,
         rms_mm: None,
         rms_quantile: None,
+        ends_agree_share: None,
         data: DataRef::Digest(SplitDigest {
             dataset: "d".into(),
             split: "val".into(),
@@ -276,6 +277,15 @@ fn a_damaged_envelope_makes_the_certification_invalid() {
             "{bound} {q:?}"
         );
     }
+    for share in [0.0, 1.5, f32::NAN] {
+        let mut e = envelope(0.03, None);
+        e.ends_agree_share = Some(share);
+        c.envelope = Some(e);
+        assert!(
+            c.invalid().is_some_and(|w| w.contains("envelope")),
+            "{share}"
+        );
+    }
 }
 
 /// On a simulated Zivid bin of object-1 pins, with the best-half gate at the bounds object-1 is
@@ -402,4 +412,59 @@ fn regression_another_camera_or_a_noisier_sensor_was_decided_as_if_certified() {
             "{name}: {got} of {fitted} fitted poses {expected} (passed {passed}, coarser {coarser}, noisier {noisier})"
         );
     }
+}
+
+proptest! {
+    #[test]
+    fn the_ends_margin_is_the_evidence_log_odds_of_the_likelier_end(
+        half in 1usize..20, seed in 0u64..1000, shift in -100.0f32..100.0, lift in -50.0f32..50.0,
+    ) {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let e: Vec<f32> = (0..2 * half).map(|_| rng.random_range(-500.0f32..0.0)).collect();
+        let (m0, m1) = (ends_margin_nats(0, &e), ends_margin_nats(1, &e));
+        prop_assert!((m0 + m1).abs() <= 1e-3, "{m0} against {m1}");
+        // A constant added to every candidate says nothing about the ends.
+        let shifted: Vec<f32> = e.iter().map(|x| x + shift).collect();
+        prop_assert!((ends_margin_nats(0, &shifted) - m0).abs() <= 1e-2);
+        // Every candidate of end 0 made `lift` nats likelier moves its margin by `lift`.
+        let lifted: Vec<f32> = e
+            .iter()
+            .enumerate()
+            .map(|(i, x)| if i < half { x + lift } else { *x })
+            .collect();
+        prop_assert!((ends_margin_nats(0, &lifted) - (m0 + lift)).abs() <= 1e-2);
+    }
+}
+
+#[test]
+fn an_ends_margin_without_two_halves_of_evidence_is_nan_and_so_outside() {
+    assert!(ends_margin_nats(0, &[]).is_nan());
+    assert!(ends_margin_nats(0, &[0.0, 1.0, 2.0]).is_nan());
+    assert!(ends_margin_nats(2, &[0.0, 1.0]).is_nan());
+    assert!(ends_margin_nats(0, &[f32::NEG_INFINITY; 4]).is_nan());
+    assert!(ends_margin_nats(0, &[0.0, f32::NAN, 0.0, 0.0]).is_nan());
+    assert_eq!(
+        ends_margin_nats(0, &[0.0, f32::NEG_INFINITY]),
+        f32::INFINITY
+    );
+}
+
+#[test]
+fn an_envelope_with_the_ends_gate_says_so_and_one_without_reads_as_before() {
+    let mut e = envelope(0.05, Some(0.04));
+    assert!(!e.describe().contains("end"));
+    e.ends_agree_share = Some(0.976);
+    let words = e.describe();
+    assert!(
+        words.contains("the part's geometry favours the end the network reads"),
+        "{words}"
+    );
+    assert!(words.contains("97.6 %"), "{words}");
+    let json = serde_json::to_string(&e).unwrap();
+    assert!(json.contains("ends_agree_share"));
+    let without = serde_json::to_string(&envelope(0.05, Some(0.04))).unwrap();
+    assert!(!without.contains("ends_agree_share"));
+    let read: Envelope = serde_json::from_str(&without).unwrap();
+    assert_eq!(read.ends_agree_share, None);
 }

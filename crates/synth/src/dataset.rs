@@ -286,67 +286,13 @@ pub fn generate(
     out: &Path,
     progress: &(dyn Fn(&SceneReport) + Sync),
 ) -> Result<Summary, SynthError> {
-    cfg.validate()?;
     let start = Instant::now();
-    let object = SynthObject::load(&cfg.object, cfg.obj_id)?;
-    cfg.bin.check_fits(object.diameter_mm())?;
-    let mut warnings = Vec::new();
-    if !object.watertight {
-        warnings.push(format!(
-            "{} is not watertight: rendering and physics still work, but visibility counts near open edges may be off",
-            cfg.object
-        ));
-    }
-    prepare_output(out)?;
-    write_models(out, cfg, &object)?;
-
-    let distractor_mesh = distractor_mesh();
-    let distractor_physics = PhysicsPart::new(&distractor_mesh, opde_geom::nalgebra::Vector3::z());
-    let with_distractors = cfg.distractors.1 > 0;
-    let ds = BopDataset::new(out);
+    let (object, warnings) = prepare(cfg, out)?;
+    let parts = Parts::of(cfg, &object);
     let results: Vec<Result<SceneReport, SynthError>> = (0..cfg.total_scenes())
         .into_par_iter()
         .map(|scene| {
-            let split = cfg.split_of(scene);
-            let recipe = SceneRecipe {
-                object: &object,
-                distractor: with_distractors.then_some((&distractor_mesh, &distractor_physics)),
-                instances: cfg.instances,
-                distractors: cfg.distractors,
-                bin: &cfg.bin,
-                camera: &cfg.camera,
-                noise: if split != "train" {
-                    &cfg.test_noise
-                } else {
-                    &cfg.train_noise
-                },
-                depth_scale: DEPTH_SCALE,
-            };
-            // One independent stream per scene: the output does not depend on thread order.
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-            rng.set_stream(scene as u64);
-            let mut s = make_scene(&recipe, scene, &mut rng)?;
-            let t = Instant::now();
-            write_scene(
-                &ds.scene_dir(split, scene),
-                &s,
-                &cfg.camera,
-                DEPTH_SCALE,
-                cfg.obj_id,
-            )?;
-            s.times.write = t.elapsed();
-            let report = SceneReport {
-                scene,
-                split,
-                instances: s.instances.len(),
-                visible_half: s
-                    .instances
-                    .iter()
-                    .filter(|i| i.visib_fract() >= 0.5)
-                    .count(),
-                times: s.times,
-                drops: s.drops,
-            };
+            let report = parts.scene(cfg, out, scene)?;
             progress(&report);
             Ok(report)
         })
@@ -374,6 +320,105 @@ pub fn generate(
     }
     summary.wall = start.elapsed();
     Ok(summary)
+}
+
+/// Generates scene `scene` of the dataset `cfg` describes into `out`, alone: the same bytes as
+/// that scene of the whole dataset (each scene draws from its own stream of the seed), with the
+/// dataset's models and camera files; to reproduce one scene, e.g. a failure, without the rest.
+pub fn generate_scene(
+    cfg: &SynthConfig,
+    out: &Path,
+    scene: u32,
+) -> Result<SceneReport, SynthError> {
+    cfg.validate()?;
+    if scene >= cfg.total_scenes() {
+        return Err(SynthError::TooMany {
+            what: "the scene to generate",
+            max: cfg.total_scenes() as usize - 1,
+            got: scene as usize,
+        });
+    }
+    let (object, _) = prepare(cfg, out)?;
+    Parts::of(cfg, &object).scene(cfg, out, scene)
+}
+
+/// Checks the settings, loads the part, and writes the output's models and camera files; the
+/// part and the warnings about it.
+fn prepare(cfg: &SynthConfig, out: &Path) -> Result<(SynthObject, Vec<String>), SynthError> {
+    cfg.validate()?;
+    let object = SynthObject::load(&cfg.object, cfg.obj_id)?;
+    cfg.bin.check_fits(object.diameter_mm())?;
+    let mut warnings = Vec::new();
+    if !object.watertight {
+        warnings.push(format!(
+            "{} is not watertight: rendering and physics still work, but visibility counts near open edges may be off",
+            cfg.object
+        ));
+    }
+    prepare_output(out)?;
+    write_models(out, cfg, &object)?;
+    Ok((object, warnings))
+}
+
+/// What every scene is made of: the part and, with clutter, the distractor block.
+struct Parts<'a> {
+    object: &'a SynthObject,
+    distractor: Option<(opde_geom::TriMesh, PhysicsPart)>,
+}
+
+impl<'a> Parts<'a> {
+    fn of(cfg: &SynthConfig, object: &'a SynthObject) -> Self {
+        let distractor = (cfg.distractors.1 > 0).then(|| {
+            let mesh = distractor_mesh();
+            let physics = PhysicsPart::new(&mesh, opde_geom::nalgebra::Vector3::z());
+            (mesh, physics)
+        });
+        Self { object, distractor }
+    }
+
+    /// Makes and writes scene `scene`.
+    fn scene(&self, cfg: &SynthConfig, out: &Path, scene: u32) -> Result<SceneReport, SynthError> {
+        let split = cfg.split_of(scene);
+        let recipe = SceneRecipe {
+            object: self.object,
+            distractor: self.distractor.as_ref().map(|(m, p)| (m, p)),
+            instances: cfg.instances,
+            distractors: cfg.distractors,
+            bin: &cfg.bin,
+            camera: &cfg.camera,
+            noise: if split != "train" {
+                &cfg.test_noise
+            } else {
+                &cfg.train_noise
+            },
+            depth_scale: DEPTH_SCALE,
+        };
+        // One independent stream per scene: the output does not depend on thread order.
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        rng.set_stream(scene as u64);
+        let mut s = make_scene(&recipe, scene, &mut rng)?;
+        let t = Instant::now();
+        write_scene(
+            &BopDataset::new(out).scene_dir(split, scene),
+            &s,
+            &cfg.camera,
+            DEPTH_SCALE,
+            cfg.obj_id,
+        )?;
+        s.times.write = t.elapsed();
+        Ok(SceneReport {
+            scene,
+            split,
+            instances: s.instances.len(),
+            visible_half: s
+                .instances
+                .iter()
+                .filter(|i| i.visib_fract() >= 0.5)
+                .count(),
+            times: s.times,
+            drops: s.drops,
+        })
+    }
 }
 
 /// The scene folder of scene `id` in a dataset made with `cfg`.

@@ -14,5 +14,5 @@ pub mod render;
 pub mod scene;
 pub mod writer;
 
-pub use dataset::{SceneReport, Summary, SynthConfig, generate};
+pub use dataset::{SceneReport, Summary, SynthConfig, generate, generate_scene};
 pub use error::SynthError;

@@ -251,3 +251,25 @@ fn synth_takes_an_object_spec_and_keeps_its_frame_and_keypoints() {
         "{err}"
     );
 }
+
+#[test]
+fn one_scene_made_alone_has_the_bytes_it_has_in_the_whole_dataset() {
+    let cfg = tiny("builtin:object-2", 17);
+    let (whole, alone) = (scratch("whole"), scratch("alone"));
+    generate(&cfg, &whole, &|_| {}).expect("the dataset");
+    let report = opde_synth::generate_scene(&cfg, &alone, 1).expect("scene 1 alone");
+    assert_eq!((report.scene, report.split), (1, "test"));
+    let scene = |root: &Path| root.join("test/000001");
+    assert_eq!(digest(&scene(&whole)), digest(&scene(&alone)));
+    assert!(
+        !alone.join("train").exists(),
+        "only the scene asked for is made"
+    );
+    assert!(
+        opde_synth::generate_scene(&cfg, &alone, 2).is_err(),
+        "a scene past the dataset's"
+    );
+    for dir in [whole, alone] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

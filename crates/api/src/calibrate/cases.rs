@@ -8,7 +8,7 @@ use opde_model::bop_views::{CaseDraw, split_views};
 use super::{CalibrateSettings, HALVES};
 use crate::error::Result;
 use crate::model::Model;
-use opde_model::EvidenceTerm;
+use opde_model::{EvidenceTerm, FitMeasure};
 
 /// One held-out case, the scene it came from and how many points its crop held; the network's
 /// logits and the evidence apart (the weight is fitted), `case` holding their combination.
@@ -90,17 +90,12 @@ pub(super) fn held_out(
                     points: x.points_in_crop,
                     position_sd_mm: x.fits.iter().map(|f| f.position_sd_mm).fold(0.0, f32::max),
                     behind_share: x.fits.iter().map(|f| f.behind_share).fold(0.0, f32::max),
-                    best_half_behind_share: if x.fits.is_empty() {
-                        0.0
-                    } else {
-                        opde_model::best_half_behind_share(&x.fits)
-                    },
+                    best_half_behind_share: better_half(
+                        &x.fits,
+                        opde_model::best_half_behind_share,
+                    ),
                     pitch_mm: x.fits.iter().map(|f| f.pitch_mm).fold(0.0, f32::max),
-                    best_half_rms_mm: if x.fits.is_empty() {
-                        0.0
-                    } else {
-                        opde_model::best_half_rms_mm(&x.fits)
-                    },
+                    best_half_rms_mm: better_half(&x.fits, opde_model::best_half_rms_mm),
                     network,
                     evidence,
                     case: CalibrationCase::new(logits, grid.index(truth))?,
@@ -114,4 +109,9 @@ pub(super) fn held_out(
         Ok(true)
     })?;
     Ok(cases)
+}
+
+/// A better-half measure of a case's fits, 0 without refinement (as the worse half's are).
+fn better_half(fits: &[FitMeasure], measure: fn(&[FitMeasure]) -> f32) -> f32 {
+    if fits.is_empty() { 0.0 } else { measure(fits) }
 }

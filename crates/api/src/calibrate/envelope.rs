@@ -3,6 +3,7 @@
 //! thresholds are then certified on cal/ behind the gate, and the test split is never looked at.
 
 use opde_data::bop::SplitDigest;
+use opde_eval::{Temperatures, log_sum_exp};
 use opde_model::{DataRef, Envelope};
 
 use super::cases::HeldOut;
@@ -22,6 +23,9 @@ pub struct EnvelopeShares {
     pub pitch: Option<f32>,
     /// The better-fitting half's surface residuals may be no larger.
     pub rms: Option<f32>,
+    /// The part's geometry (the evidence) must favour the end the network reads (nothing to
+    /// fit: on unless `ends=none`; a model without the evidence term gets no such gate).
+    pub ends: bool,
 }
 
 impl EnvelopeShares {
@@ -33,13 +37,15 @@ impl EnvelopeShares {
             best_half: None,
             pitch: None,
             rms: None,
+            ends: true,
         }
     }
 
     /// `Q` (the position and behind gates), or gates named with their shares:
-    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none`, a plain `Q` among
-    /// them for the position and behind gates not named (`0.99,best-half=0.97`); `none` for no
-    /// envelope (`Ok(None)`).
+    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none`, a
+    /// plain `Q` among them for the position and behind gates not named
+    /// (`0.99,best-half=0.97`); the ends gate is on unless `ends=none`; `none` for no envelope
+    /// (`Ok(None)`).
     pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
         if s == "none" {
             return Ok(None);
@@ -53,7 +59,7 @@ impl EnvelopeShares {
             v => share(v).map(Some),
         };
         let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
-        let (mut pitch, mut rms) = (None, None);
+        let (mut pitch, mut rms, mut ends) = (None, None, None);
         for part in s.split(',') {
             match part.split_once('=') {
                 Some(("position", v)) if position.is_none() => position = Some(share(v)?),
@@ -61,10 +67,17 @@ impl EnvelopeShares {
                 Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
                 Some(("pitch", v)) if pitch.is_none() => pitch = Some(optional(v)?),
                 Some(("rms", v)) if rms.is_none() => rms = Some(optional(v)?),
+                Some(("ends", v)) if ends.is_none() => {
+                    ends = Some(match v.trim() {
+                        "agree" => true,
+                        "none" => false,
+                        v => return Err(format!("expected ends=agree or ends=none, got {v:?}")),
+                    });
+                }
                 None if plain.is_none() => plain = Some(share(part)?),
                 _ => {
                     return Err(format!(
-                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none (each gate once), got {s:?}"
+                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none (each gate once), got {s:?}"
                     ));
                 }
             }
@@ -80,6 +93,7 @@ impl EnvelopeShares {
             best_half: best_half.flatten(),
             pitch: pitch.flatten(),
             rms: rms.flatten(),
+            ends: ends.unwrap_or(true),
         }))
     }
 }
@@ -92,8 +106,14 @@ impl EnvelopeShares {
 pub const PITCH_SLACK: f32 = 1.1;
 
 /// The envelope whose gates each cover their share of `cases` (the fitting split's scored
-/// cases).
-pub fn fit(cases: &[HeldOut], shares: EnvelopeShares, data: SplitDigest) -> Result<Envelope> {
+/// cases), the ends gate with the share it lets through under temperatures `t` (none when the
+/// cases hold no evidence).
+pub fn fit(
+    cases: &[HeldOut],
+    shares: EnvelopeShares,
+    t: &Temperatures,
+    data: SplitDigest,
+) -> Result<Envelope> {
     let all = [
         Some(shares.position),
         shares.behind,
@@ -127,6 +147,10 @@ pub fn fit(cases: &[HeldOut], shares: EnvelopeShares, data: SplitDigest) -> Resu
         pitch_quantile: shares.pitch,
         rms_mm: bound(shares.rms, |c| c.best_half_rms_mm),
         rms_quantile: shares.rms,
+        ends_agree_share: (shares.ends && cases.iter().all(|c| c.evidence.is_some())).then(|| {
+            let agree = cases.iter().filter(|c| ends_agree(c, t)).count();
+            agree as f32 / cases.len() as f32
+        }),
         data: DataRef::Digest(data),
     })
 }
@@ -145,9 +169,26 @@ pub fn quantile_of(mut values: Vec<f32>, q: f32) -> Option<f32> {
     Some(values[k - 1])
 }
 
-/// Whether a held-out case lies inside `e` (the gate's own comparisons).
-pub fn inside(c: &HeldOut, e: &Envelope) -> bool {
-    c.position_sd_mm <= e.position_sd_mm
+/// The evidence's log-odds for the end the calibrated distribution (temperatures `t`) makes
+/// likelier, as `Predictor::score` gates it; NaN without evidence.
+pub fn ends_margin_nats(c: &HeldOut, t: &Temperatures) -> f32 {
+    let Some(evidence) = &c.evidence else {
+        return f32::NAN;
+    };
+    let logits = t.apply(&c.case.logits, 2);
+    let per = logits.len() / 2;
+    let mass = |r: usize| log_sum_exp(logits[r * per..(r + 1) * per].iter().map(|&l| l as f64));
+    opde_model::ends_margin_nats(usize::from(mass(1) > mass(0)), evidence)
+}
+
+fn ends_agree(c: &HeldOut, t: &Temperatures) -> bool {
+    ends_margin_nats(c, t) >= 0.0
+}
+
+/// Whether a held-out case lies inside `e` (the gates' own comparisons) under temperatures `t`.
+pub fn inside(c: &HeldOut, e: &Envelope, t: &Temperatures) -> bool {
+    e.ends_agree_share.is_none_or(|_| ends_agree(c, t))
+        && c.position_sd_mm <= e.position_sd_mm
         && e.behind_share.is_none_or(|b| c.behind_share <= b)
         && e.best_half_behind_share
             .is_none_or(|b| c.best_half_behind_share <= b)
@@ -209,6 +250,7 @@ mod tests {
             best_half: Some(0.97),
             pitch: None,
             rms: None,
+            ends: true,
         };
         assert_eq!(
             parse("position=0.995,behind=none,best-half=0.97"),
@@ -227,6 +269,8 @@ mod tests {
             "position=0.9,position=0.8",
             "tilt=0.9",
             "best-half=x",
+            "0.9,ends=maybe",
+            "0.9,ends=agree,ends=none",
         ] {
             assert!(EnvelopeShares::parse(bad).is_err(), "{bad}");
         }
@@ -248,7 +292,9 @@ mod tests {
                 best_half: Some(0.9),
                 pitch: None,
                 rms: Some(1.0),
+                ends: true,
             },
+            &Temperatures::default(),
             digest(),
         )
         .expect("fits");
@@ -259,9 +305,12 @@ mod tests {
                 .is_some_and(|b| (b - 0.09).abs() < 1e-6)
         );
         assert_eq!((e.quantile, e.best_half_quantile), (0.99, Some(0.9)));
-        assert!(inside(&case(0.5, 0.9, 0.08), &e));
-        assert!(!inside(&case(0.5, 0.0, 0.095), &e));
-        assert!(!inside(&case(0.995, 0.0, 0.0), &e));
+        let t = Temperatures::default();
+        assert!(inside(&case(0.5, 0.9, 0.08), &e, &t));
+        assert!(!inside(&case(0.5, 0.0, 0.095), &e, &t));
+        assert!(!inside(&case(0.995, 0.0, 0.0), &e, &t));
+        // Cases without evidence get no ends gate.
+        assert_eq!(e.ends_agree_share, None);
         assert_eq!((e.pitch_mm, e.rms_mm), (None, Some(0.1)));
         let pitched = fit(
             &cases,
@@ -269,6 +318,7 @@ mod tests {
                 pitch: Some(1.0),
                 ..EnvelopeShares::both(0.9)
             },
+            &Temperatures::default(),
             digest(),
         )
         .expect("fits");
@@ -278,7 +328,13 @@ mod tests {
             sensor.map(|s| (s.pitch, s.rms)),
             Some((Some(0.995), Some(0.995)))
         );
-        let old = fit(&cases, EnvelopeShares::both(0.5), digest()).expect("fits");
+        let old = fit(
+            &cases,
+            EnvelopeShares::both(0.5),
+            &Temperatures::default(),
+            digest(),
+        )
+        .expect("fits");
         assert_eq!(
             (
                 old.behind_share,
@@ -287,5 +343,42 @@ mod tests {
             ),
             (Some(0.25), None, None)
         );
+    }
+
+    /// A case whose network makes end `likelier` the likelier (4 candidates, 2 per end) and
+    /// whose evidence favours `evidence_end` by 5 nats.
+    fn ended(likelier: usize, evidence_end: usize) -> HeldOut {
+        let mut logits = vec![0.0; 4];
+        logits[2 * likelier] = 3.0;
+        let mut evidence = vec![-5.0; 4];
+        evidence[2 * evidence_end] = 0.0;
+        evidence[2 * evidence_end + 1] = 0.0;
+        HeldOut {
+            evidence: Some(evidence),
+            case: CalibrationCase::new(logits, 0).expect("case"),
+            ..case(0.01, 0.0, 0.0)
+        }
+    }
+
+    #[test]
+    fn the_ends_gate_lets_through_the_cases_where_network_and_evidence_agree_on_the_end() {
+        let t = Temperatures::default();
+        assert!(ends_margin_nats(&ended(0, 0), &t) > 4.0);
+        assert!(ends_margin_nats(&ended(1, 0), &t) < -4.0);
+        assert!(ends_margin_nats(&case(0.01, 0.0, 0.0), &t).is_nan());
+        let cases = [ended(0, 0), ended(1, 1), ended(1, 1), ended(1, 0)];
+        let shares = EnvelopeShares::both(1.0);
+        assert!(shares.ends, "on unless ends=none");
+        let e = fit(&cases, shares, &t, digest()).expect("fits");
+        assert_eq!(e.ends_agree_share, Some(0.75));
+        let verdicts: Vec<bool> = cases.iter().map(|c| inside(c, &e, &t)).collect();
+        assert_eq!(verdicts, [true, true, true, false]);
+        let off = EnvelopeShares::parse("1.0,ends=none")
+            .expect("parses")
+            .expect("an envelope");
+        assert!(!off.ends);
+        let e = fit(&cases, off, &t, digest()).expect("fits");
+        assert_eq!(e.ends_agree_share, None);
+        assert!(cases.iter().all(|c| inside(c, &e, &t)));
     }
 }

@@ -388,13 +388,19 @@ pub fn calibrate(
     let envelope = match (s.envelope, &cal_digest) {
         (Some(q), Some(_)) if meta.config.refine_axis => {
             let fitted = match &fit_cases {
-                Some(c) => envelope::fit(c, q, ds.split_digest(&s.split)?)?,
+                Some(c) => envelope::fit(c, q, &temps, ds.split_digest(&s.split)?)?,
                 None => envelope::fit(
                     &cases::held_out(&model, &ds, obj_id, &s.split, s, progress)?,
                     q,
+                    &temps,
                     ds.split_digest(&s.split)?,
                 )?,
             };
+            if q.ends && fitted.ends_agree_share.is_none() {
+                warnings.push(
+                    "no ends gate: the model scores without the geometric evidence, which the gate compares the network's end with".into(),
+                );
+            }
             run.envelope = Some(fitted.clone());
             Some(fitted)
         }
@@ -410,9 +416,22 @@ pub fn calibrate(
     let (rel_cases, rel_split) = match &cal_digest {
         Some(digest) => {
             let mut cases = cases::held_out(&model, &ds, obj_id, &s.cal_split, s, progress)?;
+            if cases.is_empty() {
+                return Err(ApiError::Settings(format!(
+                    "{}: no usable instance in split {:?} to certify on",
+                    s.data.display(),
+                    s.cal_split
+                )));
+            }
             if let Some(e) = &envelope {
                 // Gated cases are never decided: certified on the cases the gate lets through.
-                cases.retain(|c| envelope::inside(c, e));
+                cases.retain(|c| envelope::inside(c, e, &temps));
+                if cases.is_empty() {
+                    warnings.push(format!(
+                        "every case of {:?} lies outside the envelope: nothing is certified (the model decides nothing)",
+                        s.cal_split
+                    ));
+                }
             }
             let mut table = thresholds::certify_rules(
                 s,

@@ -11,7 +11,7 @@ use opde_geom::{Bin, CandidateGrid};
 use opde_model::{Certification, CertifiedRule, DataRef, not_certified_reason};
 
 use super::{CalibrateSettings, HALVES, HeldOut};
-use crate::error::{ApiError, Result};
+use crate::error::Result;
 
 /// Cases per scene among the scenes the cases came from (with a limit, not every scene of the
 /// split gave cases).
@@ -130,7 +130,8 @@ impl CertificationTable {
     }
 }
 
-/// Each rule's certificate on `cases` (cal); a rule that merges bins first gets its own
+/// Each rule's certificate on `cases` (cal, behind the envelope's gates: none certifies
+/// nothing); a rule that merges bins first gets its own
 /// revolution temperature, fitted on `fit` (the fitting split's cases; none with kept
 /// temperatures), and is certified with it.
 pub(super) fn certify_rules(
@@ -142,13 +143,6 @@ pub(super) fn certify_rules(
     fit: Option<&[HeldOut]>,
     digest: &SplitDigest,
 ) -> Result<CertificationTable> {
-    if cases.is_empty() {
-        return Err(ApiError::Settings(format!(
-            "{}: no usable instance in split {:?} to certify on",
-            s.data.display(),
-            s.cal_split
-        )));
-    }
     let cal = calibrated(grid, cases, |_| *t)?;
     let fitted: Vec<(PoseDistribution, Bin)> = match fit {
         Some(f) => calibrated(grid, f, |_| *t)?
@@ -174,7 +168,7 @@ pub(super) fn certify_rules(
             .iter()
             .filter(|c| c.confidence >= target as f32)
             .count() as f64
-            / plain.len() as f64;
+            / plain.len().max(1) as f64;
         rules.push(CertifiedRule {
             rule: policy.label(),
             window_deg: policy.window_deg(),

@@ -35,7 +35,7 @@ pub use draw::{DrawScene, Shift, draw_initial};
 pub use judge::{PoseGap, decoy_decision_is_right};
 
 use crate::error::{ApiError, Result};
-use crate::evaluate::EvalSettings;
+use crate::evaluate::{EvalSettings, Wrong, dump_wrong};
 use crate::model::Model;
 
 /// The suite's settings: the split and rules as `opde eval` takes them, and the conditions.
@@ -186,12 +186,15 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,{head}")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,{head}")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
         None => None,
     };
+    if let Some(dir) = &e.dump_wrong {
+        std::fs::create_dir_all(dir).map_err(|err| ApiError::write(dir, err))?;
+    }
     let mut rows = Vec::new();
     let mut done = 0;
     for shift in &s.shifts {
@@ -278,10 +281,28 @@ pub fn run_shifts(
                             .collect()
                     } else {
                         let truth = case.truth(&p.halves, &grid, &frame);
-                        outcomes
+                        let verdicts: Vec<Option<bool>> = outcomes
                             .iter()
                             .map(|o| o.is_correct(truth, grid.revolutions()))
-                            .collect()
+                            .collect();
+                        if let Some(dir) = &e.dump_wrong {
+                            for ((rule, outcome), _) in rules
+                                .iter()
+                                .zip(&outcomes)
+                                .zip(&verdicts)
+                                .filter(|(_, v)| **v == Some(false))
+                            {
+                                let rule = format!("{}-{}", shift.name(), rule.label());
+                                let wrong = Wrong {
+                                    case: &case,
+                                    truth,
+                                    rule: &rule,
+                                    outcome,
+                                };
+                                dump_wrong(dir, predictor, cloud.cloud(), &p, &wrong)?;
+                            }
+                        }
+                        verdicts
                     };
                     let row = format!(
                         "{row},1,,{init_error:.3},{}",
@@ -368,6 +389,7 @@ fn measures(
     let d = &p.distribution;
     let likelier = usize::from(d.reflection_mass(1) > d.reflection_mass(0));
     let fitted = p.halves.cam_from_sym[likelier];
+    let ends_margin = p.ends_margin_nats.unwrap_or(f32::NAN);
     let (gap_mm, along_mm, gap_deg) =
         judge::nearest_part(&fitted, parts, frame).map_or((f32::NAN, f32::NAN, f32::NAN), |part| {
             let g = PoseGap::between(&fitted, &part);
@@ -389,7 +411,7 @@ fn measures(
         .collect::<Vec<_>>()
         .join(",");
     format!(
-        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{v}",
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{ends_margin:.1},{v}",
         p.points_in_crop,
         p.fits.len(),
         fold(|f| f.shift_mm),
