@@ -126,7 +126,7 @@ impl EvidenceTerm {
 /// geometry favours that end too; NaN for a grid that is not two halves, a NaN score, or both
 /// halves impossible.
 ///
-/// The envelope's ends gate (`Envelope::ends_agree`) refuses a distribution whose likelier end
+/// The envelope's ends gate (`Envelope::ends_agree_share`, [`ends_gate`]) refuses a distribution whose likelier end
 /// the evidence does not favour: the network read the end from something the mesh does not
 /// explain (a block of clutter or a neighbour against the part's plain end, taken for its cue).
 pub fn ends_margin_nats(likelier: usize, evidence: &[f32]) -> f32 {
@@ -137,6 +137,16 @@ pub fn ends_margin_nats(likelier: usize, evidence: &[f32]) -> f32 {
     let half = |r: usize| log_sum_exp(evidence[r * per..(r + 1) * per].iter().map(|&e| e as f64));
     // Both halves −∞ (nothing explained either way) give NaN: no evidence for the end.
     (half(likelier) - half(1 - likelier)) as f32
+}
+
+/// The ends gate on a margin (`ends_margin_nats`): the evidence must not favour the other end;
+/// a NaN margin (no evidence either way) is outside too.
+pub fn ends_gate(margin_nats: f32) -> Result<(), ModelError> {
+    if margin_nats >= 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::EndsDisagree { margin_nats })
+    }
 }
 
 /// Where a model's cost table came from when it loaded.

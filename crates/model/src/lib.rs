@@ -24,10 +24,13 @@ pub use checkpoint::{Calibration, ModelMeta, check_object, load_model, save_mode
 pub use config::{EncoderKind, ModelConfig};
 pub use device::{Device, device_by_name};
 pub use error::ModelError;
-pub use evidence::{EvidenceTerm, GeometricEvidence, PART_FILE, TableSource, ends_margin_nats};
+pub use evidence::{
+    EvidenceTerm, GeometricEvidence, PART_FILE, TableSource, ends_gate, ends_margin_nats,
+};
 pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, prepare_for};
 pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
 pub use refinement::{
     AxisRefiner, BodyProfile, FitMeasure, best_half_behind_share, best_half_rms_mm, gate,
+    worse_half,
 };

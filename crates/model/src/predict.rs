@@ -338,9 +338,7 @@ impl Predictor {
             .is_some_and(|e| e.ends_agree_share.is_some());
         if gates_ends {
             match ends_margin {
-                // NaN (no evidence either way) is outside too.
-                Some(m) if m >= 0.0 => {}
-                Some(margin_nats) => return Err(ModelError::EndsDisagree { margin_nats }),
+                Some(margin_nats) => crate::ends_gate(margin_nats)?,
                 None => {
                     return Err(ModelError::DamagedModel(
                         "the certificate's envelope gates the ends by the geometric evidence, which this model does not score with: calibrate it again (`opde calibrate`)".into(),

@@ -197,8 +197,10 @@ fn least(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
     fold_keeping_nan(measures, f, f32::INFINITY, f32::min)
 }
 
-/// The largest of the fits' measure `f`: NaN when any is NaN, 0 without fits.
-fn most(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
+/// The worse-fitting half's measure `f` (the largest of the fits'): NaN when any is NaN
+/// (`f32::max` would drop it), 0 without fits. The envelope's gates and the cases it is fitted
+/// on both take it.
+pub fn worse_half(measures: &[FitMeasure], f: fn(&FitMeasure) -> f32) -> f32 {
     fold_keeping_nan(measures, f, 0.0, f32::max)
 }
 
@@ -221,7 +223,7 @@ fn fold_keeping_nan(
 /// outside (`within` is false for it), and so is an infinite one.
 pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
     // A NaN anywhere makes the worst NaN, which is outside.
-    let position_sd_mm = most(measures, |m| m.position_sd_mm);
+    let position_sd_mm = worse_half(measures, |m| m.position_sd_mm);
     let within = |x: f32, limit: f32| x.is_finite() && x <= limit;
     if !within(position_sd_mm, e.position_sd_mm) {
         return Err(RefineError::Unpinned {
@@ -230,7 +232,7 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         });
     }
     if let Some(limit) = e.behind_share {
-        let share = most(measures, |m| m.behind_share);
+        let share = worse_half(measures, |m| m.behind_share);
         if !within(share, limit) {
             return Err(RefineError::NotThere { share, limit });
         }
@@ -242,7 +244,7 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
         }
     }
     if let Some(limit_mm) = e.pitch_mm {
-        let pitch_mm = most(measures, |m| m.pitch_mm);
+        let pitch_mm = worse_half(measures, |m| m.pitch_mm);
         if !within(pitch_mm, limit_mm) {
             return Err(RefineError::Coarser { pitch_mm, limit_mm });
         }

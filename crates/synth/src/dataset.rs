@@ -399,7 +399,7 @@ impl<'a> Parts<'a> {
         let mut s = make_scene(&recipe, scene, &mut rng)?;
         let t = Instant::now();
         write_scene(
-            &BopDataset::new(out).scene_dir(split, scene),
+            &scene_dir(out, cfg, scene),
             &s,
             &cfg.camera,
             DEPTH_SCALE,

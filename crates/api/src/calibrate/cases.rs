@@ -88,13 +88,13 @@ pub(super) fn held_out(
                 cases.push(HeldOut {
                     scene: case.scene_id,
                     points: x.points_in_crop,
-                    position_sd_mm: x.fits.iter().map(|f| f.position_sd_mm).fold(0.0, f32::max),
-                    behind_share: x.fits.iter().map(|f| f.behind_share).fold(0.0, f32::max),
+                    position_sd_mm: opde_model::worse_half(&x.fits, |f| f.position_sd_mm),
+                    behind_share: opde_model::worse_half(&x.fits, |f| f.behind_share),
                     best_half_behind_share: better_half(
                         &x.fits,
                         opde_model::best_half_behind_share,
                     ),
-                    pitch_mm: x.fits.iter().map(|f| f.pitch_mm).fold(0.0, f32::max),
+                    pitch_mm: opde_model::worse_half(&x.fits, |f| f.pitch_mm),
                     best_half_rms_mm: better_half(&x.fits, opde_model::best_half_rms_mm),
                     network,
                     evidence,
@@ -111,7 +111,7 @@ pub(super) fn held_out(
     Ok(cases)
 }
 
-/// A better-half measure of a case's fits, 0 without refinement (as the worse half's are).
+/// A better-half measure of a case's fits, 0 without refinement (as `worse_half` gives).
 fn better_half(fits: &[FitMeasure], measure: fn(&[FitMeasure]) -> f32) -> f32 {
     if fits.is_empty() { 0.0 } else { measure(fits) }
 }

@@ -182,7 +182,7 @@ pub fn ends_margin_nats(c: &HeldOut, t: &Temperatures) -> f32 {
 }
 
 fn ends_agree(c: &HeldOut, t: &Temperatures) -> bool {
-    ends_margin_nats(c, t) >= 0.0
+    opde_model::ends_gate(ends_margin_nats(c, t)).is_ok()
 }
 
 /// Whether a held-out case lies inside `e` (the gates' own comparisons) under temperatures `t`.
