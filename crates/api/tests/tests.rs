@@ -4,6 +4,7 @@ mod demo;
 mod ends_gate;
 mod grid;
 mod onboard;
+mod revolution_gate;
 mod scene;
 mod shift;
 mod shift_suite;

@@ -599,8 +599,9 @@ pub struct CalibrateArgs {
     /// rays through the fitted part see behind it), and certifies the thresholds behind them;
     /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none` chooses each gate's share
     /// apart (a plain Q among them for position and behind); the ends gate (the part's geometry
-    /// must favour the end the network reads) is on unless `ends=none`; `none`
-    /// for no gate (docs/robustness.md).
+    /// must favour the end the network reads) is on unless `ends=none`, and the revolution
+    /// gate (a decided window must hold the revolution the part's geometry reads) unless
+    /// `revolution=none`; `none` for no gate (docs/robustness.md).
     #[arg(long, default_value = "0.97", value_parser = parse_envelope)]
     pub envelope: EnvelopeShare,
     /// Print the fit and the tables, but leave model.json as it is.
@@ -793,7 +794,7 @@ pub struct ServeArgs {
     pub read_timeout_s: f64,
 }
 
-/// `--envelope Q|position=Q,behind=Q|none,…,ends=agree|none`.
+/// `--envelope Q|position=Q,behind=Q|none,…,ends=agree|none,revolution=agree|none`.
 #[derive(Debug, Clone, Copy)]
 pub struct EnvelopeShare(pub Option<EnvelopeShares>);
 

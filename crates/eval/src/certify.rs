@@ -45,13 +45,26 @@ pub struct ScoredCase {
 }
 
 /// A case of `policy`: the confidence it compares with τ, and whether the decision it makes
-/// when that confidence suffices is right about `truth`.
+/// when that confidence suffices is right about `truth`. A decision `d`'s revolution check
+/// refuses never decides (confidence 0).
 pub fn score_case(
     policy: &Policy,
     d: &PoseDistribution,
     truth: Bin,
 ) -> Result<ScoredCase, EvalError> {
-    let outcome = policy.with_tau(f32::MIN_POSITIVE).decide(d)?;
+    let outcome = policy.with_tau(f32::MIN_POSITIVE).decide_unchecked(d)?;
+    // A decision the revolution check refuses is refused at every τ (the best window does not
+    // depend on τ): it never decides.
+    let g = d.grid();
+    if d.revolution_check()
+        .and_then(|c| c.refusal(&outcome, g.step_deg(), g.revolutions()))
+        .is_some()
+    {
+        return Ok(ScoredCase {
+            confidence: 0.0,
+            correct: false,
+        });
+    }
     Ok(ScoredCase {
         confidence: outcome.confidence(),
         // A mass below the smallest τ never decides: as if wrong.

@@ -5,12 +5,16 @@ use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
 
 use crate::EvalError;
+use crate::revolution_check::RevolutionCheck;
 
 /// Probabilities summing to 1 over a `CandidateGrid`, index `r·B + a`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PoseDistribution {
     grid: CandidateGrid,
     probs: Vec<f32>,
+    /// The second reading a windowed decision must agree with (`None`: decisions unchecked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    revolution_check: Option<RevolutionCheck>,
 }
 
 /// Circular statistics of one reflection half.
@@ -81,7 +85,11 @@ impl PoseDistribution {
             return Err(EvalError::NotNormalised { sum: sum as f32 });
         }
         let probs = probs.iter().map(|&p| (p as f64 / sum) as f32).collect();
-        Ok(Self { grid, probs })
+        Ok(Self {
+            grid,
+            probs,
+            revolution_check: None,
+        })
     }
 
     /// The softmax of logits over the whole grid.
@@ -96,6 +104,7 @@ impl PoseDistribution {
         Ok(Self {
             grid,
             probs: exps.iter().map(|e| (e / sum) as f32).collect(),
+            revolution_check: None,
         })
     }
 
@@ -136,7 +145,20 @@ impl PoseDistribution {
         Self {
             grid: self.grid,
             probs,
+            revolution_check: self.revolution_check,
         }
+    }
+
+    /// The same distribution, its windowed decisions checked against `check`
+    /// ([`RevolutionCheck::refusal`]).
+    pub fn with_revolution_check(mut self, check: RevolutionCheck) -> Self {
+        self.revolution_check = Some(check);
+        self
+    }
+
+    /// The check its windowed decisions must pass, if any.
+    pub fn revolution_check(&self) -> Option<&RevolutionCheck> {
+        self.revolution_check.as_ref()
     }
 
     /// All probabilities, index `r·B + a`.

@@ -11,6 +11,7 @@ mod metrics;
 mod plot;
 mod policy;
 mod reliability;
+mod revolution_check;
 mod rules;
 
 pub use calibration::{
@@ -31,4 +32,5 @@ pub use reliability::{
     RELIABILITY_BINS, ReliabilityBin, ReliabilityPanel, expected_calibration_error,
     plot_reliability, reliability,
 };
+pub use revolution_check::RevolutionCheck;
 pub use rules::{Rule, Threshold};

@@ -324,7 +324,18 @@ impl Policy {
         Ok(())
     }
 
+    /// The policy's outcome on `d`; a windowed decision that `d`'s revolution check refuses
+    /// ([`PoseDistribution::with_revolution_check`]) comes out uncertain with the check's reason.
     pub fn decide(&self, d: &PoseDistribution) -> Result<Outcome, EvalError> {
+        let outcome = self.decide_unchecked(d)?;
+        Ok(match d.revolution_check() {
+            Some(check) => check.apply(outcome, d.grid().step_deg(), d.grid().revolutions()),
+            None => outcome,
+        })
+    }
+
+    /// The policy's outcome on `d`'s masses alone, its revolution check not applied.
+    pub fn decide_unchecked(&self, d: &PoseDistribution) -> Result<Outcome, EvalError> {
         let revolutions = d.grid().revolutions();
         self.validate(revolutions)?;
         Ok(match *self {

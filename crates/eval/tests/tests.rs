@@ -5,5 +5,6 @@ mod ends_alike;
 mod fold_temperature;
 mod plot;
 mod policies;
+mod revolution_check;
 mod rules;
 mod task_rule;

@@ -128,6 +128,13 @@ pub struct Envelope {
     /// split's scored cases it let through. `None`: not gated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ends_agree_share: Option<f32>,
+    /// The revolution gate, when set: a windowed decision's window must hold the revolution the
+    /// geometric evidence reads best (`opde_eval::RevolutionCheck`), as the network and the
+    /// part's mesh agree in the decisions certified. Nothing is fitted; the value is the share
+    /// of the fitting split's scored cases whose best 15° window holds the evidence's peak.
+    /// `None`: not gated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revolution_agree_share: Option<f32>,
     /// The share of the fitting split's scored cases within each bound (the position bound's
     /// alone when `behind_quantile` is set).
     pub quantile: f32,
@@ -185,6 +192,12 @@ impl Envelope {
                 q,
             ));
         }
+        if let Some(q) = self.revolution_agree_share {
+            clauses.push((
+                "a decided window holds the revolution the part's geometry reads".to_string(),
+                q,
+            ));
+        }
         let pct = |q: f32| {
             let s = format!("{:.1}", q * 100.0);
             s.strip_suffix(".0").map_or(s.clone(), str::to_string)
@@ -208,13 +221,14 @@ impl Envelope {
     }
 
     /// Every bound with its share, for validation.
-    fn bounds(&self) -> [(Option<f32>, Option<f32>); 5] {
+    fn bounds(&self) -> [(Option<f32>, Option<f32>); 6] {
         [
             (self.behind_share, self.behind_quantile),
             (self.best_half_behind_share, self.best_half_quantile),
             (self.pitch_mm, self.pitch_quantile),
             (self.rms_mm, self.rms_quantile),
             (None, self.ends_agree_share),
+            (None, self.revolution_agree_share),
         ]
     }
 }
@@ -236,7 +250,7 @@ impl Certification {
             let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
             let positive_share = |q: f32| share(q) && q > 0.0;
             let positive = |x: f32| x.is_finite() && x > 0.0;
-            let [behind, best_half, pitch, rms, _] = e.bounds();
+            let [behind, best_half, pitch, rms, _, _] = e.bounds();
             let shares_ok = e.bounds().iter().all(|(_, q)| q.is_none_or(positive_share));
             if !(spread
                 && behind.0.is_none_or(share)

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use burn::prelude::*;
-use opde_eval::{PoseDistribution, Temperatures};
+use opde_eval::{PoseDistribution, RevolutionCheck, Temperatures};
 use opde_geom::nalgebra::Point3;
 use opde_geom::refine::AxisHalves;
 use opde_geom::{CandidateGrid, CropSource, Pose, SymmetryFrame};
@@ -316,7 +316,9 @@ impl Predictor {
 
     /// Scores a prepared input (the whole grid), with the model's calibrated temperatures.
     /// A model whose envelope gates the ends refuses a distribution whose likelier end the
-    /// evidence does not favour ([`ModelError::EndsDisagree`]).
+    /// evidence does not favour ([`ModelError::EndsDisagree`]); one whose envelope gates the
+    /// revolution checks the distribution's windowed decisions against the evidence's peaks
+    /// ([`PoseDistribution::with_revolution_check`]).
     pub fn score(&self, x: &PreparedInput) -> Result<Prediction, ModelError> {
         let (network, evidence, times) = self.scores(x)?;
         let mut logits = self.combined(network, evidence.as_deref());
@@ -324,27 +326,34 @@ impl Predictor {
         if t != Temperatures::default() {
             logits = t.apply(&logits, 2);
         }
-        let distribution = PoseDistribution::from_logits(self.grid, &logits)
+        let mut distribution = PoseDistribution::from_logits(self.grid, &logits)
             .map_err(|e| ModelError::Numerics(e.to_string()))?;
         let likelier =
             usize::from(distribution.reflection_mass(1) > distribution.reflection_mass(0));
         let ends_margin = evidence
             .as_deref()
             .map(|e| crate::ends_margin_nats(likelier, e));
-        let gates_ends = self
-            .refiner
-            .as_ref()
-            .and_then(|r| r.envelope.as_ref())
-            .is_some_and(|e| e.ends_agree_share.is_some());
+        let envelope = self.refiner.as_ref().and_then(|r| r.envelope.as_ref());
+        let gates_ends = envelope.is_some_and(|e| e.ends_agree_share.is_some());
+        let gates_revolution = envelope.is_some_and(|e| e.revolution_agree_share.is_some());
+        let no_evidence = |gate: &str| {
+            ModelError::DamagedModel(format!(
+                "the certificate's envelope gates the {gate} by the geometric evidence, which this model does not score with: calibrate it again (`opde calibrate`)"
+            ))
+        };
         if gates_ends {
-            match ends_margin {
-                Some(margin_nats) => crate::ends_gate(margin_nats)?,
-                None => {
-                    return Err(ModelError::DamagedModel(
-                        "the certificate's envelope gates the ends by the geometric evidence, which this model does not score with: calibrate it again (`opde calibrate`)".into(),
-                    ));
-                }
-            }
+            crate::ends_gate(ends_margin.ok_or_else(|| no_evidence("ends"))?)?;
+        }
+        if gates_revolution {
+            let e = evidence
+                .as_deref()
+                .ok_or_else(|| no_evidence("revolution"))?;
+            let check = RevolutionCheck::from_scores(e).ok_or_else(|| {
+                ModelError::InputMismatch(
+                    "the evidence does not score two reflection halves".into(),
+                )
+            })?;
+            distribution = distribution.with_revolution_check(check);
         }
         Ok(Prediction {
             distribution,

@@ -29,6 +29,7 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
         rms_mm: None,
         rms_quantile: None,
         ends_agree_share: None,
+        revolution_agree_share: None,
         data: DataRef::Digest(SplitDigest {
             dataset: "d".into(),
             split: "val".into(),
@@ -280,10 +281,17 @@ fn a_damaged_envelope_makes_the_certification_invalid() {
     for share in [0.0, 1.5, f32::NAN] {
         let mut e = envelope(0.03, None);
         e.ends_agree_share = Some(share);
-        c.envelope = Some(e);
+        c.envelope = Some(e.clone());
         assert!(
             c.invalid().is_some_and(|w| w.contains("envelope")),
             "{share}"
+        );
+        e.ends_agree_share = None;
+        e.revolution_agree_share = Some(share);
+        c.envelope = Some(e);
+        assert!(
+            c.invalid().is_some_and(|w| w.contains("envelope")),
+            "revolution {share}"
         );
     }
 }
@@ -467,4 +475,24 @@ fn an_envelope_with_the_ends_gate_says_so_and_one_without_reads_as_before() {
     assert!(!without.contains("ends_agree_share"));
     let read: Envelope = serde_json::from_str(&without).unwrap();
     assert_eq!(read.ends_agree_share, None);
+}
+
+#[test]
+fn an_envelope_with_the_revolution_gate_says_so_and_one_without_reads_as_before() {
+    let mut e = envelope(0.05, Some(0.04));
+    assert!(!e.describe().contains("revolution"));
+    e.revolution_agree_share = Some(0.412);
+    let words = e.describe();
+    assert!(
+        words.contains("a decided window holds the revolution the part's geometry reads"),
+        "{words}"
+    );
+    assert!(words.contains("41.2 %"), "{words}");
+    let json = serde_json::to_string(&e).unwrap();
+    assert!(json.contains("revolution_agree_share"));
+    let read: Envelope = serde_json::from_str(&json).unwrap();
+    assert_eq!(read, e);
+    let without = serde_json::to_string(&envelope(0.05, Some(0.04))).unwrap();
+    let read: Envelope = serde_json::from_str(&without).unwrap();
+    assert_eq!(read.revolution_agree_share, None);
 }

@@ -3,7 +3,8 @@
 //! thresholds are then certified on cal/ behind the gate, and the test split is never looked at.
 
 use opde_data::bop::SplitDigest;
-use opde_eval::{Temperatures, log_sum_exp};
+use opde_eval::{Policy, PoseDistribution, RevolutionCheck, Temperatures, log_sum_exp};
+use opde_geom::CandidateGrid;
 use opde_model::{DataRef, Envelope};
 
 use super::cases::HeldOut;
@@ -26,6 +27,10 @@ pub struct EnvelopeShares {
     /// The part's geometry (the evidence) must favour the end the network reads (nothing to
     /// fit: on unless `ends=none`; a model without the evidence term gets no such gate).
     pub ends: bool,
+    /// A windowed decision's window must hold the revolution the evidence reads best (nothing
+    /// to fit: on unless `revolution=none`; a model without the evidence term gets no such
+    /// gate).
+    pub revolution: bool,
 }
 
 impl EnvelopeShares {
@@ -38,14 +43,15 @@ impl EnvelopeShares {
             pitch: None,
             rms: None,
             ends: true,
+            revolution: true,
         }
     }
 
     /// `Q` (the position and behind gates), or gates named with their shares:
-    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none`, a
-    /// plain `Q` among them for the position and behind gates not named
-    /// (`0.99,best-half=0.97`); the ends gate is on unless `ends=none`; `none` for no envelope
-    /// (`Ok(None)`).
+    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,
+    /// revolution=agree|none`, a plain `Q` among them for the position and behind gates not
+    /// named (`0.99,best-half=0.97`); the ends and revolution gates are on unless `=none`;
+    /// `none` for no envelope (`Ok(None)`).
     pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
         if s == "none" {
             return Ok(None);
@@ -59,7 +65,12 @@ impl EnvelopeShares {
             v => share(v).map(Some),
         };
         let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
-        let (mut pitch, mut rms, mut ends) = (None, None, None);
+        let (mut pitch, mut rms, mut ends, mut revolution) = (None, None, None, None);
+        let agree = |gate: &str, v: &str| match v.trim() {
+            "agree" => Ok(true),
+            "none" => Ok(false),
+            v => Err(format!("expected {gate}=agree or {gate}=none, got {v:?}")),
+        };
         for part in s.split(',') {
             match part.split_once('=') {
                 Some(("position", v)) if position.is_none() => position = Some(share(v)?),
@@ -67,17 +78,14 @@ impl EnvelopeShares {
                 Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
                 Some(("pitch", v)) if pitch.is_none() => pitch = Some(optional(v)?),
                 Some(("rms", v)) if rms.is_none() => rms = Some(optional(v)?),
-                Some(("ends", v)) if ends.is_none() => {
-                    ends = Some(match v.trim() {
-                        "agree" => true,
-                        "none" => false,
-                        v => return Err(format!("expected ends=agree or ends=none, got {v:?}")),
-                    });
+                Some(("ends", v)) if ends.is_none() => ends = Some(agree("ends", v)?),
+                Some(("revolution", v)) if revolution.is_none() => {
+                    revolution = Some(agree("revolution", v)?);
                 }
                 None if plain.is_none() => plain = Some(share(part)?),
                 _ => {
                     return Err(format!(
-                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none (each gate once), got {s:?}"
+                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,revolution=agree|none (each gate once), got {s:?}"
                     ));
                 }
             }
@@ -94,6 +102,7 @@ impl EnvelopeShares {
             pitch: pitch.flatten(),
             rms: rms.flatten(),
             ends: ends.unwrap_or(true),
+            revolution: revolution.unwrap_or(true),
         }))
     }
 }
@@ -106,12 +115,14 @@ impl EnvelopeShares {
 pub const PITCH_SLACK: f32 = 1.1;
 
 /// The envelope whose gates each cover their share of `cases` (the fitting split's scored
-/// cases), the ends gate with the share it lets through under temperatures `t` (none when the
-/// cases hold no evidence).
+/// cases), the ends gate with the share it lets through under temperatures `t` and the
+/// revolution gate with the share of cases whose best 15° window on `grid` holds the evidence's
+/// peak (none when the cases hold no evidence).
 pub fn fit(
     cases: &[HeldOut],
     shares: EnvelopeShares,
     t: &Temperatures,
+    grid: &CandidateGrid,
     data: SplitDigest,
 ) -> Result<Envelope> {
     let all = [
@@ -136,6 +147,20 @@ pub fn fit(
         q.and_then(|q| quantile_of(cases.iter().map(of).collect(), q))
     };
     let apart = |q: Option<f32>| q.filter(|&q| q != shares.position);
+    let with_evidence = cases.iter().all(|c| c.evidence.is_some());
+    let share_of = |agrees: &dyn Fn(&HeldOut) -> bool| {
+        cases.iter().filter(|c| agrees(c)).count() as f32 / cases.len() as f32
+    };
+    let revolution_agree_share = match shares.revolution && with_evidence {
+        true => {
+            let mut agree = 0;
+            for c in cases {
+                agree += usize::from(revolution_agrees(c, t, grid)?);
+            }
+            Some(agree as f32 / cases.len() as f32)
+        }
+        false => None,
+    };
     Ok(Envelope {
         position_sd_mm,
         behind_share: bound(shares.behind, |c| c.behind_share),
@@ -147,10 +172,8 @@ pub fn fit(
         pitch_quantile: shares.pitch,
         rms_mm: bound(shares.rms, |c| c.best_half_rms_mm),
         rms_quantile: shares.rms,
-        ends_agree_share: (shares.ends && cases.iter().all(|c| c.evidence.is_some())).then(|| {
-            let agree = cases.iter().filter(|c| ends_agree(c, t)).count();
-            agree as f32 / cases.len() as f32
-        }),
+        ends_agree_share: (shares.ends && with_evidence).then(|| share_of(&|c| ends_agree(c, t))),
+        revolution_agree_share,
         data: DataRef::Digest(data),
     })
 }
@@ -185,6 +208,21 @@ fn ends_agree(c: &HeldOut, t: &Temperatures) -> bool {
     opde_model::ends_gate(ends_margin_nats(c, t)).is_ok()
 }
 
+/// Whether the case's best 15° window (the default pose rule's, under temperatures `t`) holds
+/// the revolution its evidence reads best; false without evidence.
+fn revolution_agrees(c: &HeldOut, t: &Temperatures, grid: &CandidateGrid) -> Result<bool> {
+    let Some(check) = c.evidence.as_deref().and_then(RevolutionCheck::from_scores) else {
+        return Ok(false);
+    };
+    let d = PoseDistribution::from_logits(*grid, &t.apply(&c.case.logits, 2))?;
+    let best = Policy::pose()
+        .with_tau(f32::MIN_POSITIVE)
+        .decide_unchecked(&d)?;
+    Ok(check
+        .refusal(&best, grid.step_deg(), grid.revolutions())
+        .is_none())
+}
+
 /// Whether a held-out case lies inside `e` (the gates' own comparisons) under temperatures `t`.
 pub fn inside(c: &HeldOut, e: &Envelope, t: &Temperatures) -> bool {
     e.ends_agree_share.is_none_or(|_| ends_agree(c, t))
@@ -214,6 +252,11 @@ mod tests {
             evidence: None,
             case: CalibrationCase::new(vec![0.0; 4], 0).expect("case"),
         }
+    }
+
+    /// The 4-candidate grid the hand-made cases score (2 revolutions, 180° apart, per end).
+    fn small_grid() -> opde_geom::CandidateGrid {
+        opde_geom::CandidateGrid::new(180.0).expect("a grid")
     }
 
     fn digest() -> SplitDigest {
@@ -251,6 +294,7 @@ mod tests {
             pitch: None,
             rms: None,
             ends: true,
+            revolution: true,
         };
         assert_eq!(
             parse("position=0.995,behind=none,best-half=0.97"),
@@ -271,6 +315,8 @@ mod tests {
             "best-half=x",
             "0.9,ends=maybe",
             "0.9,ends=agree,ends=none",
+            "0.9,revolution=maybe",
+            "0.9,revolution=none,revolution=agree",
         ] {
             assert!(EnvelopeShares::parse(bad).is_err(), "{bad}");
         }
@@ -293,8 +339,10 @@ mod tests {
                 pitch: None,
                 rms: Some(1.0),
                 ends: true,
+                revolution: true,
             },
             &Temperatures::default(),
+            &small_grid(),
             digest(),
         )
         .expect("fits");
@@ -319,6 +367,7 @@ mod tests {
                 ..EnvelopeShares::both(0.9)
             },
             &Temperatures::default(),
+            &small_grid(),
             digest(),
         )
         .expect("fits");
@@ -332,6 +381,7 @@ mod tests {
             &cases,
             EnvelopeShares::both(0.5),
             &Temperatures::default(),
+            &small_grid(),
             digest(),
         )
         .expect("fits");
@@ -369,7 +419,7 @@ mod tests {
         let cases = [ended(0, 0), ended(1, 1), ended(1, 1), ended(1, 0)];
         let shares = EnvelopeShares::both(1.0);
         assert!(shares.ends, "on unless ends=none");
-        let e = fit(&cases, shares, &t, digest()).expect("fits");
+        let e = fit(&cases, shares, &t, &small_grid(), digest()).expect("fits");
         assert_eq!(e.ends_agree_share, Some(0.75));
         let verdicts: Vec<bool> = cases.iter().map(|c| inside(c, &e, &t)).collect();
         assert_eq!(verdicts, [true, true, true, false]);
@@ -377,8 +427,38 @@ mod tests {
             .expect("parses")
             .expect("an envelope");
         assert!(!off.ends);
-        let e = fit(&cases, off, &t, digest()).expect("fits");
+        let e = fit(&cases, off, &t, &small_grid(), digest()).expect("fits");
         assert_eq!(e.ends_agree_share, None);
         assert!(cases.iter().all(|c| inside(c, &e, &t)));
+    }
+
+    #[test]
+    fn the_revolution_gate_is_on_by_default_and_its_share_counts_the_best_windows_holding_the_peak()
+    {
+        let t = Temperatures::default();
+        // The network's likelier candidate is revolution 0 of end 0; `ended` gives both of the
+        // end's revolutions the same evidence, whose peak is then its first bin (0).
+        let agree = ended(0, 0);
+        let mut disagree = ended(0, 0);
+        disagree.evidence = Some(vec![-1.0, 0.0, -5.0, -5.0]);
+        let cases = [agree.clone(), agree, disagree];
+        let shares = EnvelopeShares::parse("1.0")
+            .expect("parses")
+            .expect("an envelope");
+        assert!(shares.revolution, "on unless revolution=none");
+        let e = fit(&cases, shares, &t, &small_grid(), digest()).expect("fits");
+        let share = e.revolution_agree_share.expect("gated");
+        assert!((share - 2.0 / 3.0).abs() < 1e-6, "{share}");
+        // It acts on decisions, not on the case: every case stays inside.
+        assert!(cases.iter().all(|c| inside(c, &e, &t)));
+        let off = EnvelopeShares::parse("1.0,revolution=none")
+            .expect("parses")
+            .expect("an envelope");
+        let e = fit(&cases, off, &t, &small_grid(), digest()).expect("fits");
+        assert_eq!(e.revolution_agree_share, None);
+        // Without evidence there is nothing to compare with: no gate.
+        let bare = [case(0.01, 0.0, 0.0)];
+        let e = fit(&bare, shares, &t, &small_grid(), digest()).expect("fits");
+        assert_eq!(e.revolution_agree_share, None);
     }
 }

@@ -388,17 +388,23 @@ pub fn calibrate(
     let envelope = match (s.envelope, &cal_digest) {
         (Some(q), Some(_)) if meta.config.refine_axis => {
             let fitted = match &fit_cases {
-                Some(c) => envelope::fit(c, q, &temps, ds.split_digest(&s.split)?)?,
+                Some(c) => envelope::fit(c, q, &temps, &grid, ds.split_digest(&s.split)?)?,
                 None => envelope::fit(
                     &cases::held_out(&model, &ds, obj_id, &s.split, s, progress)?,
                     q,
                     &temps,
+                    &grid,
                     ds.split_digest(&s.split)?,
                 )?,
             };
             if q.ends && fitted.ends_agree_share.is_none() {
                 warnings.push(
                     "no ends gate: the model scores without the geometric evidence, which the gate compares the network's end with".into(),
+                );
+            }
+            if q.revolution && fitted.revolution_agree_share.is_none() {
+                warnings.push(
+                    "no revolution gate: the model scores without the geometric evidence, whose revolution the gate compares a decided window with".into(),
                 );
             }
             run.envelope = Some(fitted.clone());
@@ -433,16 +439,18 @@ pub fn calibrate(
                     ));
                 }
             }
-            let mut table = thresholds::certify_rules(
+            let table = thresholds::certify_rules(
                 s,
                 &policies,
                 &grid,
                 &temps,
-                &cases,
-                fit_cases.as_deref(),
-                digest,
+                thresholds::CertifyOn {
+                    cal: &cases,
+                    fit: fit_cases.as_deref(),
+                    envelope: envelope.as_ref(),
+                    digest,
+                },
             )?;
-            table.certification.envelope = envelope.clone();
             meta.certification = Some(table.certification.clone());
             run.certification = Some(table);
             (cases, s.cal_split.clone())

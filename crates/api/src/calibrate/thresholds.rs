@@ -3,12 +3,12 @@
 
 use opde_data::bop::SplitDigest;
 use opde_eval::{
-    CalibrationCase, Policy, PoseDistribution, RELIABILITY_BINS, ScoredCase, Temperatures,
-    certify_at_least, expected_calibration_error, fit_revolution_power, fit_temperatures,
-    mean_nlls, scene_bootstrap,
+    CalibrationCase, Policy, PoseDistribution, RELIABILITY_BINS, RevolutionCheck, ScoredCase,
+    Temperatures, certify_at_least, expected_calibration_error, fit_revolution_power,
+    fit_temperatures, mean_nlls, scene_bootstrap,
 };
 use opde_geom::{Bin, CandidateGrid};
-use opde_model::{Certification, CertifiedRule, DataRef, not_certified_reason};
+use opde_model::{Certification, CertifiedRule, DataRef, Envelope, not_certified_reason};
 
 use super::{CalibrateSettings, HALVES, HeldOut};
 use crate::error::Result;
@@ -18,6 +18,18 @@ use crate::error::Result;
 fn cases_per_scene(cases: &[HeldOut]) -> f64 {
     let scenes: std::collections::BTreeSet<u32> = cases.iter().map(|h| h.scene).collect();
     cases.len() as f64 / scenes.len().max(1) as f64
+}
+
+/// Each case's distribution checked against its evidence's revolution peaks, as
+/// `Predictor::score` checks it under an envelope that gates the revolution (`cases`: the
+/// held-out cases `calibrated` came from, in order). A case without evidence gets no check
+/// (the envelope's fit gives no revolution gate then).
+fn with_revolution_checks(calibrated: &mut [Calibrated], cases: &[HeldOut]) {
+    for (c, h) in calibrated.iter_mut().zip(cases) {
+        if let Some(check) = h.evidence.as_deref().and_then(RevolutionCheck::from_scores) {
+            c.d = c.d.clone().with_revolution_check(check);
+        }
+    }
 }
 
 /// A held-out case under some temperatures: its scene, calibrated distribution and true bin.
@@ -130,20 +142,37 @@ impl CertificationTable {
     }
 }
 
-/// Each rule's certificate on `cases` (cal, behind the envelope's gates: none certifies
-/// nothing); a rule that merges bins first gets its own
-/// revolution temperature, fitted on `fit` (the fitting split's cases; none with kept
-/// temperatures), and is certified with it.
+/// What certification runs on: the cal cases behind the envelope's gates (none certifies
+/// nothing), the fitting split's cases (none with kept temperatures) and the envelope the
+/// certificate covers.
+pub(super) struct CertifyOn<'a> {
+    pub cal: &'a [HeldOut],
+    pub fit: Option<&'a [HeldOut]>,
+    pub envelope: Option<&'a Envelope>,
+    pub digest: &'a SplitDigest,
+}
+
+/// Each rule's certificate on the cal cases of `on`, their windowed decisions checked as the
+/// envelope's revolution gate checks them where it has one (a refused one never decides); a
+/// rule that merges bins first gets its own revolution temperature, fitted on the fitting
+/// split's cases, and is certified with it.
 pub(super) fn certify_rules(
     s: &CalibrateSettings,
     policies: &[Policy],
     grid: &CandidateGrid,
     t: &Temperatures,
-    cases: &[HeldOut],
-    fit: Option<&[HeldOut]>,
-    digest: &SplitDigest,
+    on: CertifyOn<'_>,
 ) -> Result<CertificationTable> {
-    let cal = calibrated(grid, cases, |_| *t)?;
+    let CertifyOn {
+        cal: cases,
+        fit,
+        envelope,
+        digest,
+    } = on;
+    let mut cal = calibrated(grid, cases, |_| *t)?;
+    if envelope.is_some_and(|e| e.revolution_agree_share.is_some()) {
+        with_revolution_checks(&mut cal, cases);
+    }
     let fitted: Vec<(PoseDistribution, Bin)> = match fit {
         Some(f) => calibrated(grid, f, |_| *t)?
             .into_iter()
@@ -193,7 +222,7 @@ pub(super) fn certify_rules(
             seed: s.seed,
             min_visib: s.min_visib,
             rules,
-            envelope: None,
+            envelope: envelope.cloned(),
         },
     })
 }
