@@ -2,18 +2,13 @@
 //! distractor clutter, a block against the part's plain end, which the network read as the
 //! part's head with a mass of 1.000 and which the shipped model decided, wrongly, before the gate.
 
+use crate::scratch;
 use std::path::{Path, PathBuf};
 
 use opde_api::{Model, RuleChoice, Scene};
 use opde_geom::nalgebra::Vector3;
 use opde_model::ModelError;
 use opde_synth::SynthConfig;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("opde-api-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 /// Scene 17 of `opde synth --object builtin:object-1 --scenes 30 --test-fraction 1 --seed
 /// 34011 --distractors 5..15` (a development split of session 27: 5 to 15 distractor blocks),

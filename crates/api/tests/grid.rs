@@ -2,7 +2,7 @@
 //! its grid), calibrated and certified, evaluated, and predicting in one batch call the same as
 //! pose by pose. Before the fix, validation, calibration and the rules used the 1° grid.
 
-use std::path::PathBuf;
+use crate::scratch;
 use std::sync::atomic::AtomicBool;
 
 use opde_api::{
@@ -10,12 +10,6 @@ use opde_api::{
     train,
 };
 use opde_synth::SynthConfig;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("opde-api-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 #[test]
 fn regression_a_2_degree_grid_model_trains_calibrates_evaluates_and_predicts() {

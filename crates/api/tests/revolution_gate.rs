@@ -3,18 +3,13 @@
 //! the pose certain (mass 0.986) in a window 15° from the true revolution, while the part's
 //! geometry (the evidence) put the revolution outside that window.
 
+use crate::scratch;
 use std::path::{Path, PathBuf};
 
 use opde_api::{Model, RuleChoice, Scene};
 use opde_eval::{Action, Outcome};
 use opde_synth::SynthConfig;
 use opde_synth::noise::NoiseConfig;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("opde-api-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 /// Scene 6 of `opde synth --object builtin:object-2 --scenes 30 --test-fraction 1 --seed 34024
 /// --noise scale-0.5` (a development split of session 27), alone.

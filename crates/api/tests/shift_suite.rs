@@ -4,17 +4,12 @@
 //! any condition, and decisions at the certificate's own noise (a suite that decides nothing
 //! would pass the first trivially).
 
+use crate::scratch;
 use std::path::{Path, PathBuf};
 
 use opde_api::shift::{Shift, ShiftSettings, run_shifts};
 use opde_api::{EvalSettings, Model};
 use opde_synth::SynthConfig;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("opde-api-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
 
 fn shipped() -> Model {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2");
