@@ -186,7 +186,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,{head}")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,{head}")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -390,6 +390,19 @@ fn measures(
     let likelier = usize::from(d.reflection_mass(1) > d.reflection_mass(0));
     let fitted = p.halves.cam_from_sym[likelier];
     let ends_margin = p.ends_margin_nats.unwrap_or(f32::NAN);
+    let best = rules
+        .iter()
+        .find_map(|r| r.policy.window_deg_on(d.grid()))
+        .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
+    // How far the revolution gate's reading lies from the best window's centre, in bins (the
+    // gate refuses the window beyond half its length); NaN without the gate.
+    let peak_off = d.revolution_check().map_or(f32::NAN, |c| {
+        let w = d.best_window(best);
+        let n = i64::from(d.grid().revolutions());
+        let centre = i64::from(w.centre_bin(d.grid().revolutions()).revolution);
+        let off = (i64::from(c.peaks[usize::from(w.reflection)]) - centre).rem_euclid(n);
+        off.min(n - off) as f32
+    });
     let (gap_mm, along_mm, gap_deg) =
         judge::nearest_part(&fitted, parts, frame).map_or((f32::NAN, f32::NAN, f32::NAN), |part| {
             let g = PoseGap::between(&fitted, &part);
@@ -398,10 +411,6 @@ fn measures(
             (g.centre_mm, along.abs(), g.axis_deg)
         });
     let fold = |f: fn(&opde_model::FitMeasure) -> f32| p.fits.iter().map(f).fold(0.0f32, f32::max);
-    let best = rules
-        .iter()
-        .find_map(|r| r.policy.window_deg_on(d.grid()))
-        .unwrap_or(opde_eval::DEFAULT_WINDOW_DEG);
     let v = verdicts
         .iter()
         .map(|v| match v {
@@ -411,7 +420,7 @@ fn measures(
         .collect::<Vec<_>>()
         .join(",");
     format!(
-        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{ends_margin:.1},{v}",
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{ends_margin:.1},{peak_off},{v}",
         p.points_in_crop,
         p.fits.len(),
         fold(|f| f.shift_mm),
