@@ -55,9 +55,8 @@ pub fn score_case(
     let outcome = policy.with_tau(f32::MIN_POSITIVE).decide_unchecked(d)?;
     // A decision the revolution check refuses is refused at every τ (the best window does not
     // depend on τ): it never decides.
-    let g = d.grid();
     if d.revolution_check()
-        .and_then(|c| c.refusal(&outcome, g.step_deg(), g.revolutions()))
+        .and_then(|c| c.refusal(&outcome, d.grid()))
         .is_some()
     {
         return Ok(ScoredCase {

@@ -329,7 +329,7 @@ impl Policy {
     pub fn decide(&self, d: &PoseDistribution) -> Result<Outcome, EvalError> {
         let outcome = self.decide_unchecked(d)?;
         Ok(match d.revolution_check() {
-            Some(check) => check.apply(outcome, d.grid().step_deg(), d.grid().revolutions()),
+            Some(check) => check.apply(outcome, d.grid()),
             None => outcome,
         })
     }

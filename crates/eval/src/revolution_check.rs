@@ -5,7 +5,7 @@
 //! show, as when the refinement settled beside the part and the network read its cue about a
 //! misplaced axis.
 
-use opde_geom::Bin;
+use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
 
 use crate::policy::{Decision, Outcome};
@@ -65,7 +65,7 @@ impl RevolutionCheck {
     /// Why `outcome` is refused, if it is: a windowed decision none of whose windows holds the
     /// reading (the higher-scoring peak among the halves the windows lie in). A reflection
     /// decision and an uncertain outcome pass.
-    pub fn refusal(&self, outcome: &Outcome, step_deg: f32, revolutions: u32) -> Option<String> {
+    pub fn refusal(&self, outcome: &Outcome, grid: &CandidateGrid) -> Option<String> {
         let windows = match outcome {
             Outcome::Certain(Decision::Pose { window }) => std::slice::from_ref(window),
             Outcome::Certain(Decision::NFold { windows, .. }) => windows.as_slice(),
@@ -73,8 +73,9 @@ impl RevolutionCheck {
                 return None;
             }
         };
+        let revolutions = grid.revolutions();
         let halves = [0, 1].map(|r| windows.iter().any(|w| w.reflection == r));
-        let deg = |a: u32| a as f32 * step_deg;
+        let deg = |a: u32| a as f32 * grid.step_deg();
         let span = windows
             .iter()
             .map(|w| {
@@ -101,8 +102,8 @@ impl RevolutionCheck {
     }
 
     /// `outcome`, or the refusal in its place (uncertain, the decision's mass kept).
-    pub fn apply(&self, outcome: Outcome, step_deg: f32, revolutions: u32) -> Outcome {
-        match self.refusal(&outcome, step_deg, revolutions) {
+    pub fn apply(&self, outcome: Outcome, grid: &CandidateGrid) -> Outcome {
+        match self.refusal(&outcome, grid) {
             Some(reason) => Outcome::Uncertain {
                 best_mass: outcome.confidence(),
                 reason,

@@ -148,18 +148,16 @@ pub fn fit(
     };
     let apart = |q: Option<f32>| q.filter(|&q| q != shares.position);
     let with_evidence = cases.iter().all(|c| c.evidence.is_some());
-    let share_of = |agrees: &dyn Fn(&HeldOut) -> bool| {
-        cases.iter().filter(|c| agrees(c)).count() as f32 / cases.len() as f32
-    };
-    let revolution_agree_share = match shares.revolution && with_evidence {
-        true => {
-            let mut agree = 0;
-            for c in cases {
-                agree += usize::from(revolution_agrees(c, t, grid)?);
-            }
-            Some(agree as f32 / cases.len() as f32)
-        }
-        false => None,
+    let share_of =
+        |agrees: &[bool]| agrees.iter().filter(|&&a| a).count() as f32 / agrees.len() as f32;
+    let revolution_agree_share = if shares.revolution && with_evidence {
+        let agrees = cases
+            .iter()
+            .map(|c| revolution_agrees(c, t, grid))
+            .collect::<Result<Vec<bool>>>()?;
+        Some(share_of(&agrees))
+    } else {
+        None
     };
     Ok(Envelope {
         position_sd_mm,
@@ -172,7 +170,8 @@ pub fn fit(
         pitch_quantile: shares.pitch,
         rms_mm: bound(shares.rms, |c| c.best_half_rms_mm),
         rms_quantile: shares.rms,
-        ends_agree_share: (shares.ends && with_evidence).then(|| share_of(&|c| ends_agree(c, t))),
+        ends_agree_share: (shares.ends && with_evidence)
+            .then(|| share_of(&cases.iter().map(|c| ends_agree(c, t)).collect::<Vec<_>>())),
         revolution_agree_share,
         data: DataRef::Digest(data),
     })
@@ -218,9 +217,7 @@ fn revolution_agrees(c: &HeldOut, t: &Temperatures, grid: &CandidateGrid) -> Res
     let best = Policy::pose()
         .with_tau(f32::MIN_POSITIVE)
         .decide_unchecked(&d)?;
-    Ok(check
-        .refusal(&best, grid.step_deg(), grid.revolutions())
-        .is_none())
+    Ok(check.refusal(&best, grid).is_none())
 }
 
 /// Whether a held-out case lies inside `e` (the gates' own comparisons) under temperatures `t`.

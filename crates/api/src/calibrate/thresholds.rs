@@ -24,12 +24,20 @@ fn cases_per_scene(cases: &[HeldOut]) -> f64 {
 /// `Predictor::score` checks it under an envelope that gates the revolution (`cases`: the
 /// held-out cases `calibrated` came from, in order). A case without evidence gets no check
 /// (the envelope's fit gives no revolution gate then).
-fn with_revolution_checks(calibrated: &mut [Calibrated], cases: &[HeldOut]) {
-    for (c, h) in calibrated.iter_mut().zip(cases) {
-        if let Some(check) = h.evidence.as_deref().and_then(RevolutionCheck::from_scores) {
-            c.d = c.d.clone().with_revolution_check(check);
-        }
-    }
+fn with_revolution_checks(calibrated: Vec<Calibrated>, cases: &[HeldOut]) -> Vec<Calibrated> {
+    calibrated
+        .into_iter()
+        .zip(cases)
+        .map(
+            |(c, h)| match h.evidence.as_deref().and_then(RevolutionCheck::from_scores) {
+                Some(check) => Calibrated {
+                    d: c.d.with_revolution_check(check),
+                    ..c
+                },
+                None => c,
+            },
+        )
+        .collect()
 }
 
 /// A held-out case under some temperatures: its scene, calibrated distribution and true bin.
@@ -171,7 +179,7 @@ pub(super) fn certify_rules(
     } = on;
     let mut cal = calibrated(grid, cases, |_| *t)?;
     if envelope.is_some_and(|e| e.revolution_agree_share.is_some()) {
-        with_revolution_checks(&mut cal, cases);
+        cal = with_revolution_checks(cal, cases);
     }
     let fitted: Vec<(PoseDistribution, Bin)> = match fit {
         Some(f) => calibrated(grid, f, |_| *t)?
