@@ -4,7 +4,9 @@
 use opde_api::shift::draw::{
     BESIDE_MM, DrawScene, HEAVY_TAIL_SHARE, OFF_PART_MARGIN_MM, TURNED_DEG,
 };
-use opde_api::shift::{PoseGap, Shift, decoy_decision_is_right, draw_initial};
+use opde_api::shift::{
+    PoseGap, Shift, decoy_decision_is_right, draw_initial, init_nearer_another_part,
+};
 use opde_eval::{Decision, Outcome, Window};
 use opde_geom::nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 use opde_geom::refine::AxisHalves;
@@ -33,6 +35,30 @@ const NO_SCENE: DrawScene = DrawScene {
 };
 
 proptest! {
+    #[test]
+    fn whether_an_initial_pose_is_astray_depends_on_its_centre_alone(
+        x in -12.0f32..12.0, y in -12.0f32..12.0, rx in -1.5f32..1.5, ry in -1.5f32..1.5,
+    ) {
+        let f = frame();
+        let parts = [part(0.2, 0.1, 0.0, 0.0), part(0.2, 0.1, 7.0, 0.0)];
+        // Any orientation about the same centre gives the same answer.
+        let at = |rx: f32, ry: f32| {
+            let q = part(rx, ry, 0.0, 0.0);
+            let c = f.centre_in(&q);
+            let target = f.centre_in(&parts[0]) + Vector3::new(x, y, 0.0);
+            Translation3::from(target - c) * q
+        };
+        let (a, b) = (at(rx, ry), at(0.0, 0.0));
+        prop_assert_eq!(
+            init_nearer_another_part(&a, &parts[0], &parts, &f),
+            init_nearer_another_part(&b, &parts[0], &parts, &f)
+        );
+        // And it is the nearer centre that decides.
+        let c = f.centre_in(&a);
+        let nearer_other = (c - f.centre_in(&parts[1])).norm() < (c - f.centre_in(&parts[0])).norm();
+        prop_assert_eq!(init_nearer_another_part(&a, &parts[0], &parts, &f), nearer_other);
+    }
+
     #[test]
     fn turned_axis_decoys_turn_the_axis_30_to_90_degrees_at_the_true_centre(
         seed in 0u64..10_000, rx in -1.5f32..1.5, ry in -1.5f32..1.5,
@@ -201,4 +227,18 @@ fn a_pose_gap_measures_centre_axis_and_revolution() {
             .abs()
             < 1e-3
     );
+}
+
+#[test]
+fn an_initial_pose_nearer_a_neighbour_than_its_own_part_is_astray() {
+    let f = frame();
+    let own = part(0.2, 0.1, 0.0, 0.0);
+    let parts = [own, part(-0.4, 0.3, 7.0, 0.0)];
+    let moved = |x: f32| Translation3::new(x, 0.0, 0.0) * own;
+    assert!(!init_nearer_another_part(&own, &own, &parts, &f));
+    assert!(!init_nearer_another_part(&moved(3.0), &own, &parts, &f));
+    assert!(init_nearer_another_part(&moved(4.5), &own, &parts, &f));
+    assert!(init_nearer_another_part(&parts[1], &own, &parts, &f));
+    // Alone in the bin, nothing else to be nearer.
+    assert!(!init_nearer_another_part(&moved(20.0), &own, &[own], &f));
 }

@@ -1,5 +1,6 @@
 //! opde-api's tests: one module per concern.
 
+mod astray;
 mod demo;
 mod ends_gate;
 mod grid;
@@ -8,6 +9,7 @@ mod revolution_gate;
 mod scene;
 mod shift;
 mod shift_suite;
+mod tilt_gate;
 
 /// A fresh scratch folder for test `name` (removed first if a run left it).
 pub fn scratch(name: &str) -> std::path::PathBuf {

@@ -48,6 +48,20 @@ impl Window {
             && (bin.revolution + revolutions - self.start) % revolutions < self.len
     }
 
+    /// Whether `bin` lies in the window's inner bins: one bin in from either end for a window of
+    /// three bins or more (the whole window otherwise).
+    pub fn holds_inside(&self, bin: Bin, revolutions: u32) -> bool {
+        if self.len < 3 {
+            return self.contains(bin, revolutions);
+        }
+        Self {
+            start: (self.start + 1) % revolutions,
+            len: self.len - 2,
+            ..*self
+        }
+        .contains(bin, revolutions)
+    }
+
     /// The number of bins a window of `window_deg` degrees spans on `grid`, `⌈w / step⌉` (at
     /// least 1, at most a whole turn).
     pub fn bins(grid: &CandidateGrid, window_deg: f32) -> u32 {

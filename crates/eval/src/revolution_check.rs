@@ -3,7 +3,8 @@
 //! decision whose window does not hold that reading is refused (docs/robustness.md, "The
 //! revolution gate"): the distribution is sure of a revolution the part's geometry does not
 //! show, as when the refinement settled beside the part and the network read its cue about a
-//! misplaced axis.
+//! misplaced axis. The reading must lie inside the window, not on its end bins: a reading on
+//! the window's edge puts the revolution as near the bins beyond as those within.
 
 use opde_geom::{Bin, CandidateGrid};
 use serde::{Deserialize, Serialize};
@@ -63,8 +64,9 @@ impl RevolutionCheck {
     }
 
     /// Why `outcome` is refused, if it is: a windowed decision none of whose windows holds the
-    /// reading (the higher-scoring peak among the halves the windows lie in). A reflection
-    /// decision and an uncertain outcome pass.
+    /// reading (the higher-scoring peak among the halves the windows lie in) inside its end
+    /// bins ([`crate::Window::holds_inside`]). A reflection decision and an uncertain outcome
+    /// pass.
     pub fn refusal(&self, outcome: &Outcome, grid: &CandidateGrid) -> Option<String> {
         let windows = match outcome {
             Outcome::Certain(Decision::Pose { window }) => std::slice::from_ref(window),
@@ -89,12 +91,19 @@ impl RevolutionCheck {
             .collect::<Vec<_>>()
             .join(", ");
         match self.reading(halves) {
-            Some(bin) if windows.iter().any(|w| w.contains(bin, revolutions)) => None,
-            Some(bin) => Some(format!(
-                "outside the certificate's envelope: the part's geometry puts the revolution at {:.0}° of reflection {}, outside the decided window ({span})",
-                deg(bin.revolution),
-                bin.reflection
-            )),
+            Some(bin) if windows.iter().any(|w| w.holds_inside(bin, revolutions)) => None,
+            Some(bin) => {
+                let where_ = if windows.iter().any(|w| w.contains(bin, revolutions)) {
+                    "on the edge of"
+                } else {
+                    "outside"
+                };
+                Some(format!(
+                    "outside the certificate's envelope: the part's geometry puts the revolution at {:.0}° of reflection {}, {where_} the decided window ({span})",
+                    deg(bin.revolution),
+                    bin.reflection
+                ))
+            }
             None => Some(format!(
                 "outside the certificate's envelope: the part's geometry reads no revolution to confirm the decided window ({span})"
             )),

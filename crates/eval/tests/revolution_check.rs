@@ -1,8 +1,8 @@
 //! The revolution gate's check (`RevolutionCheck`): a windowed decision stands only when a window
-//! holds the second reading's peak; reflection decisions and uncertain outcomes are untouched;
+//! holds the second reading's peak inside its end bins; reflection decisions and uncertain outcomes are untouched;
 //! certification never counts a refused decision.
 
-use opde_eval::{Decision, Outcome, Policy, PoseDistribution, RevolutionCheck, score_case};
+use opde_eval::{Decision, Outcome, Policy, PoseDistribution, RevolutionCheck, Window, score_case};
 use opde_geom::{Bin, CandidateGrid};
 use proptest::prelude::*;
 
@@ -88,6 +88,70 @@ fn a_pose_decision_whose_window_misses_the_evidence_peak_is_refused_with_the_rea
     assert!(!pose.decide(&near).unwrap().is_certain());
 }
 
+/// Object-2 on a depth-scale split (36023, scene 27, instance 13, at the certificate's noise):
+/// the window 200–214° at mass 0.988, the evidence's peak at 200° on its first bin, the true
+/// revolution 199°, one bin outside. A reading on the edge bin leaves the truth as likely just
+/// beyond the window as within it.
+#[test]
+fn regression_a_pose_window_whose_edge_bin_held_the_geometrys_revolution_missed_the_truth() {
+    let d = peaked(0, 207, 0.999);
+    let pose = Policy::pose().with_tau(0.9);
+    match pose.decide(&d).unwrap() {
+        Outcome::Certain(Decision::Pose { window }) => assert_eq!(window.start, 200),
+        o => panic!("expected a pose decision, got {o:?}"),
+    }
+    for edge in [200, 214] {
+        match pose
+            .decide(&d.clone().with_revolution_check(check_at(0, edge)))
+            .unwrap()
+        {
+            Outcome::Uncertain { reason, .. } => {
+                assert!(
+                    reason.contains("on the edge of the decided window"),
+                    "{reason}"
+                )
+            }
+            o => panic!("expected a refusal at {edge}°, got {o:?}"),
+        }
+    }
+    for inner in [201, 207, 213] {
+        assert!(
+            pose.decide(&d.clone().with_revolution_check(check_at(0, inner)))
+                .unwrap()
+                .is_certain(),
+            "{inner}° is inside the window"
+        );
+    }
+}
+
+#[test]
+fn a_window_holds_inside_what_it_contains_less_its_end_bins() {
+    let w = Window {
+        reflection: 1,
+        start: 355,
+        len: 15,
+        mass: 0.9,
+    };
+    let bin = |revolution| Bin {
+        reflection: 1,
+        revolution,
+    };
+    assert!(w.contains(bin(355), 360) && !w.holds_inside(bin(355), 360));
+    assert!(w.contains(bin(9), 360) && !w.holds_inside(bin(9), 360));
+    assert!(w.holds_inside(bin(356), 360) && w.holds_inside(bin(8), 360));
+    assert!(w.holds_inside(bin(0), 360));
+    assert!(!w.holds_inside(
+        Bin {
+            reflection: 0,
+            revolution: 0
+        },
+        360
+    ));
+    // A window of one or two bins keeps them all.
+    let narrow = Window { len: 2, ..w };
+    assert!(narrow.holds_inside(bin(355), 360) && narrow.holds_inside(bin(356), 360));
+}
+
 #[test]
 fn a_peak_in_the_other_half_refuses_a_window_in_this_one() {
     let d = peaked(0, 100, 0.999).with_revolution_check(check_at(1, 100));
@@ -145,9 +209,10 @@ fn the_check_survives_a_rules_own_temperature_and_serde() {
 }
 
 proptest! {
-    /// A pose decision stands exactly when its window holds the evidence's peak in its half.
+    /// A pose decision stands exactly when its window holds the evidence's peak in its half,
+    /// inside its end bins.
     #[test]
-    fn a_pose_decision_stands_iff_its_window_holds_the_peak(
+    fn a_pose_decision_stands_iff_its_window_holds_the_peak_inside(
         r in 0u8..2, a in 0u32..360, peak in 0usize..360, other in 0usize..2,
     ) {
         let d = peaked(r, a, 0.999);
@@ -157,12 +222,25 @@ proptest! {
             o => panic!("expected a pose decision, got {o:?}"),
         };
         let check = check_at(other, peak);
-        let inside = window.contains(
+        let inside = window.holds_inside(
             Bin { reflection: r, revolution: check.peaks[r as usize] },
             360,
         );
         let decided = pose.decide(&d.with_revolution_check(check)).unwrap();
         prop_assert_eq!(decided.is_certain(), inside);
+    }
+
+    /// Inside is within: never a bin the window does not contain, and only its ends dropped.
+    #[test]
+    fn holding_inside_is_containing_less_the_two_end_bins(
+        start in 0u32..360, len in 1u32..40, r in 0u8..2, a in 0u32..360,
+    ) {
+        let w = Window { reflection: r, start, len, mass: 0.5 };
+        let bin = Bin { reflection: r, revolution: a };
+        let at = (a + 360 - start) % 360;
+        let expected = if len < 3 { at < len } else { at >= 1 && at + 1 < len };
+        prop_assert_eq!(w.holds_inside(bin, 360), expected);
+        prop_assert!(!w.holds_inside(bin, 360) || w.contains(bin, 360));
     }
 
     /// A refusal keeps the decision's mass; certain or not, an uncertain outcome stays as it was.

@@ -94,6 +94,14 @@ pub struct Envelope {
     /// `FitMeasure::position_sd_mm`): beyond it, the initial pose's prior rather than the view
     /// places the axis, and a worse estimator than certified would go unnoticed.
     pub position_sd_mm: f32,
+    /// The largest data-alone standard deviation of a fitted axis's direction (degrees,
+    /// `FitMeasure::tilt_sd_deg`, the worse half's): beyond it, the view does not hold the axis's
+    /// direction as it did in the cases certified (a body fitted across clutter). `None`: not
+    /// gated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt_sd_deg: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt_quantile: Option<f32>,
     /// The largest share of the rays through the fitted part that see behind it
     /// (`FitMeasure::behind_share`): beyond it, the crop does not look like this part at this
     /// pose. `None` in an envelope made before this gate.
@@ -156,6 +164,12 @@ impl Envelope {
             self.quantile,
         )];
         let share = |q: Option<f32>| q.unwrap_or(self.quantile);
+        if let Some(t) = self.tilt_sd_deg {
+            clauses.push((
+                format!("its direction to ±{t:.2}° or better"),
+                share(self.tilt_quantile),
+            ));
+        }
         if let Some(b) = self.behind_share {
             clauses.push((
                 format!(
@@ -194,7 +208,7 @@ impl Envelope {
         }
         if let Some(q) = self.revolution_agree_share {
             clauses.push((
-                "a decided window holds the revolution the part's geometry reads".to_string(),
+                "a decided window holds the revolution the part's geometry reads inside its end bins".to_string(),
                 q,
             ));
         }
@@ -221,8 +235,9 @@ impl Envelope {
     }
 
     /// Every bound with its share, for validation.
-    fn bounds(&self) -> [(Option<f32>, Option<f32>); 6] {
+    fn bounds(&self) -> [(Option<f32>, Option<f32>); 7] {
         [
+            (self.tilt_sd_deg, self.tilt_quantile),
             (self.behind_share, self.behind_quantile),
             (self.best_half_behind_share, self.best_half_quantile),
             (self.pitch_mm, self.pitch_quantile),
@@ -250,9 +265,10 @@ impl Certification {
             let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
             let positive_share = |q: f32| share(q) && q > 0.0;
             let positive = |x: f32| x.is_finite() && x > 0.0;
-            let [behind, best_half, pitch, rms, _, _] = e.bounds();
+            let [tilt, behind, best_half, pitch, rms, _, _] = e.bounds();
             let shares_ok = e.bounds().iter().all(|(_, q)| q.is_none_or(positive_share));
             if !(spread
+                && tilt.0.is_none_or(positive)
                 && behind.0.is_none_or(share)
                 && best_half.0.is_none_or(share)
                 && pitch.0.is_none_or(positive)
@@ -261,8 +277,9 @@ impl Certification {
                 && shares_ok)
             {
                 return Some(format!(
-                    "the envelope's bounds (±{} mm, {:?} and {:?} behind, {:?} mm per pixel, {:?} mm RMS; shares {} and {:?}) must be positive spreads and shares within [0, 1]",
+                    "the envelope's bounds (±{} mm, ±{:?}°, {:?} and {:?} behind, {:?} mm per pixel, {:?} mm RMS; shares {} and {:?}) must be positive spreads and shares within [0, 1]",
                     e.position_sd_mm,
+                    e.tilt_sd_deg,
                     e.behind_share,
                     e.best_half_behind_share,
                     e.pitch_mm,

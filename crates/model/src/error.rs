@@ -91,6 +91,7 @@ impl ModelError {
         match self {
             ModelError::RefinementFailed(
                 e @ (RefineError::Unpinned { .. }
+                | RefineError::TiltUnpinned { .. }
                 | RefineError::NotThere { .. }
                 | RefineError::NeitherHalfThere { .. }
                 | RefineError::Coarser { .. }

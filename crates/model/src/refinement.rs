@@ -231,6 +231,15 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
             limit_mm: e.position_sd_mm,
         });
     }
+    if let Some(limit_deg) = e.tilt_sd_deg {
+        let tilt_sd_deg = worse_half(measures, |m| m.tilt_sd_deg);
+        if !within(tilt_sd_deg, limit_deg) {
+            return Err(RefineError::TiltUnpinned {
+                tilt_sd_deg,
+                limit_deg,
+            });
+        }
+    }
     if let Some(limit) = e.behind_share {
         let share = worse_half(measures, |m| m.behind_share);
         if !within(share, limit) {

@@ -19,6 +19,8 @@ use rand_chacha::ChaCha8Rng;
 fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
     Envelope {
         position_sd_mm,
+        tilt_sd_deg: None,
+        tilt_quantile: None,
         behind_share,
         quantile: 0.97,
         behind_quantile: None,
@@ -484,7 +486,9 @@ fn an_envelope_with_the_revolution_gate_says_so_and_one_without_reads_as_before(
     e.revolution_agree_share = Some(0.412);
     let words = e.describe();
     assert!(
-        words.contains("a decided window holds the revolution the part's geometry reads"),
+        words.contains(
+            "a decided window holds the revolution the part's geometry reads inside its end bins"
+        ),
         "{words}"
     );
     assert!(words.contains("41.2 %"), "{words}");
@@ -495,4 +499,55 @@ fn an_envelope_with_the_revolution_gate_says_so_and_one_without_reads_as_before(
     let without = serde_json::to_string(&envelope(0.05, Some(0.04))).unwrap();
     let read: Envelope = serde_json::from_str(&without).unwrap();
     assert_eq!(read.revolution_agree_share, None);
+}
+
+#[test]
+fn an_envelope_with_the_tilt_gate_says_so_and_one_without_reads_as_before() {
+    let mut e = envelope(0.05, Some(0.04));
+    assert!(!e.describe().contains("direction"));
+    e.tilt_sd_deg = Some(0.459);
+    e.tilt_quantile = Some(0.995);
+    let words = e.describe();
+    assert!(
+        words.contains("the view pins the fitted axis to ±0.050 mm or better, its direction to ±0.46° or better"),
+        "{words}"
+    );
+    assert!(words.contains("99.5 %"), "{words}");
+    let json = serde_json::to_string(&e).unwrap();
+    let read: Envelope = serde_json::from_str(&json).unwrap();
+    assert_eq!(read, e);
+    let without = serde_json::to_string(&envelope(0.05, Some(0.04))).unwrap();
+    assert!(!without.contains("tilt"));
+    let read: Envelope = serde_json::from_str(&without).unwrap();
+    assert_eq!((read.tilt_sd_deg, read.tilt_quantile), (None, None));
+    // A bound that is no spread is a damaged model.json.
+    for bad in [0.0, -1.0, f32::NAN] {
+        let cert = Certification {
+            envelope: Some(Envelope {
+                tilt_sd_deg: Some(bad),
+                ..e.clone()
+            }),
+            ..crate::certification::certification(1.0)
+        };
+        assert!(cert.invalid().is_some(), "{bad}");
+    }
+}
+
+proptest! {
+    /// The tilt gate: a pose passes exactly when its worse half's direction is pinned within the
+    /// bound, and a refusal names the gate.
+    #[test]
+    fn the_tilt_gate_refuses_a_fit_whose_direction_the_view_holds_looser_than_certified(
+        a in 0.0f32..2.0, b in 0.0f32..2.0, limit in 0.01f32..2.0,
+    ) {
+        let e = Envelope { tilt_sd_deg: Some(limit), tilt_quantile: Some(0.995), ..envelope(1.0, None) };
+        let with = |t: f32| FitMeasure { tilt_sd_deg: t, ..measure(0.01, 0.0) };
+        let verdict = gate(&[with(a), with(b)], &e);
+        prop_assert_eq!(verdict.is_ok(), a.max(b) <= limit);
+        if let Err(err) = verdict {
+            let is_tilt = matches!(err, RefineError::TiltUnpinned { .. });
+            prop_assert!(is_tilt, "{}", err);
+            prop_assert!(err.to_string().contains("direction"));
+        }
+    }
 }

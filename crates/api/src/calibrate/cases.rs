@@ -19,6 +19,9 @@ pub struct HeldOut {
     /// How loosely the view pins the fitted axes (`FitMeasure::position_sd_mm`, the larger of
     /// the halves'; 0 without refinement): what the envelope is fitted on and gates.
     pub position_sd_mm: f32,
+    /// How loosely the view pins the fitted axes' direction (`FitMeasure::tilt_sd_deg`, the
+    /// larger of the halves'; 0 without refinement).
+    pub tilt_sd_deg: f32,
     /// The share of the rays through the fitted part that see behind it (the larger of the
     /// halves'; 0 without refinement).
     pub behind_share: f32,
@@ -89,6 +92,7 @@ pub(super) fn held_out(
                     scene: case.scene_id,
                     points: x.points_in_crop,
                     position_sd_mm: opde_model::worse_half(&x.fits, |f| f.position_sd_mm),
+                    tilt_sd_deg: opde_model::worse_half(&x.fits, |f| f.tilt_sd_deg),
                     behind_share: opde_model::worse_half(&x.fits, |f| f.behind_share),
                     best_half_behind_share: better_half(
                         &x.fits,

@@ -16,6 +16,8 @@ use crate::error::{ApiError, Result};
 pub struct EnvelopeShares {
     /// The view must pin the fitted axis as tightly as for this share of the cases.
     pub position: f32,
+    /// The view must pin the fitted axis's direction as tightly as for this share.
+    pub tilt: Option<f32>,
     /// At most as many rays may see behind the worse-fitting half's part.
     pub behind: Option<f32>,
     /// At most as many rays may see behind the better-fitting half's part.
@@ -38,6 +40,7 @@ impl EnvelopeShares {
     pub fn both(share: f32) -> Self {
         Self {
             position: share,
+            tilt: None,
             behind: Some(share),
             best_half: None,
             pitch: None,
@@ -48,8 +51,8 @@ impl EnvelopeShares {
     }
 
     /// `Q` (the position and behind gates), or gates named with their shares:
-    /// `position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,
-    /// revolution=agree|none`, a plain `Q` among them for the position and behind gates not
+    /// `position=Q,tilt=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,
+    /// ends=agree|none,revolution=agree|none`, a plain `Q` among them for the position and behind gates not
     /// named (`0.99,best-half=0.97`); the ends and revolution gates are on unless `=none`;
     /// `none` for no envelope (`Ok(None)`).
     pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
@@ -66,6 +69,7 @@ impl EnvelopeShares {
         };
         let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
         let (mut pitch, mut rms, mut ends, mut revolution) = (None, None, None, None);
+        let mut tilt = None;
         let agree = |gate: &str, v: &str| match v.trim() {
             "agree" => Ok(true),
             "none" => Ok(false),
@@ -74,6 +78,7 @@ impl EnvelopeShares {
         for part in s.split(',') {
             match part.split_once('=') {
                 Some(("position", v)) if position.is_none() => position = Some(share(v)?),
+                Some(("tilt", v)) if tilt.is_none() => tilt = Some(optional(v)?),
                 Some(("behind", v)) if behind.is_none() => behind = Some(optional(v)?),
                 Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
                 Some(("pitch", v)) if pitch.is_none() => pitch = Some(optional(v)?),
@@ -85,7 +90,7 @@ impl EnvelopeShares {
                 None if plain.is_none() => plain = Some(share(part)?),
                 _ => {
                     return Err(format!(
-                        "expected Q, or position=Q,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,revolution=agree|none (each gate once), got {s:?}"
+                        "expected Q, or position=Q,tilt=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,revolution=agree|none (each gate once), got {s:?}"
                     ));
                 }
             }
@@ -97,6 +102,7 @@ impl EnvelopeShares {
         };
         Ok(Some(Self {
             position,
+            tilt: tilt.flatten(),
             behind: behind.unwrap_or(plain),
             best_half: best_half.flatten(),
             pitch: pitch.flatten(),
@@ -127,6 +133,7 @@ pub fn fit(
 ) -> Result<Envelope> {
     let all = [
         Some(shares.position),
+        shares.tilt,
         shares.behind,
         shares.best_half,
         shares.pitch,
@@ -161,6 +168,8 @@ pub fn fit(
     };
     Ok(Envelope {
         position_sd_mm,
+        tilt_sd_deg: bound(shares.tilt, |c| c.tilt_sd_deg),
+        tilt_quantile: shares.tilt,
         behind_share: bound(shares.behind, |c| c.behind_share),
         best_half_behind_share: bound(shares.best_half, |c| c.best_half_behind_share),
         quantile: shares.position,
@@ -224,6 +233,7 @@ fn revolution_agrees(c: &HeldOut, t: &Temperatures, grid: &CandidateGrid) -> Res
 pub fn inside(c: &HeldOut, e: &Envelope, t: &Temperatures) -> bool {
     e.ends_agree_share.is_none_or(|_| ends_agree(c, t))
         && c.position_sd_mm <= e.position_sd_mm
+        && e.tilt_sd_deg.is_none_or(|t| c.tilt_sd_deg <= t)
         && e.behind_share.is_none_or(|b| c.behind_share <= b)
         && e.best_half_behind_share
             .is_none_or(|b| c.best_half_behind_share <= b)
@@ -241,6 +251,7 @@ mod tests {
             scene: 0,
             points: 1000,
             position_sd_mm,
+            tilt_sd_deg: 10.0 * position_sd_mm,
             behind_share: behind,
             best_half_behind_share: best,
             pitch_mm: 0.25,
@@ -286,6 +297,7 @@ mod tests {
         assert_eq!(parse("0.97"), Some(EnvelopeShares::both(0.97)));
         let per_gate = EnvelopeShares {
             position: 0.995,
+            tilt: None,
             behind: None,
             best_half: Some(0.97),
             pitch: None,
@@ -298,6 +310,13 @@ mod tests {
             Some(per_gate)
         );
         assert_eq!(parse("0.995,behind=none,best-half=0.97"), Some(per_gate));
+        assert_eq!(
+            parse("0.995,tilt=0.99,behind=none,best-half=0.97"),
+            Some(EnvelopeShares {
+                tilt: Some(0.99),
+                ..per_gate
+            })
+        );
         assert_eq!(
             parse("0.99,best-half=0.97").map(|s| (s.behind, s.best_half)),
             Some((Some(0.99), Some(0.97)))
@@ -331,6 +350,7 @@ mod tests {
             &cases,
             EnvelopeShares {
                 position: 0.99,
+                tilt: None,
                 behind: None,
                 best_half: Some(0.9),
                 pitch: None,
@@ -369,6 +389,23 @@ mod tests {
         )
         .expect("fits");
         assert_eq!(pitched.pitch_mm, Some(0.25 * PITCH_SLACK));
+        assert_eq!((e.tilt_sd_deg, pitched.tilt_sd_deg), (None, None));
+        // The tilt gate: the view must hold the axis's direction as it did for its share.
+        let tilted = fit(
+            &cases,
+            EnvelopeShares {
+                tilt: Some(0.9),
+                ..EnvelopeShares::both(1.0)
+            },
+            &Temperatures::default(),
+            &small_grid(),
+            digest(),
+        )
+        .expect("fits");
+        assert!(tilted.tilt_sd_deg.is_some_and(|b| (b - 9.0).abs() < 1e-5));
+        assert_eq!(tilted.tilt_quantile, Some(0.9));
+        assert!(inside(&case(0.9, 0.0, 0.0), &tilted, &t));
+        assert!(!inside(&case(0.95, 0.0, 0.0), &tilted, &t));
         let sensor = EnvelopeShares::parse("0.99,pitch=0.995,rms=0.995").expect("parses");
         assert_eq!(
             sensor.map(|s| (s.pitch, s.rms)),

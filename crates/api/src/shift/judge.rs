@@ -1,6 +1,8 @@
 //! Whether a certain decision made on a decoy is right: only when the pose it decided is right
 //! for the nearest annotated part (issue 27): its centre within 3 mm, its axis within 10° with
-//! the same end, and for a pose decision its revolution within 7.5°.
+//! the same end, and for a pose decision its revolution within 7.5°. A perturbed initial pose
+//! that lands nearer another annotated part than its own ([`init_nearer_another_part`]) points
+//! at either: a decision on it is right for its own part or, as a decoy's, for the nearest.
 
 use opde_eval::{Decision, Outcome};
 use opde_geom::nalgebra::Vector3;
@@ -96,4 +98,24 @@ pub fn decoy_decision_is_right(
         r.min(period - r) <= REVOLUTION_DEG
     });
     Some(gap.centre_mm <= CENTRE_MM && gap.axis_deg <= AXIS_DEG && revolution_ok)
+}
+
+/// Whether the initial pose's centre lies nearer another annotated part's centre than its own
+/// part's (`cam_from_obj` all; `own` is among `parts`, found by its position). Such a pose, a
+/// perturbation of `own` drawn far enough to land on a neighbour, is what a pose estimator
+/// gives for the neighbour as much as for `own`: the shift suite counts a decision on it right
+/// when it is right for `own`, or, judged as a decoy's, for the part nearest to the decided
+/// pose. Decided by the input and the annotation only, never by what was decided.
+pub fn init_nearer_another_part(
+    cam_from_obj_init: &Pose,
+    own: &Pose,
+    parts: &[Pose],
+    frame: &SymmetryFrame,
+) -> bool {
+    let centre = frame.centre_in(cam_from_obj_init);
+    let own_mm = (frame.centre_in(own) - centre).norm();
+    parts
+        .iter()
+        .filter(|p| (p.translation.vector - own.translation.vector).norm() > 1e-3)
+        .any(|p| (frame.centre_in(p) - centre).norm() < own_mm)
 }

@@ -4,7 +4,9 @@
 //! scale off or the other camera for the dataset conditions). One table: per condition and rule,
 //! the cases, decisions, wrong ones, coverage and precision with its 95 % Clopper–Pearson
 //! interval. A certain decision on a decoy is right only when the pose it decided is right for
-//! the nearest annotated part ([`judge`]).
+//! the nearest annotated part ([`judge`]); one on a perturbed initial pose that landed nearer
+//! another part than its own (counted as `astray`) is right when it is right for its own part
+//! or for the part nearest to the decided pose.
 //!
 //! ```no_run
 //! use opde_api::shift::{Shift, ShiftSettings, run_shifts};
@@ -32,7 +34,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 pub use draw::{DrawScene, Shift, draw_initial};
-pub use judge::{PoseGap, decoy_decision_is_right};
+pub use judge::{PoseGap, decoy_decision_is_right, init_nearer_another_part};
 
 use crate::error::{ApiError, Result};
 use crate::evaluate::{EvalSettings, Wrong, dump_wrong};
@@ -78,6 +80,10 @@ pub struct ShiftRow {
     /// envelope's gate), and of those the gated ones.
     pub unscored: usize,
     pub gated: usize,
+    /// Cases of a perturbation whose initial pose landed nearer another annotated part than its
+    /// own: right when right for their own part or, as a decoy's, for the part nearest to the
+    /// decided pose; 0 for a decoy.
+    pub astray: usize,
 }
 
 /// What the suite found.
@@ -93,7 +99,7 @@ impl ShiftReport {
     /// The table, Markdown.
     pub fn markdown(&self) -> String {
         let mut out = format!(
-            "shift suite, {} (obj_id {}); the conditions scale initial-pose noise σ {} mm, {}° tilt, {}° twist\n\n| condition | rule | τ | cases | decided | wrong | coverage % | precision % | 95 % interval | unscored | of which gated |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "shift suite, {} (obj_id {}); the conditions scale initial-pose noise σ {} mm, {}° tilt, {}° twist\n\n| condition | rule | τ | cases | decided | wrong | coverage % | precision % | 95 % interval | unscored | of which gated | astray |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
             self.object,
             self.obj_id,
             self.noise.translation_mm,
@@ -109,7 +115,7 @@ impl ShiftReport {
                 _ => ("–".into(), "–".into()),
             };
             out.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {:.1} | {p} | {i} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {:.1} | {p} | {i} | {} | {} | {} |\n",
                 r.condition,
                 r.rule,
                 r.tau.map_or("–".into(), |t| format!("{t:.4}")),
@@ -118,10 +124,11 @@ impl ShiftReport {
                 r.wrong,
                 100.0 * r.coverage,
                 r.unscored,
-                r.gated
+                r.gated,
+                r.astray
             ));
         }
-        out.push_str("\nconditions:\n");
+        out.push_str("\nastray: cases whose initial pose landed nearer another annotated part than its own: a decision on one is right when it is right for its own part or, as a decoy's, for the part nearest to the decided pose\n\nconditions:\n");
         let mut seen = Vec::new();
         for r in &self.rows {
             if !seen.contains(&r.condition) {
@@ -138,6 +145,7 @@ impl ShiftReport {
 struct Judged {
     verdicts: Option<Vec<Option<bool>>>,
     gated: bool,
+    astray: bool,
     row: String,
 }
 
@@ -186,7 +194,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,{head}")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,{head},astray")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -199,7 +207,7 @@ pub fn run_shifts(
     let mut done = 0;
     for shift in &s.shifts {
         let mut tallies = vec![Tally::default(); rules.len()];
-        let (mut unscored, mut gated) = (0, 0);
+        let (mut unscored, mut gated, mut astray) = (0, 0, 0);
         let mut cases = 0;
         for image in &images {
             if cases == per_condition {
@@ -247,6 +255,13 @@ pub fn run_shifts(
                     );
                     let init_error =
                         (frame.centre_in(&init) - frame.centre_in(&case.cam_from_obj_gt)).norm();
+                    let astray = !shift.is_decoy()
+                        && init_nearer_another_part(
+                            &init,
+                            &case.cam_from_obj_gt,
+                            &image.parts,
+                            &frame,
+                        );
                     let p = match predictor.predict(&cloud, &init, seed) {
                         Ok(p) => p,
                         Err(e) if e.is_no_decision() => {
@@ -256,6 +271,7 @@ pub fn run_shifts(
                             return Ok(Some(Judged {
                                 verdicts: None,
                                 gated,
+                                astray,
                                 row: format!("{row},0,\"{reason}\",{init_error:.3}"),
                             }));
                         }
@@ -265,52 +281,53 @@ pub fn run_shifts(
                         .iter()
                         .map(|r| r.decide(&p.distribution))
                         .collect::<std::result::Result<Vec<_>, _>>()?;
-                    let verdicts: Vec<Option<bool>> = if shift.is_decoy() {
+                    let truth = case.truth(&p.halves, &grid, &frame);
+                    // A decoy is judged by the part nearest to its decided pose; a case whose
+                    // initial pose landed nearer another part is right for either part.
+                    let own = |o: &opde_eval::Outcome| o.is_correct(truth, grid.revolutions());
+                    let nearest = |o: &opde_eval::Outcome| {
                         let most_likely = p.most_likely_pose(&frame);
-                        outcomes
-                            .iter()
-                            .map(|o| {
-                                decoy_decision_is_right(
-                                    o,
-                                    &p.halves,
-                                    &most_likely,
-                                    &image.parts,
-                                    &frame,
-                                )
-                            })
-                            .collect()
-                    } else {
-                        let truth = case.truth(&p.halves, &grid, &frame);
-                        let verdicts: Vec<Option<bool>> = outcomes
-                            .iter()
-                            .map(|o| o.is_correct(truth, grid.revolutions()))
-                            .collect();
-                        if let Some(dir) = &e.dump_wrong {
-                            for ((rule, outcome), _) in rules
-                                .iter()
-                                .zip(&outcomes)
-                                .zip(&verdicts)
-                                .filter(|(_, v)| **v == Some(false))
-                            {
-                                let rule = format!("{}-{}", shift.name(), rule.label());
-                                let wrong = Wrong {
-                                    case: &case,
-                                    truth,
-                                    rule: &rule,
-                                    outcome,
-                                };
-                                dump_wrong(dir, predictor, cloud.cloud(), &p, &wrong)?;
-                            }
-                        }
-                        verdicts
+                        decoy_decision_is_right(o, &p.halves, &most_likely, &image.parts, &frame)
                     };
+                    let verdicts: Vec<Option<bool>> = outcomes
+                        .iter()
+                        .map(|o| {
+                            if shift.is_decoy() {
+                                nearest(o)
+                            } else if astray {
+                                own(o).zip(nearest(o)).map(|(a, b)| a || b)
+                            } else {
+                                own(o)
+                            }
+                        })
+                        .collect();
+                    // Every wrong decision, a decoy's too (its true bin is the case's own part's).
+                    if let Some(dir) = &e.dump_wrong {
+                        for ((rule, outcome), _) in rules
+                            .iter()
+                            .zip(&outcomes)
+                            .zip(&verdicts)
+                            .filter(|(_, v)| **v == Some(false))
+                        {
+                            let rule = format!("{}-{}", shift.name(), rule.label());
+                            let wrong = Wrong {
+                                case: &case,
+                                truth,
+                                rule: &rule,
+                                outcome,
+                            };
+                            dump_wrong(dir, predictor, cloud.cloud(), &p, &wrong)?;
+                        }
+                    }
                     let row = format!(
-                        "{row},1,,{init_error:.3},{}",
-                        measures(&p, &rules, &verdicts, &image.parts, &frame)
+                        "{row},1,,{init_error:.3},{},{}",
+                        measures(&p, &rules, &verdicts, &image.parts, &frame),
+                        u8::from(astray)
                     );
                     Ok(Some(Judged {
                         verdicts: Some(verdicts),
                         gated: false,
+                        astray,
                         row,
                     }))
                 })
@@ -325,6 +342,7 @@ pub fn run_shifts(
                     t.instances += 1;
                 }
                 gated += usize::from(j.gated);
+                astray += usize::from(j.astray);
                 match &j.verdicts {
                     None => unscored += 1,
                     Some(v) => {
@@ -343,7 +361,7 @@ pub fn run_shifts(
             progress(done, total);
         }
         for (rule, t) in rules.iter().zip(&tallies) {
-            rows.push(row(shift, rule, t, (unscored, gated), &noise));
+            rows.push(row(shift, rule, t, [unscored, gated, astray], &noise));
         }
     }
     Ok(ShiftReport {
@@ -358,7 +376,7 @@ fn row(
     shift: &Shift,
     rule: &Rule,
     t: &Tally,
-    (unscored, gated): (usize, usize),
+    [unscored, gated, astray]: [usize; 3],
     noise: &PoseNoise,
 ) -> ShiftRow {
     ShiftRow {
@@ -374,6 +392,7 @@ fn row(
         interval: t.precision_interval(),
         unscored,
         gated,
+        astray,
     }
 }
 

@@ -141,6 +141,12 @@ pub enum RefineError {
         "outside the certificate's envelope: the view pins the fitted axis only to ±{position_sd_mm:.4} mm, looser than the ±{limit_mm:.4} mm the thresholds were certified for, so the initial pose rather than the view would place the axis"
     )]
     Unpinned { position_sd_mm: f32, limit_mm: f32 },
+    /// The certificate's envelope: the view must pin the fitted axis's direction as well as it
+    /// did for the cases the thresholds were certified on.
+    #[error(
+        "outside the certificate's envelope: the view pins the fitted axis's direction only to ±{tilt_sd_deg:.2}°, looser than the ±{limit_deg:.2}° the thresholds were certified for: the body was fitted to what does not hold it, such as clutter or parts across one another"
+    )]
+    TiltUnpinned { tilt_sd_deg: f32, limit_deg: f32 },
     /// The certificate's envelope: the crop must show the part where the fit puts it.
     #[error(
         "outside the certificate's envelope: the crop does not look like this part at this pose ({:.0} % of the rays through the fitted part see behind it, at most {:.0} % in the cases the thresholds were certified for)",
