@@ -2,26 +2,20 @@
 //! distractor clutter, a block against the part's plain end, which the network read as the
 //! part's head with a mass of 1.000 and which the shipped model decided, wrongly, before the gate.
 
-use crate::scratch;
+use crate::{one_scene, shipped};
 use std::path::{Path, PathBuf};
 
-use opde_api::{Model, RuleChoice, Scene};
+use opde_api::{RuleChoice, Scene};
 use opde_geom::nalgebra::Vector3;
 use opde_model::ModelError;
-use opde_synth::SynthConfig;
 
 /// Scene 17 of `opde synth --object builtin:object-1 --scenes 30 --test-fraction 1 --seed
 /// 34011 --distractors 5..15` (a development split of session 27: 5 to 15 distractor blocks),
 /// alone.
 fn cluttered_bin() -> PathBuf {
-    let data = scratch("ends-gate");
-    let mut cfg = SynthConfig::new("builtin:object-1");
-    cfg.scenes = 30;
-    cfg.test_fraction = 1.0;
-    cfg.seed = 34011;
-    cfg.distractors = (5, 15);
-    opde_synth::generate_scene(&cfg, &data, 17).expect("scene 17 of the clutter split");
-    data
+    one_scene("ends-gate", "object-1", (30, 34011, 17), |c| {
+        c.distractors = (5, 15)
+    })
 }
 
 /// The initial pose the shift suite drew for instance 2 under twice the paper's noise
@@ -50,8 +44,7 @@ fn true_axis(data: &Path) -> Vector3<f32> {
 #[test]
 fn regression_a_block_against_the_plain_end_was_read_as_the_head() {
     let data = cluttered_bin();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-1");
-    let mut model = Model::load_cpu(&dir).expect("the shipped object-1 model loads");
+    let mut model = shipped("object-1");
     let scene = Scene::read_bop(&data.join("test/000017"), 0).expect("the bin's cloud");
     let rule = model
         .rule(&RuleChoice {

@@ -3,25 +3,19 @@
 //! the pose certain (mass 0.986) in a window 15° from the true revolution, while the part's
 //! geometry (the evidence) put the revolution outside that window.
 
-use crate::scratch;
-use std::path::{Path, PathBuf};
+use crate::{one_scene, shipped};
+use std::path::PathBuf;
 
-use opde_api::{Model, RuleChoice, Scene};
+use opde_api::{RuleChoice, Scene};
 use opde_eval::{Action, Outcome};
-use opde_synth::SynthConfig;
 use opde_synth::noise::NoiseConfig;
 
 /// Scene 6 of `opde synth --object builtin:object-2 --scenes 30 --test-fraction 1 --seed 34024
 /// --noise scale-0.5` (a development split of session 27), alone.
 fn near_scaled_bin() -> PathBuf {
-    let data = scratch("revolution-gate");
-    let mut cfg = SynthConfig::new("builtin:object-2");
-    cfg.scenes = 30;
-    cfg.test_fraction = 1.0;
-    cfg.seed = 34024;
-    cfg.test_noise = NoiseConfig::scale_off(-0.005);
-    opde_synth::generate_scene(&cfg, &data, 6).expect("scene 6 of the scale split");
-    data
+    one_scene("revolution-gate", "object-2", (30, 34024, 6), |c| {
+        c.test_noise = NoiseConfig::scale_off(-0.005)
+    })
 }
 
 /// The initial pose the shift suite drew for instance 3 under twice the paper's noise
@@ -39,8 +33,7 @@ const TRUE_REVOLUTION: u32 = 101;
 #[test]
 fn regression_a_pose_window_the_parts_geometry_did_not_hold_was_decided_15_degrees_off() {
     let data = near_scaled_bin();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2");
-    let mut model = Model::load_cpu(&dir).expect("the shipped object-2 model loads");
+    let mut model = shipped("object-2");
     let scene = Scene::read_bop(&data.join("test/000006"), 0).expect("the bin's cloud");
     let rule = model
         .rule(&RuleChoice {

@@ -4,17 +4,12 @@
 //! any condition, and decisions at the certificate's own noise (a suite that decides nothing
 //! would pass the first trivially).
 
-use crate::scratch;
+use crate::{scratch, shipped};
 use std::path::{Path, PathBuf};
 
 use opde_api::shift::{Shift, ShiftSettings, run_shifts};
 use opde_api::{EvalSettings, Model};
 use opde_synth::SynthConfig;
-
-fn shipped() -> Model {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-2");
-    Model::load_cpu(&dir).expect("the shipped object-2 model loads")
-}
 
 /// One test scene of object-2 (Zivid-like camera, sensor noise), `tweak`ed.
 fn bin(name: &str, seed: u64, tweak: impl FnOnce(&mut SynthConfig)) -> PathBuf {
@@ -62,7 +57,7 @@ fn suite_holds(model: &Model, data: &Path) -> usize {
 
 #[test]
 fn every_condition_of_the_shift_suite_stays_right_on_small_bins() {
-    let model = shipped();
+    let model = shipped("object-2");
     let plain = bin("shift-plain", 27_101, |_| {});
     let clutter = bin("shift-clutter", 27_102, |c| c.distractors = (6, 6));
     let scale = bin("shift-scale", 27_103, |c| {

@@ -5,31 +5,17 @@
 //! direction only to ±0.68° (the data-alone standard deviation of its tilt), looser than 99.5 %
 //! of the fitting split's cases (±0.56°).
 
-use crate::scratch;
-use std::path::{Path, PathBuf};
+use crate::{one_scene, shipped, suite_case_rows};
 
-use opde_api::shift::{Shift, ShiftSettings, run_shifts};
-use opde_api::{EvalSettings, Model};
-use opde_synth::SynthConfig;
-
-/// Scene 46 of `opde synth --object builtin:object-1 --scenes 60 --test-fraction 1 --seed 37011
-/// --distractors 5..15` (a fresh split of session 29), alone.
-fn cluttered_bin() -> PathBuf {
-    let data = scratch("tilt-gate");
-    let mut cfg = SynthConfig::new("builtin:object-1");
-    cfg.scenes = 60;
-    cfg.test_fraction = 1.0;
-    cfg.seed = 37011;
-    cfg.distractors = (5, 15);
-    opde_synth::generate_scene(&cfg, &data, 46).expect("scene 46 of the clutter split");
-    data
-}
+use opde_api::shift::Shift;
 
 #[test]
 fn regression_a_decoy_fitted_across_clutter_was_decided_end_for_end() {
-    let data = cluttered_bin();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/object-1");
-    let model = Model::load_cpu(&dir).expect("the shipped object-1 model loads");
+    // Scene 46 of the fresh split 37011 (session 29: 60 scenes, `--distractors 5..15`).
+    let data = one_scene("tilt-gate", "object-1", (60, 37011, 46), |c| {
+        c.distractors = (5, 15)
+    });
+    let mut model = shipped("object-1");
     let envelope = model
         .meta()
         .certification
@@ -37,15 +23,9 @@ fn regression_a_decoy_fitted_across_clutter_was_decided_end_for_end() {
         .and_then(|c| c.envelope.clone())
         .expect("the shipped model's envelope");
     assert!(envelope.tilt_sd_deg.is_some(), "shipped with the tilt gate");
-    let mut eval = EvalSettings::new(&data);
-    eval.seed = 5;
-    let mut settings = ShiftSettings::new(eval, vec![Shift::Beside]);
-    let csv = data.join("cases.csv");
-    settings.cases_csv = Some(csv.clone());
-    let report = run_shifts(&model, &settings, &|_, _| {}).expect("the suite runs");
+    let (report, csv) = suite_case_rows(&model, &data, Shift::Beside);
     assert_eq!(report.rows[0].wrong, 0, "{}", report.markdown());
-    let text = std::fs::read_to_string(&csv).expect("the cases CSV");
-    let case = text
+    let case = csv
         .lines()
         .find(|l| l.starts_with("decoy-beside,46,0,26,"))
         .expect("instance 26 was run");
@@ -57,11 +37,10 @@ fn regression_a_decoy_fitted_across_clutter_was_decided_end_for_end() {
     );
 
     // Without the tilt gate the same decoy is decided, and wrongly.
-    let mut model = model;
     let mut ungated = envelope;
     ungated.tilt_sd_deg = None;
     model.predictor_mut().set_envelope_gate(Some(ungated));
-    let report = run_shifts(&model, &settings, &|_, _| {}).expect("the suite runs");
+    let (report, _) = suite_case_rows(&model, &data, Shift::Beside);
     assert_eq!(report.rows[0].wrong, 1, "{}", report.markdown());
     let _ = std::fs::remove_dir_all(&data);
 }
