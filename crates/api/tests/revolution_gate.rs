@@ -3,7 +3,7 @@
 //! the pose certain (mass 0.986) in a window 15° from the true revolution, while the part's
 //! geometry (the evidence) put the revolution outside that window.
 
-use crate::{one_scene, shipped};
+use crate::{envelope_of, one_scene, shipped};
 use std::path::PathBuf;
 
 use opde_api::{RuleChoice, Scene};
@@ -65,12 +65,7 @@ fn regression_a_pose_window_the_parts_geometry_did_not_hold_was_decided_15_degre
     assert!(scored.decision(&reflection).unwrap().is_certain());
 
     // Without the revolution gate the same view is decided, certain and off the true revolution.
-    let mut envelope = model
-        .meta()
-        .certification
-        .as_ref()
-        .and_then(|c| c.envelope.clone())
-        .expect("the shipped model's envelope");
+    let mut envelope = envelope_of(&model);
     assert!(envelope.revolution_agree_share.is_some(), "shipped gated");
     envelope.revolution_agree_share = None;
     model.predictor_mut().set_envelope_gate(Some(envelope));

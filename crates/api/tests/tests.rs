@@ -49,6 +49,16 @@ pub fn shipped(part: &str) -> Model {
     Model::load_cpu(&dir).expect("the shipped model loads")
 }
 
+/// A loaded model's certificate envelope (the shipped models all have one).
+pub fn envelope_of(model: &Model) -> opde_model::Envelope {
+    model
+        .meta()
+        .certification
+        .as_ref()
+        .and_then(|c| c.envelope.clone())
+        .expect("the model's envelope")
+}
+
 /// One condition of the shift suite on `data` as `opde eval --shift NAME --seed 5 --cases-csv`
 /// runs it: the report and the cases CSV's text.
 pub fn suite_case_rows(model: &Model, data: &Path, shift: Shift) -> (ShiftReport, String) {

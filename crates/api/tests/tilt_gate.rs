@@ -5,7 +5,7 @@
 //! direction only to ±0.68° (the data-alone standard deviation of its tilt), looser than 99.5 %
 //! of the fitting split's cases (±0.56°).
 
-use crate::{one_scene, shipped, suite_case_rows};
+use crate::{envelope_of, one_scene, shipped, suite_case_rows};
 
 use opde_api::shift::Shift;
 
@@ -16,12 +16,7 @@ fn regression_a_decoy_fitted_across_clutter_was_decided_end_for_end() {
         c.distractors = (5, 15)
     });
     let mut model = shipped("object-1");
-    let envelope = model
-        .meta()
-        .certification
-        .as_ref()
-        .and_then(|c| c.envelope.clone())
-        .expect("the shipped model's envelope");
+    let envelope = envelope_of(&model);
     assert!(envelope.tilt_sd_deg.is_some(), "shipped with the tilt gate");
     let (report, csv) = suite_case_rows(&model, &data, Shift::Beside);
     assert_eq!(report.rows[0].wrong, 0, "{}", report.markdown());

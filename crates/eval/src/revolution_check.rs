@@ -77,6 +77,13 @@ impl RevolutionCheck {
         };
         let revolutions = grid.revolutions();
         let halves = [0, 1].map(|r| windows.iter().any(|w| w.reflection == r));
+        let reading = self.reading(halves);
+        if let Some(bin) = reading
+            && windows.iter().any(|w| w.holds_inside(bin, revolutions))
+        {
+            return None;
+        }
+        // Refused: only now the words (every decision a rule makes passes through here).
         let deg = |a: u32| a as f32 * grid.step_deg();
         let span = windows
             .iter()
@@ -90,24 +97,23 @@ impl RevolutionCheck {
             })
             .collect::<Vec<_>>()
             .join(", ");
-        match self.reading(halves) {
-            Some(bin) if windows.iter().any(|w| w.holds_inside(bin, revolutions)) => None,
+        Some(match reading {
             Some(bin) => {
                 let where_ = if windows.iter().any(|w| w.contains(bin, revolutions)) {
                     "on the edge of"
                 } else {
                     "outside"
                 };
-                Some(format!(
+                format!(
                     "outside the certificate's envelope: the part's geometry puts the revolution at {:.0}° of reflection {}, {where_} the decided window ({span})",
                     deg(bin.revolution),
                     bin.reflection
-                ))
+                )
             }
-            None => Some(format!(
+            None => format!(
                 "outside the certificate's envelope: the part's geometry reads no revolution to confirm the decided window ({span})"
-            )),
-        }
+            ),
+        })
     }
 
     /// `outcome`, or the refusal in its place (uncertain, the decision's mass kept).

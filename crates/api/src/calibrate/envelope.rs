@@ -278,6 +278,18 @@ mod tests {
         }
     }
 
+    /// The envelope `shares` fits on `cases` under the default temperatures, on the small grid.
+    fn fitted(cases: &[HeldOut], shares: EnvelopeShares) -> Envelope {
+        fit(
+            cases,
+            shares,
+            &Temperatures::default(),
+            &small_grid(),
+            digest(),
+        )
+        .expect("fits")
+    }
+
     /// `0.99_f32 as f64` is 0.990000009…, so the 0.99 quantile of 100 values took the 100th
     /// (the largest) instead of the 99th wherever q · n is whole.
     #[test]
@@ -346,7 +358,7 @@ mod tests {
                 case(x, x / 2.0, x / 10.0)
             })
             .collect();
-        let e = fit(
+        let e = fitted(
             &cases,
             EnvelopeShares {
                 position: 0.99,
@@ -358,11 +370,7 @@ mod tests {
                 ends: true,
                 revolution: true,
             },
-            &Temperatures::default(),
-            &small_grid(),
-            digest(),
-        )
-        .expect("fits");
+        );
         assert_eq!(e.position_sd_mm, 0.99);
         assert_eq!(e.behind_share, None);
         assert!(
@@ -377,31 +385,23 @@ mod tests {
         // Cases without evidence get no ends gate.
         assert_eq!(e.ends_agree_share, None);
         assert_eq!((e.pitch_mm, e.rms_mm), (None, Some(0.1)));
-        let pitched = fit(
+        let pitched = fitted(
             &cases,
             EnvelopeShares {
                 pitch: Some(1.0),
                 ..EnvelopeShares::both(0.9)
             },
-            &Temperatures::default(),
-            &small_grid(),
-            digest(),
-        )
-        .expect("fits");
+        );
         assert_eq!(pitched.pitch_mm, Some(0.25 * PITCH_SLACK));
         assert_eq!((e.tilt_sd_deg, pitched.tilt_sd_deg), (None, None));
         // The tilt gate: the view must hold the axis's direction as it did for its share.
-        let tilted = fit(
+        let tilted = fitted(
             &cases,
             EnvelopeShares {
                 tilt: Some(0.9),
                 ..EnvelopeShares::both(1.0)
             },
-            &Temperatures::default(),
-            &small_grid(),
-            digest(),
-        )
-        .expect("fits");
+        );
         assert!(tilted.tilt_sd_deg.is_some_and(|b| (b - 9.0).abs() < 1e-5));
         assert_eq!(tilted.tilt_quantile, Some(0.9));
         assert!(inside(&case(0.9, 0.0, 0.0), &tilted, &t));
@@ -411,14 +411,7 @@ mod tests {
             sensor.map(|s| (s.pitch, s.rms)),
             Some((Some(0.995), Some(0.995)))
         );
-        let old = fit(
-            &cases,
-            EnvelopeShares::both(0.5),
-            &Temperatures::default(),
-            &small_grid(),
-            digest(),
-        )
-        .expect("fits");
+        let old = fitted(&cases, EnvelopeShares::both(0.5));
         assert_eq!(
             (
                 old.behind_share,
@@ -453,7 +446,7 @@ mod tests {
         let cases = [ended(0, 0), ended(1, 1), ended(1, 1), ended(1, 0)];
         let shares = EnvelopeShares::both(1.0);
         assert!(shares.ends, "on unless ends=none");
-        let e = fit(&cases, shares, &t, &small_grid(), digest()).expect("fits");
+        let e = fitted(&cases, shares);
         assert_eq!(e.ends_agree_share, Some(0.75));
         let verdicts: Vec<bool> = cases.iter().map(|c| inside(c, &e, &t)).collect();
         assert_eq!(verdicts, [true, true, true, false]);
@@ -461,7 +454,7 @@ mod tests {
             .expect("parses")
             .expect("an envelope");
         assert!(!off.ends);
-        let e = fit(&cases, off, &t, &small_grid(), digest()).expect("fits");
+        let e = fitted(&cases, off);
         assert_eq!(e.ends_agree_share, None);
         assert!(cases.iter().all(|c| inside(c, &e, &t)));
     }
@@ -480,7 +473,7 @@ mod tests {
             .expect("parses")
             .expect("an envelope");
         assert!(shares.revolution, "on unless revolution=none");
-        let e = fit(&cases, shares, &t, &small_grid(), digest()).expect("fits");
+        let e = fitted(&cases, shares);
         let share = e.revolution_agree_share.expect("gated");
         assert!((share - 2.0 / 3.0).abs() < 1e-6, "{share}");
         // It acts on decisions, not on the case: every case stays inside.
@@ -488,11 +481,11 @@ mod tests {
         let off = EnvelopeShares::parse("1.0,revolution=none")
             .expect("parses")
             .expect("an envelope");
-        let e = fit(&cases, off, &t, &small_grid(), digest()).expect("fits");
+        let e = fitted(&cases, off);
         assert_eq!(e.revolution_agree_share, None);
         // Without evidence there is nothing to compare with: no gate.
         let bare = [case(0.01, 0.0, 0.0)];
-        let e = fit(&bare, shares, &t, &small_grid(), digest()).expect("fits");
+        let e = fitted(&bare, shares);
         assert_eq!(e.revolution_agree_share, None);
     }
 }

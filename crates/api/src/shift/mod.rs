@@ -285,8 +285,8 @@ pub fn run_shifts(
                     // A decoy is judged by the part nearest to its decided pose; a case whose
                     // initial pose landed nearer another part is right for either part.
                     let own = |o: &opde_eval::Outcome| o.is_correct(truth, grid.revolutions());
+                    let most_likely = p.most_likely_pose(&frame);
                     let nearest = |o: &opde_eval::Outcome| {
-                        let most_likely = p.most_likely_pose(&frame);
                         decoy_decision_is_right(o, &p.halves, &most_likely, &image.parts, &frame)
                     };
                     let verdicts: Vec<Option<bool>> = outcomes
