@@ -2,6 +2,7 @@
 
 mod astray;
 mod demo;
+mod end_support_gate;
 mod ends_gate;
 mod grid;
 mod onboard;
@@ -70,6 +71,16 @@ pub fn suite_case_rows(model: &Model, data: &Path, shift: Shift) -> (ShiftReport
     let report = run_shifts(model, &settings, &|_, _| {}).expect("the suite runs");
     let text = std::fs::read_to_string(&csv).expect("the cases CSV");
     (report, text)
+}
+
+/// Asserts that the cases CSV's row starting `prefix` (`condition,scene,image,instance,`) holds
+/// `words` (a refusal's reason).
+pub fn assert_case_says(csv: &str, prefix: &str, words: &str) {
+    let case = csv
+        .lines()
+        .find(|l| l.starts_with(prefix))
+        .unwrap_or_else(|| panic!("{prefix} was run"));
+    assert!(case.contains(words), "{case}");
 }
 
 /// The scored row of `instance` in a cases CSV, by column name.

@@ -5,7 +5,7 @@
 //! direction only to ±0.68° (the data-alone standard deviation of its tilt), looser than 99.5 %
 //! of the fitting split's cases (±0.56°).
 
-use crate::{envelope_of, one_scene, shipped, suite_case_rows};
+use crate::{assert_case_says, envelope_of, one_scene, shipped, suite_case_rows};
 
 use opde_api::shift::Shift;
 
@@ -20,20 +20,25 @@ fn regression_a_decoy_fitted_across_clutter_was_decided_end_for_end() {
     assert!(envelope.tilt_sd_deg.is_some(), "shipped with the tilt gate");
     let (report, csv) = suite_case_rows(&model, &data, Shift::Beside);
     assert_eq!(report.rows[0].wrong, 0, "{}", report.markdown());
-    let case = csv
-        .lines()
-        .find(|l| l.starts_with("decoy-beside,46,0,26,"))
-        .expect("instance 26 was run");
-    assert!(
-        case.contains(
-            "outside the certificate's envelope: the view pins the fitted axis's direction only to"
-        ),
-        "{case}"
+    assert_case_says(
+        &csv,
+        "decoy-beside,46,0,26,",
+        "outside the certificate's envelope: the view pins the fitted axis's direction only to",
     );
 
-    // Without the tilt gate the same decoy is decided, and wrongly.
+    // Without the tilt gate the end-support gate (session 30) refuses it too: one end of the
+    // body fitted across the clutter meets little of the view.
     let mut ungated = envelope;
     ungated.tilt_sd_deg = None;
+    model
+        .predictor_mut()
+        .set_envelope_gate(Some(ungated.clone()));
+    let (report, csv) = suite_case_rows(&model, &data, Shift::Beside);
+    assert_eq!(report.rows[0].wrong, 0, "{}", report.markdown());
+    assert_case_says(&csv, "decoy-beside,46,0,26,", "one end of the fitted part");
+
+    // Without either, the same decoy is decided, and wrongly.
+    ungated.end_support = None;
     model.predictor_mut().set_envelope_gate(Some(ungated));
     let (report, _) = suite_case_rows(&model, &data, Shift::Beside);
     assert_eq!(report.rows[0].wrong, 1, "{}", report.markdown());

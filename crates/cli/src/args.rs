@@ -597,9 +597,11 @@ pub struct CalibrateArgs {
     /// The certificate's envelope: Q fits the gates on --split so that each lets through that
     /// share of its cases (the view pins the fitted axis at least that tightly; no more of the
     /// rays through the fitted part see behind it), and certifies the thresholds behind them;
-    /// `position=Q,tilt=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none` chooses
-    /// each gate's share apart (a plain Q among them for position and behind; `tilt`: the view
-    /// pins the fitted axis's direction at least that tightly, off unless named); the ends gate
+    /// `position=Q,tilt=Q|none,support=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,
+    /// rms=Q|none` chooses each gate's share apart (a plain Q among them for position and
+    /// behind; `tilt`: the view pins the fitted axis's direction at least that tightly;
+    /// `support`: at least as many of the rays through each end of the fitted part meet its
+    /// depth, a lower bound; both off unless named); the ends gate
     /// (the part's geometry must favour the end the network reads) is on unless `ends=none`,
     /// and the revolution gate (a decided window must hold the revolution the part's geometry
     /// reads inside its end bins) unless `revolution=none`; `none` for no gate

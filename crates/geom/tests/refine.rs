@@ -671,6 +671,26 @@ fn regression_a_pin_slid_along_its_axis_stayed_slid() {
     assert_eq!(axial_slide(&view, &body, &truth, 6.0).better_at, None);
 }
 
+/// The support of each end (issue 27, object-1's decoy in clutter: a fit slid 13.5 mm along a
+/// pin's axis, one end hanging past the pin): at the truth both ends of the pin meet the view's
+/// depth; slid, the end past the pin meets the floor behind it, and its support falls.
+#[test]
+fn a_body_slid_past_the_pins_end_loses_that_ends_support() {
+    use opde_geom::refine::depth_agreement;
+    let body = pin_body();
+    let truth = pin_on_its_side();
+    let (points, _) = render_segments(&truth, &PIN);
+    let here = depth_agreement(&body, &truth, &points);
+    assert!(here.end_support > 0.9, "{here:?}");
+    for along in [-13.5f32, 13.5] {
+        let slid = truth * Translation3::new(0.0, 0.0, along);
+        let there = depth_agreement(&body, &slid, &points);
+        assert!(there.end_support < 0.2, "{along} mm: {there:?}");
+    }
+    let nowhere = depth_agreement(&body, &truth, &[]);
+    assert_eq!(nowhere.end_support, 0.0);
+}
+
 /// An initial pose 9 mm along the pin's axis from the pin: the crop supports the body farther
 /// from the initial pose than it can be off, so both halves are refused as not on this part
 /// ("the view shows the part's body … along its axis"), not fitted about a misplaced axis.

@@ -102,6 +102,14 @@ pub struct Envelope {
     pub tilt_sd_deg: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tilt_quantile: Option<f32>,
+    /// The smallest support of the fitted part's worse-supported end (a share of its rays, the
+    /// better-supported half's, `opde_model::best_half_end_support`): below it, the body reaches past what the view
+    /// shows of the part (a fit slid along it onto clutter). A lower bound, fitted so that its
+    /// share of the fitting split lies at or above it. `None`: not gated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_support: Option<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_support_quantile: Option<f32>,
     /// The largest share of the rays through the fitted part that see behind it
     /// (`FitMeasure::behind_share`): beyond it, the crop does not look like this part at this
     /// pose. `None` in an envelope made before this gate.
@@ -170,6 +178,15 @@ impl Envelope {
                 share(self.tilt_quantile),
             ));
         }
+        if let Some(s) = self.end_support {
+            clauses.push((
+                format!(
+                    "at least {:.0} % of the rays through each end of the fitted part meet it",
+                    s * 100.0
+                ),
+                share(self.end_support_quantile),
+            ));
+        }
         if let Some(b) = self.behind_share {
             clauses.push((
                 format!(
@@ -235,9 +252,10 @@ impl Envelope {
     }
 
     /// Every bound with its share, for validation.
-    fn bounds(&self) -> [(Option<f32>, Option<f32>); 7] {
+    fn bounds(&self) -> [(Option<f32>, Option<f32>); 8] {
         [
             (self.tilt_sd_deg, self.tilt_quantile),
+            (self.end_support, self.end_support_quantile),
             (self.behind_share, self.behind_quantile),
             (self.best_half_behind_share, self.best_half_quantile),
             (self.pitch_mm, self.pitch_quantile),
@@ -265,10 +283,11 @@ impl Certification {
             let spread = e.position_sd_mm.is_finite() && e.position_sd_mm > 0.0;
             let positive_share = |q: f32| share(q) && q > 0.0;
             let positive = |x: f32| x.is_finite() && x > 0.0;
-            let [tilt, behind, best_half, pitch, rms, _, _] = e.bounds();
+            let [tilt, support, behind, best_half, pitch, rms, _, _] = e.bounds();
             let shares_ok = e.bounds().iter().all(|(_, q)| q.is_none_or(positive_share));
             if !(spread
                 && tilt.0.is_none_or(positive)
+                && support.0.is_none_or(share)
                 && behind.0.is_none_or(share)
                 && best_half.0.is_none_or(share)
                 && pitch.0.is_none_or(positive)
@@ -277,9 +296,10 @@ impl Certification {
                 && shares_ok)
             {
                 return Some(format!(
-                    "the envelope's bounds (±{} mm, ±{:?}°, {:?} and {:?} behind, {:?} mm per pixel, {:?} mm RMS; shares {} and {:?}) must be positive spreads and shares within [0, 1]",
+                    "the envelope's bounds (±{} mm, ±{:?}°, {:?} end support, {:?} and {:?} behind, {:?} mm per pixel, {:?} mm RMS; shares {} and {:?}) must be positive spreads and shares within [0, 1]",
                     e.position_sd_mm,
                     e.tilt_sd_deg,
+                    e.end_support,
                     e.behind_share,
                     e.best_half_behind_share,
                     e.pitch_mm,

@@ -92,6 +92,7 @@ impl ModelError {
             ModelError::RefinementFailed(
                 e @ (RefineError::Unpinned { .. }
                 | RefineError::TiltUnpinned { .. }
+                | RefineError::EndUnsupported { .. }
                 | RefineError::NotThere { .. }
                 | RefineError::NeitherHalfThere { .. }
                 | RefineError::Coarser { .. }

@@ -31,6 +31,6 @@ pub use input::{Axes, InputTimes, PreparedInput, candidate_keypoints, prepare, p
 pub use network::{CpuGrads, CpuNet, DropoutMasks, InputTensors, LossTerms, NetTimes, PoseNet};
 pub use predict::{Prediction, Predictor, StageTimes};
 pub use refinement::{
-    AxisRefiner, BodyProfile, FitMeasure, best_half_behind_share, best_half_rms_mm, gate,
-    worse_half,
+    AxisRefiner, BodyProfile, FitMeasure, best_half_behind_share, best_half_end_support,
+    best_half_rms_mm, gate, worse_half,
 };

@@ -147,6 +147,12 @@ pub struct FitMeasure {
     /// ([`opde_geom::refine::CoarseStart`]).
     #[serde(default)]
     pub coarse_start: bool,
+    /// The support of the part's worse-supported end at the refined pose
+    /// ([`opde_geom::refine::DepthAgreement::end_support`]): the share of its rays whose depth
+    /// meets the body's. Low where the body hangs past the part (a fit slid along its axis onto
+    /// clutter) or where something lies across one end. 0 in a measure written before it.
+    #[serde(default)]
+    pub end_support: f32,
 }
 
 impl FitMeasure {
@@ -163,6 +169,7 @@ impl FitMeasure {
         let (fz, fo) = (z(&fit.cam_from_sym), fit.cam_from_sym.translation.vector);
         let half = &init.cam_from_sym[usize::from(z(&init.cam_from_sym[0]).dot(&fz) < 0.0)];
         let (position_sd_mm, tilt_sd_rad) = data_sd(&fit.information);
+        let fitted = probe.agreement(&fit.cam_from_sym, points);
         Self {
             shift_mm: (fo - half.translation.vector).norm(),
             tilt_deg: z(half).dot(&fz).clamp(-1.0, 1.0).acos().to_degrees(),
@@ -172,9 +179,10 @@ impl FitMeasure {
             position_sd_mm,
             tilt_sd_deg: tilt_sd_rad.to_degrees(),
             initial_depth_median_mm: probe.agreement(half, points).median_abs_mm,
-            behind_share: probe.agreement(&fit.cam_from_sym, points).behind_share,
+            behind_share: fitted.behind_share,
             pitch_mm: fo.z / (0.5 * (pinhole.fx + pinhole.fy)),
             coarse_start: fit.coarse_start,
+            end_support: fitted.end_support,
         }
     }
 }
@@ -183,6 +191,13 @@ impl FitMeasure {
 /// smaller of the halves' `behind_share`; NaN when any is NaN, infinite without fits).
 pub fn best_half_behind_share(measures: &[FitMeasure]) -> f32 {
     least(measures, |m| m.behind_share)
+}
+
+/// The better-supported half's end support (the larger of the halves' `end_support`; NaN when
+/// any is NaN, 0 without fits): the envelope's lower bound gates it. Not the worse half's: the
+/// wrong end's body of a part whose ends differ overhangs the view at one end whatever the fit.
+pub fn best_half_end_support(measures: &[FitMeasure]) -> f32 {
+    worse_half(measures, |m| m.end_support)
 }
 
 /// The better-fitting half's surface residuals (the smaller of the halves' `rms_mm`; NaN when
@@ -238,6 +253,12 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
                 tilt_sd_deg,
                 limit_deg,
             });
+        }
+    }
+    if let Some(limit) = e.end_support {
+        let support = best_half_end_support(measures);
+        if !(support.is_finite() && support >= limit) {
+            return Err(RefineError::EndUnsupported { support, limit });
         }
     }
     if let Some(limit) = e.behind_share {

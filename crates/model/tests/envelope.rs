@@ -21,6 +21,8 @@ fn envelope(position_sd_mm: f32, behind_share: Option<f32>) -> Envelope {
         position_sd_mm,
         tilt_sd_deg: None,
         tilt_quantile: None,
+        end_support: None,
+        end_support_quantile: None,
         behind_share,
         quantile: 0.97,
         behind_quantile: None,
@@ -65,6 +67,7 @@ fn measure(position_sd_mm: f32, behind_share: f32) -> FitMeasure {
         behind_share,
         pitch_mm: 0.27,
         coarse_start: false,
+        end_support: 0.9,
     }
 }
 
@@ -501,6 +504,32 @@ fn an_envelope_with_the_revolution_gate_says_so_and_one_without_reads_as_before(
     assert_eq!(read.revolution_agree_share, None);
 }
 
+/// `e` (with a new bound set) reads back as itself; an envelope without the bound writes no
+/// `key` and reads back as the plain one.
+fn assert_round_trips_and_is_left_out_without(e: &Envelope, key: &str) {
+    let json = serde_json::to_string(e).unwrap();
+    let read: Envelope = serde_json::from_str(&json).unwrap();
+    assert_eq!(&read, e);
+    let plain = envelope(0.05, Some(0.04));
+    let without = serde_json::to_string(&plain).unwrap();
+    assert!(!without.contains(key), "{without}");
+    let read: Envelope = serde_json::from_str(&without).unwrap();
+    assert_eq!(read, plain);
+}
+
+/// Each of `bads` set into `e` by `set` makes a damaged model.json.
+fn assert_damaged_by(e: &Envelope, bads: &[f32], set: fn(&mut Envelope, f32)) {
+    for &bad in bads {
+        let mut damaged = e.clone();
+        set(&mut damaged, bad);
+        let cert = Certification {
+            envelope: Some(damaged),
+            ..crate::certification::certification(1.0)
+        };
+        assert!(cert.invalid().is_some(), "{bad}");
+    }
+}
+
 #[test]
 fn an_envelope_with_the_tilt_gate_says_so_and_one_without_reads_as_before() {
     let mut e = envelope(0.05, Some(0.04));
@@ -513,27 +542,47 @@ fn an_envelope_with_the_tilt_gate_says_so_and_one_without_reads_as_before() {
         "{words}"
     );
     assert!(words.contains("99.5 %"), "{words}");
-    let json = serde_json::to_string(&e).unwrap();
-    let read: Envelope = serde_json::from_str(&json).unwrap();
-    assert_eq!(read, e);
-    let without = serde_json::to_string(&envelope(0.05, Some(0.04))).unwrap();
-    assert!(!without.contains("tilt"));
-    let read: Envelope = serde_json::from_str(&without).unwrap();
-    assert_eq!((read.tilt_sd_deg, read.tilt_quantile), (None, None));
+    assert_round_trips_and_is_left_out_without(&e, "tilt");
     // A bound that is no spread is a damaged model.json.
-    for bad in [0.0, -1.0, f32::NAN] {
-        let cert = Certification {
-            envelope: Some(Envelope {
-                tilt_sd_deg: Some(bad),
-                ..e.clone()
-            }),
-            ..crate::certification::certification(1.0)
-        };
-        assert!(cert.invalid().is_some(), "{bad}");
-    }
+    assert_damaged_by(&e, &[0.0, -1.0, f32::NAN], |e, b| e.tilt_sd_deg = Some(b));
+}
+
+#[test]
+fn an_envelope_with_the_end_support_gate_says_so_and_one_without_reads_as_before() {
+    let mut e = envelope(0.05, Some(0.04));
+    assert!(!e.describe().contains("each end"));
+    e.end_support = Some(0.162);
+    e.end_support_quantile = Some(0.998);
+    let words = e.describe();
+    assert!(
+        words.contains("at least 16 % of the rays through each end of the fitted part meet it"),
+        "{words}"
+    );
+    assert!(words.contains("99.8 %"), "{words}");
+    assert_round_trips_and_is_left_out_without(&e, "end_support");
+    // A support is a share: outside [0, 1] (or NaN) the model.json is damaged.
+    assert_damaged_by(&e, &[-0.1, 1.5, f32::NAN], |e, b| e.end_support = Some(b));
 }
 
 proptest! {
+    /// The end-support gate: a pose passes exactly when its better half's worse end meets the
+    /// view as often as the bound asks, and a refusal names the gate. NaN is refused.
+    #[test]
+    fn the_end_support_gate_refuses_a_fit_whose_end_the_view_does_not_meet(
+        a in 0.0f32..1.0, b in 0.0f32..1.0, limit in 0.0f32..1.0, nan in proptest::bool::ANY,
+    ) {
+        let e = Envelope { end_support: Some(limit), end_support_quantile: Some(0.998), ..envelope(1.0, None) };
+        let with = |s: f32| FitMeasure { end_support: s, ..measure(0.01, 0.0) };
+        let b = if nan { f32::NAN } else { b };
+        let verdict = gate(&[with(a), with(b)], &e);
+        prop_assert_eq!(verdict.is_ok(), !nan && a.max(b) >= limit);
+        if let Err(err) = verdict {
+            let is_support = matches!(err, RefineError::EndUnsupported { .. });
+            prop_assert!(is_support, "{}", err);
+            prop_assert!(err.to_string().contains("one end of the fitted part"));
+        }
+    }
+
     /// The tilt gate: a pose passes exactly when its worse half's direction is pinned within the
     /// bound, and a refusal names the gate.
     #[test]

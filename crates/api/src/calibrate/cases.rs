@@ -22,6 +22,10 @@ pub struct HeldOut {
     /// How loosely the view pins the fitted axes' direction (`FitMeasure::tilt_sd_deg`, the
     /// larger of the halves'; 0 without refinement).
     pub tilt_sd_deg: f32,
+    /// The support of the better-supported half's worse-supported end
+    /// (`opde_model::best_half_end_support`; 1 without refinement): what the end-support gate's
+    /// lower bound is fitted on.
+    pub end_support: f32,
     /// The share of the rays through the fitted part that see behind it (the larger of the
     /// halves'; 0 without refinement).
     pub behind_share: f32,
@@ -93,6 +97,11 @@ pub(super) fn held_out(
                     points: x.points_in_crop,
                     position_sd_mm: opde_model::worse_half(&x.fits, |f| f.position_sd_mm),
                     tilt_sd_deg: opde_model::worse_half(&x.fits, |f| f.tilt_sd_deg),
+                    end_support: if x.fits.is_empty() {
+                        1.0
+                    } else {
+                        opde_model::best_half_end_support(&x.fits)
+                    },
                     behind_share: opde_model::worse_half(&x.fits, |f| f.behind_share),
                     best_half_behind_share: better_half(
                         &x.fits,

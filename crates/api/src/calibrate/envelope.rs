@@ -18,6 +18,8 @@ pub struct EnvelopeShares {
     pub position: f32,
     /// The view must pin the fitted axis's direction as tightly as for this share.
     pub tilt: Option<f32>,
+    /// Both ends of the fitted part must meet the view's depth as well as for this share.
+    pub support: Option<f32>,
     /// At most as many rays may see behind the worse-fitting half's part.
     pub behind: Option<f32>,
     /// At most as many rays may see behind the better-fitting half's part.
@@ -41,6 +43,7 @@ impl EnvelopeShares {
         Self {
             position: share,
             tilt: None,
+            support: None,
             behind: Some(share),
             best_half: None,
             pitch: None,
@@ -51,8 +54,8 @@ impl EnvelopeShares {
     }
 
     /// `Q` (the position and behind gates), or gates named with their shares:
-    /// `position=Q,tilt=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,
-    /// ends=agree|none,revolution=agree|none`, a plain `Q` among them for the position and behind gates not
+    /// `position=Q,tilt=Q|none,support=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,
+    /// rms=Q|none,ends=agree|none,revolution=agree|none`, a plain `Q` among them for the position and behind gates not
     /// named (`0.99,best-half=0.97`); the ends and revolution gates are on unless `=none`;
     /// `none` for no envelope (`Ok(None)`).
     pub fn parse(s: &str) -> std::result::Result<Option<Self>, String> {
@@ -69,7 +72,7 @@ impl EnvelopeShares {
         };
         let (mut position, mut behind, mut best_half, mut plain) = (None, None, None, None);
         let (mut pitch, mut rms, mut ends, mut revolution) = (None, None, None, None);
-        let mut tilt = None;
+        let (mut tilt, mut support) = (None, None);
         let agree = |gate: &str, v: &str| match v.trim() {
             "agree" => Ok(true),
             "none" => Ok(false),
@@ -79,6 +82,7 @@ impl EnvelopeShares {
             match part.split_once('=') {
                 Some(("position", v)) if position.is_none() => position = Some(share(v)?),
                 Some(("tilt", v)) if tilt.is_none() => tilt = Some(optional(v)?),
+                Some(("support", v)) if support.is_none() => support = Some(optional(v)?),
                 Some(("behind", v)) if behind.is_none() => behind = Some(optional(v)?),
                 Some(("best-half", v)) if best_half.is_none() => best_half = Some(optional(v)?),
                 Some(("pitch", v)) if pitch.is_none() => pitch = Some(optional(v)?),
@@ -90,7 +94,7 @@ impl EnvelopeShares {
                 None if plain.is_none() => plain = Some(share(part)?),
                 _ => {
                     return Err(format!(
-                        "expected Q, or position=Q,tilt=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,revolution=agree|none (each gate once), got {s:?}"
+                        "expected Q, or position=Q,tilt=Q|none,support=Q|none,behind=Q|none,best-half=Q|none,pitch=Q|none,rms=Q|none,ends=agree|none,revolution=agree|none (each gate once), got {s:?}"
                     ));
                 }
             }
@@ -103,6 +107,7 @@ impl EnvelopeShares {
         Ok(Some(Self {
             position,
             tilt: tilt.flatten(),
+            support: support.flatten(),
             behind: behind.unwrap_or(plain),
             best_half: best_half.flatten(),
             pitch: pitch.flatten(),
@@ -134,6 +139,7 @@ pub fn fit(
     let all = [
         Some(shares.position),
         shares.tilt,
+        shares.support,
         shares.behind,
         shares.best_half,
         shares.pitch,
@@ -170,6 +176,9 @@ pub fn fit(
         position_sd_mm,
         tilt_sd_deg: bound(shares.tilt, |c| c.tilt_sd_deg),
         tilt_quantile: shares.tilt,
+        // A lower bound: the share lies at or above it.
+        end_support: bound(shares.support, |c| -c.end_support).map(|s| -s),
+        end_support_quantile: shares.support,
         behind_share: bound(shares.behind, |c| c.behind_share),
         best_half_behind_share: bound(shares.best_half, |c| c.best_half_behind_share),
         quantile: shares.position,
@@ -234,6 +243,7 @@ pub fn inside(c: &HeldOut, e: &Envelope, t: &Temperatures) -> bool {
     e.ends_agree_share.is_none_or(|_| ends_agree(c, t))
         && c.position_sd_mm <= e.position_sd_mm
         && e.tilt_sd_deg.is_none_or(|t| c.tilt_sd_deg <= t)
+        && e.end_support.is_none_or(|s| c.end_support >= s)
         && e.behind_share.is_none_or(|b| c.behind_share <= b)
         && e.best_half_behind_share
             .is_none_or(|b| c.best_half_behind_share <= b)
@@ -252,6 +262,7 @@ mod tests {
             points: 1000,
             position_sd_mm,
             tilt_sd_deg: 10.0 * position_sd_mm,
+            end_support: 1.0 - position_sd_mm,
             behind_share: behind,
             best_half_behind_share: best,
             pitch_mm: 0.25,
@@ -310,6 +321,7 @@ mod tests {
         let per_gate = EnvelopeShares {
             position: 0.995,
             tilt: None,
+            support: None,
             behind: None,
             best_half: Some(0.97),
             pitch: None,
@@ -363,6 +375,7 @@ mod tests {
             EnvelopeShares {
                 position: 0.99,
                 tilt: None,
+                support: None,
                 behind: None,
                 best_half: Some(0.9),
                 pitch: None,
@@ -406,6 +419,26 @@ mod tests {
         assert_eq!(tilted.tilt_quantile, Some(0.9));
         assert!(inside(&case(0.9, 0.0, 0.0), &tilted, &t));
         assert!(!inside(&case(0.95, 0.0, 0.0), &tilted, &t));
+        // The end-support gate, a lower bound: 90 % of the cases meet the ends at least as often.
+        let supported = fitted(
+            &cases,
+            EnvelopeShares {
+                support: Some(0.9),
+                ..EnvelopeShares::both(1.0)
+            },
+        );
+        assert!(
+            supported
+                .end_support
+                .is_some_and(|b| (b - 0.1).abs() < 1e-5)
+        );
+        assert_eq!(supported.end_support_quantile, Some(0.9));
+        assert!(inside(&case(0.9, 0.0, 0.0), &supported, &t));
+        assert!(!inside(&case(0.95, 0.0, 0.0), &supported, &t));
+        assert_eq!(
+            EnvelopeShares::parse("0.99,support=0.998").map(|s| s.map(|s| s.support)),
+            Ok(Some(Some(0.998)))
+        );
         let sensor = EnvelopeShares::parse("0.99,pitch=0.995,rms=0.995").expect("parses");
         assert_eq!(
             sensor.map(|s| (s.pitch, s.rms)),

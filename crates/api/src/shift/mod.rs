@@ -194,7 +194,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,{head},astray")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,best_half_end_support,{head},astray")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -439,7 +439,7 @@ fn measures(
         .collect::<Vec<_>>()
         .join(",");
     format!(
-        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{ends_margin:.1},{peak_off},{v}",
+        "{},{},{:.3},{:.3},{:.4},{},{},{:.4},{:.4},{:.3},{:.4},{:.4},{:.4},{:.4},{:.6},{:.6},{gap_mm:.3},{along_mm:.3},{gap_deg:.2},{},{ends_margin:.1},{peak_off},{:.4},{v}",
         p.points_in_crop,
         p.fits.len(),
         fold(|f| f.shift_mm),
@@ -457,5 +457,6 @@ fn measures(
         d.reflection_mass(0).max(d.reflection_mass(1)),
         d.best_window(best).mass,
         u8::from(p.fits.iter().any(|f| f.coarse_start)),
+        opde_model::best_half_end_support(&p.fits),
     )
 }

@@ -3,7 +3,9 @@
 //! the observed depth compared with the body's there. The paper's previous system dropped a
 //! pose whose median |observed − rendered| depth exceeded 2.5 mm ([`PAPER_DEPTH_CHECK_MM`]);
 //! the share of rays that see *behind* the body (free space where the part should be) says
-//! whether the part is there at all.
+//! whether the part is there at all, and the share of each end's rays that meet the body's depth
+//! ([`DepthAgreement::end_support`]) whether the whole part is there, not a body slid past one of
+//! its ends.
 
 use nalgebra::{Point3, Vector3};
 
@@ -14,6 +16,8 @@ use crate::Pose;
 pub const PAPER_DEPTH_CHECK_MM: f32 = 2.5;
 /// A ray sees behind the body when its observed depth is this much beyond the body's (mm).
 pub const BEHIND_MM: f32 = 2.5;
+/// A ray supports the body when its observed depth lies within this of the body's (mm).
+pub const SUPPORT_MM: f32 = 1.0;
 /// Height bins of the radius table and the ray-march step (mm).
 const BIN_MM: f32 = 0.25;
 const STEP_MM: f32 = 0.1;
@@ -27,6 +31,10 @@ pub struct DepthAgreement {
     pub median_abs_mm: f32,
     /// Share of them whose observed depth lies [`BEHIND_MM`] or more beyond the body's.
     pub behind_share: f32,
+    /// The worse-supported end's share of rays within [`SUPPORT_MM`] of the body's depth: the
+    /// rays are split by the axial half of the body they meet (below or above the middle of
+    /// its height), and the smaller half's share taken; an end no ray meets has 0.
+    pub end_support: f32,
 }
 
 /// The body's largest radius per height bin (a bin and its neighbours).
@@ -83,6 +91,9 @@ impl DepthProbe {
         let o = sym_from_cam * Point3::origin();
         let mut diffs = Vec::new();
         let mut behind = 0usize;
+        // (rays, supporting rays) per end: below and above the body's middle height.
+        let mut ends = [(0usize, 0usize); 2];
+        let middle = 0.5 * (z0 + z1);
         for p in points {
             let Some(dir_cam) = p.coords.try_normalize(1e-9) else {
                 continue;
@@ -126,6 +137,9 @@ impl DepthProbe {
                     let body_depth = (dir_cam * t).z;
                     let diff = p.z - body_depth;
                     behind += usize::from(diff >= BEHIND_MM);
+                    let end = &mut ends[usize::from(q.z > middle)];
+                    end.0 += 1;
+                    end.1 += usize::from(diff.abs() <= SUPPORT_MM);
                     diffs.push(diff.abs());
                     break;
                 }
@@ -138,6 +152,7 @@ impl DepthProbe {
                 rays,
                 median_abs_mm: f32::INFINITY,
                 behind_share: 0.0,
+                end_support: 0.0,
             };
         }
         let mid = rays / 2;
@@ -146,6 +161,10 @@ impl DepthProbe {
             rays,
             median_abs_mm: *median,
             behind_share: behind as f32 / rays as f32,
+            end_support: ends
+                .iter()
+                .map(|&(n, k)| if n == 0 { 0.0 } else { k as f32 / n as f32 })
+                .fold(f32::INFINITY, f32::min),
         }
     }
 }

@@ -147,6 +147,14 @@ pub enum RefineError {
         "outside the certificate's envelope: the view pins the fitted axis's direction only to ±{tilt_sd_deg:.2}°, looser than the ±{limit_deg:.2}° the thresholds were certified for: the body was fitted to what does not hold it, such as clutter or parts across one another"
     )]
     TiltUnpinned { tilt_sd_deg: f32, limit_deg: f32 },
+    /// The certificate's envelope: both ends of the fitted part must meet the view's depth as
+    /// they did in the cases the thresholds were certified on.
+    #[error(
+        "outside the certificate's envelope: only {:.0} % of the rays through one end of the fitted part meet it, at least {:.0} % in the cases the thresholds were certified for: the part's body reaches past what the view shows of it (a fit slid along a part onto clutter, or something lying across one end)",
+        support * 100.0,
+        limit * 100.0
+    )]
+    EndUnsupported { support: f32, limit: f32 },
     /// The certificate's envelope: the crop must show the part where the fit puts it.
     #[error(
         "outside the certificate's envelope: the crop does not look like this part at this pose ({:.0} % of the rays through the fitted part see behind it, at most {:.0} % in the cases the thresholds were certified for)",

@@ -12,7 +12,7 @@ mod view;
 pub use accuracy::{AxisError, ViewClass};
 pub use body::{BODY_REACH_MM, CUT_ANGLES, ProfilePoint, RevolutionBody};
 pub use depth_check::{
-    BEHIND_MM, DepthAgreement, DepthProbe, PAPER_DEPTH_CHECK_MM, depth_agreement,
+    BEHIND_MM, DepthAgreement, DepthProbe, PAPER_DEPTH_CHECK_MM, SUPPORT_MM, depth_agreement,
 };
 pub use fit::{
     AxialSlide, AxisFit, CoarseStart, RefineConfig, RefineError, axial_slide, refine_axis,
