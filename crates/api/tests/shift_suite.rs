@@ -77,3 +77,48 @@ fn every_condition_of_the_shift_suite_stays_right_on_small_bins() {
         let _ = std::fs::remove_dir_all(data);
     }
 }
+
+/// The fields of one CSV line, a quoted field (a refusal's sentence) kept whole.
+fn fields(line: &str) -> usize {
+    let mut quoted = false;
+    1 + line
+        .chars()
+        .filter(|&c| {
+            quoted ^= c == '"';
+            c == ',' && !quoted
+        })
+        .count()
+}
+
+/// Regression (session 29's note): an unscored case's row of the cases CSV stopped after its
+/// reason and initial-pose error, 8 fields against the header's 36, with no `astray` column, so
+/// a CSV reader shifted or dropped them.
+#[test]
+fn regression_unscored_rows_of_the_cases_csv_were_shorter_than_its_header() {
+    let model = shipped("object-2");
+    let data = bin("shift-csv", 27_104, |_| {});
+    let mut settings = ShiftSettings::new(
+        EvalSettings::new(&data),
+        vec![Shift::Noise(1.0), Shift::OffPart],
+    );
+    let csv = data.join("cases.csv");
+    settings.cases_csv = Some(csv.clone());
+    run_shifts(&model, &settings, &|_, _| {}).expect("the suite runs");
+    let text = std::fs::read_to_string(&csv).expect("the cases CSV");
+    let mut lines = text.lines();
+    let width = fields(lines.next().expect("a header"));
+    let (mut scored, mut unscored) = (0, 0);
+    for line in lines {
+        assert_eq!(fields(line), width, "{line}");
+        if line.split(',').nth(5) == Some("1") {
+            scored += 1;
+        } else {
+            unscored += 1;
+        }
+    }
+    assert!(
+        scored > 0 && unscored > 0,
+        "{scored} scored, {unscored} unscored"
+    );
+    let _ = std::fs::remove_dir_all(&data);
+}

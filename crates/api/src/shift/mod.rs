@@ -194,7 +194,7 @@ pub fn run_shifts(
                 .map(|r| format!("{0}_decided,{0}_right", r.label()))
                 .collect::<Vec<_>>()
                 .join(",");
-            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,best_half_end_support,{head},astray")
+            writeln!(f, "condition,scene,image,instance,draw,scored,no_decision,init_centre_error_mm,{MEASURE_COLUMNS},{head},astray")
                 .map_err(|err| ApiError::write(path, err))?;
             Some((f, path.clone()))
         }
@@ -203,6 +203,8 @@ pub fn run_shifts(
     if let Some(dir) = &e.dump_wrong {
         std::fs::create_dir_all(dir).map_err(|err| ApiError::write(dir, err))?;
     }
+    // An unscored case's row leaves its measures and verdicts empty.
+    let unmeasured = ",".repeat(MEASURE_COLUMNS.split(',').count() + 2 * rules.len() - 1);
     let mut rows = Vec::new();
     let mut done = 0;
     for shift in &s.shifts {
@@ -272,7 +274,10 @@ pub fn run_shifts(
                                 verdicts: None,
                                 gated,
                                 astray,
-                                row: format!("{row},0,\"{reason}\",{init_error:.3}"),
+                                row: format!(
+                                    "{row},0,\"{reason}\",{init_error:.3},{unmeasured},{}",
+                                    u8::from(astray)
+                                ),
                             }));
                         }
                         Err(err) => return Err(err.into()),
@@ -396,7 +401,10 @@ fn row(
     }
 }
 
-/// A scored case's measures and verdicts, CSV; the gap is the likelier half's fitted axis to the
+/// The cases CSV's columns of a scored case's measures, before the rules' verdicts.
+const MEASURE_COLUMNS: &str = "points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,best_half_end_support";
+
+/// A scored case's measures ([`MEASURE_COLUMNS`]) and verdicts, CSV; the gap is the likelier half's fitted axis to the
 /// nearest annotated part (centre mm, axis degrees with 180 for the other end).
 fn measures(
     p: &Prediction,
