@@ -28,6 +28,12 @@ fn regression_a_decoy_slid_along_a_pin_in_clutter_was_decided_end_for_end() {
         "decoy-beside,40,0,19,",
         "of the rays through one end of the fitted part meet it",
     );
+    // The reason as predict's JSON gives it (not "refinement failed: outside …").
+    assert_case_says(
+        &csv,
+        "decoy-beside,40,0,19,",
+        ",0,\"outside the certificate's envelope: only ",
+    );
 
     // Without the end-support gate the same decoy is decided, and wrongly.
     let mut ungated = envelope;

@@ -268,8 +268,8 @@ pub fn run_shifts(
                         Ok(p) => p,
                         Err(e) if e.is_no_decision() => {
                             let gated = e.envelope_gate().is_some();
-                            // The error's sentence, quoted for the CSV.
-                            let reason = e.to_string().replace('"', "'");
+                            // The sentence predict's JSON gives, quoted for the CSV.
+                            let reason = crate::model::NoDecision::from(e).reason.replace('"', "'");
                             return Ok(Some(Judged {
                                 verdicts: None,
                                 gated,
