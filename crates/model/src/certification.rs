@@ -103,9 +103,10 @@ pub struct Envelope {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tilt_quantile: Option<f32>,
     /// The smallest support of the fitted part's worse-supported end (a share of its rays, the
-    /// better-supported half's, `opde_model::best_half_end_support`): below it, the body reaches past what the view
-    /// shows of the part (a fit slid along it onto clutter). A lower bound, fitted so that its
-    /// share of the fitting split lies at or above it. `None`: not gated.
+    /// better-supported half's, `opde_model::best_half_end_support`): below it, the body
+    /// reaches past what the view shows of the part (a fit slid along it onto clutter). A lower
+    /// bound, fitted so that its share of the fitting split lies at or above it. `None`: not
+    /// gated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub end_support: Option<f32>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

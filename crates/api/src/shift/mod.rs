@@ -404,8 +404,9 @@ fn row(
 /// The cases CSV's columns of a scored case's measures, before the rules' verdicts.
 const MEASURE_COLUMNS: &str = "points_in_crop,fits,shift_mm,tilt_deg,rms_mm,surface_points,contour_points,position_sd_mm,tilt_sd_deg,initial_depth_median_mm,behind_share,best_half_behind_share,pitch_mm,best_half_rms_mm,reflection_mass,best_window_mass,nearest_centre_mm,nearest_along_mm,nearest_axis_deg,coarse_start,ends_margin_nats,peak_off_bins,best_half_end_support";
 
-/// A scored case's measures ([`MEASURE_COLUMNS`]) and verdicts, CSV; the gap is the likelier half's fitted axis to the
-/// nearest annotated part (centre mm, axis degrees with 180 for the other end).
+/// A scored case's measures ([`MEASURE_COLUMNS`]) and verdicts, CSV; the gap is the likelier
+/// half's fitted axis to the nearest annotated part (centre mm, axis degrees with 180 for the
+/// other end).
 fn measures(
     p: &Prediction,
     rules: &[Rule],
