@@ -87,17 +87,8 @@ impl ModelError {
     /// pin the axis, the crop does not look like the part, another sensor, or the geometry reads
     /// the other end): what a person needs to read, rather than "refinement failed".
     pub fn envelope_gate(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        use opde_geom::refine::RefineError;
         match self {
-            ModelError::RefinementFailed(
-                e @ (RefineError::Unpinned { .. }
-                | RefineError::TiltUnpinned { .. }
-                | RefineError::EndUnsupported { .. }
-                | RefineError::NotThere { .. }
-                | RefineError::NeitherHalfThere { .. }
-                | RefineError::Coarser { .. }
-                | RefineError::Noisier { .. }),
-            ) => Some(e),
+            ModelError::RefinementFailed(e) if e.is_envelope_gate() => Some(e),
             e @ ModelError::EndsDisagree { .. } => Some(e),
             _ => None,
         }

@@ -27,10 +27,9 @@ pub struct AxisRefiner {
     probe: DepthProbe,
     flip_symmetric: bool,
     pub config: RefineConfig,
-    /// The certificate's envelope, whose gates refuse a fit the view pins more loosely
-    /// (`RefineError::Unpinned`) or whose rays see behind the part more often
-    /// (`RefineError::NotThere`, `RefineError::NeitherHalfThere`), or whose view is coarser or
-    /// noisier (`RefineError::Coarser`, `RefineError::Noisier`) than in the certified cases.
+    /// The certificate's envelope, whose gates ([`gate`]) refuse a fit unlike the certified
+    /// cases (`RefineError::is_envelope_gate`): its axis or direction pinned more loosely, an
+    /// end less supported, more rays seeing behind the part, a coarser or noisier view.
     pub envelope: Option<Envelope>,
 }
 
@@ -234,12 +233,14 @@ fn fold_keeping_nan(
     })
 }
 
-/// The envelope's gates on a pose's fits (the larger of the halves' measures). A NaN measure is
-/// outside (`within` is false for it), and so is an infinite one.
+/// The envelope's gates on a pose's fits (the worse half's measures, or the better half's where
+/// the gate says so). A NaN measure is outside (`within` and `reaches` are false for it), and so
+/// is an infinite one.
 pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
     // A NaN anywhere makes the worst NaN, which is outside.
     let position_sd_mm = worse_half(measures, |m| m.position_sd_mm);
     let within = |x: f32, limit: f32| x.is_finite() && x <= limit;
+    let reaches = |x: f32, limit: f32| x.is_finite() && x >= limit;
     if !within(position_sd_mm, e.position_sd_mm) {
         return Err(RefineError::Unpinned {
             position_sd_mm,
@@ -257,7 +258,7 @@ pub fn gate(measures: &[FitMeasure], e: &Envelope) -> Result<(), RefineError> {
     }
     if let Some(limit) = e.end_support {
         let support = best_half_end_support(measures);
-        if !(support.is_finite() && support >= limit) {
+        if !reaches(support, limit) {
             return Err(RefineError::EndUnsupported { support, limit });
         }
     }

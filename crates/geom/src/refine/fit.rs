@@ -185,6 +185,24 @@ pub enum RefineError {
     Noisier { rms_mm: f32, limit_mm: f32 },
 }
 
+impl RefineError {
+    /// Whether a certificate envelope's gate refused the fit (the view does not pin the axis or
+    /// its direction, an end is unsupported, the crop does not look like the part, another
+    /// camera or a noisier sensor), rather than the fit failing.
+    pub fn is_envelope_gate(&self) -> bool {
+        matches!(
+            self,
+            RefineError::Unpinned { .. }
+                | RefineError::TiltUnpinned { .. }
+                | RefineError::EndUnsupported { .. }
+                | RefineError::NotThere { .. }
+                | RefineError::NeitherHalfThere { .. }
+                | RefineError::Coarser { .. }
+                | RefineError::Noisier { .. }
+        )
+    }
+}
+
 /// The refined symmetry frame and what it rests on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisFit {
