@@ -18,6 +18,12 @@ use opde_synth::object::SynthObject;
 use crate::error::{ApiError, Result};
 use crate::object::shipped_model;
 
+/// The distribution strategy's recheck level by default: none. A certain part whose mass is
+/// below the level is looked at again on the open floor before it is inserted; at 0.97 it cost
+/// 2.4 grasps per bin on the test bins and caught no wrong insertion (docs/cell.md, "The
+/// recheck").
+pub const DEFAULT_RECHECK_BELOW: f32 = 0.0;
+
 /// What a caller asks of the cell (`opde cell`'s options).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellRequest {
@@ -31,6 +37,8 @@ pub struct CellRequest {
     /// `baseline+check`.
     pub strategy: String,
     pub in_hand_check: Option<f32>,
+    /// The distribution strategy's recheck level ([`DEFAULT_RECHECK_BELOW`]; 0: none).
+    pub recheck_below: f32,
     pub seeds: u64,
     pub first_seed: u64,
     pub parts: usize,
@@ -122,6 +130,7 @@ impl CellPlan {
             gripper: Gripper::default(),
             insertability,
             in_hand_check: a.in_hand_check,
+            recheck_below: a.recheck_below,
             camera: CameraConfig::zivid(),
             noise: NoiseConfig::default(),
             bin: BinConfig::default(),

@@ -38,6 +38,7 @@ fn step(c: &mut Criterion) {
         gripper: Gripper::default(),
         insertability: Insertability::Lying { max_deg: 30.0 },
         in_hand_check: None,
+        recheck_below: 0.0,
         camera: CameraConfig::zivid(),
         noise: NoiseConfig::default(),
         bin: BinConfig::default(),

@@ -56,6 +56,10 @@ pub struct CellConfig {
     /// about to be inserted wrongly is caught (a second camera sees it in the hand) and put
     /// back by a random drop instead. `None`: no check.
     pub in_hand_check: Option<f32>,
+    /// The distribution strategy's recheck level ([`Strategy::with_recheck_below`]): a certain,
+    /// insertable part whose rule's mass is below it is set down on the open floor and looked
+    /// at again before it is inserted. 0: none is.
+    pub recheck_below: f32,
     pub camera: CameraConfig,
     pub noise: NoiseConfig,
     pub bin: BinConfig,
@@ -83,6 +87,13 @@ impl CellConfig {
             0.0,
             1.0,
             "the minimum visibility",
+            "0–1",
+        )?;
+        check_range(
+            self.recheck_below.into(),
+            0.0,
+            1.0,
+            "the recheck level",
             "0–1",
         )?;
         self.estimator.validate()?;
@@ -161,6 +172,9 @@ pub struct Episode {
     #[serde(default)]
     pub places: usize,
     pub flips: usize,
+    /// Certain parts set down on the open floor to be looked at again (below the recheck level).
+    #[serde(default)]
+    pub rechecks: usize,
     pub caught: usize,
     /// Alignments after which the part was truly insertable.
     pub aligned_insertable: usize,
@@ -180,6 +194,7 @@ impl Episode {
             ActionKind::AlignReflection => self.align_reflections += 1,
             ActionKind::Place => self.places += 1,
             ActionKind::Flip => self.flips += 1,
+            ActionKind::Recheck => self.rechecks += 1,
         }
         match step.result {
             StepResult::Inserted { correct: true } => self.correct += 1,
@@ -446,11 +461,12 @@ impl<'a> Cell<'a> {
         let mut executed = self.settle(match action.kind {
             ActionKind::Insert => StepResult::Caught,
             ActionKind::Flip => StepResult::Flipped,
-            ActionKind::Align | ActionKind::AlignReflection | ActionKind::Place => {
-                StepResult::Aligned {
-                    insertable_now: false,
-                }
-            }
+            ActionKind::Align
+            | ActionKind::AlignReflection
+            | ActionKind::Place
+            | ActionKind::Recheck => StepResult::Aligned {
+                insertable_now: false,
+            },
         })?;
         // Whether an alignment worked is known once the part has come to rest.
         if let StepResult::Aligned { insertable_now } = &mut executed.result {
@@ -603,7 +619,8 @@ pub fn run_episode(
         config.insertability,
         config.gripper,
         seed ^ STRATEGY_STREAM,
-    );
+    )
+    .with_recheck_below(config.recheck_below);
     let mut ep = Episode {
         seed,
         strategy: contender.name.clone(),
@@ -616,6 +633,7 @@ pub fn run_episode(
         align_reflections: 0,
         places: 0,
         flips: 0,
+        rechecks: 0,
         caught: 0,
         aligned_insertable: 0,
         fell_out: 0,

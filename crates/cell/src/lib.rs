@@ -35,7 +35,7 @@ pub use picture::{Panel, write_strip};
 pub use scorer::{Belief, Scorer};
 pub use spot::HeightMap;
 pub use strategy::{
-    Action, ActionKind, FollowUp, MAX_RELEASE_TILT_DEG, PLACE_DROP_MM, Strategy, StrategyKind,
-    gripper_turn,
+    Action, ActionKind, FollowUp, MAX_RELEASE_TILT_DEG, PLACE_DROP_MM, RECHECK_TWIST_DEG, Strategy,
+    StrategyKind, gripper_turn,
 };
 pub use summary::{Summary, binomial_two_sided};

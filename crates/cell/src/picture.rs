@@ -25,6 +25,7 @@ const ALIGN: [u8; 3] = [60, 130, 250];
 const ALIGN_REFLECTION: [u8; 3] = [40, 200, 220];
 const PLACE: [u8; 3] = [255, 105, 180];
 const FLIP: [u8; 3] = [250, 190, 40];
+const RECHECK: [u8; 3] = [190, 255, 40];
 const FAILED: [u8; 3] = [200, 60, 220];
 
 /// One step's picture (RGB, row-major) and its title.
@@ -84,6 +85,7 @@ pub fn describe(action: &Action, result: &StepResult) -> ([u8; 3], String) {
             let colour = match action.kind {
                 ActionKind::AlignReflection => ALIGN_REFLECTION,
                 ActionKind::Place => PLACE,
+                ActionKind::Recheck => RECHECK,
                 _ => ALIGN,
             };
             let then = match (action.then.is_some(), insertable_now) {

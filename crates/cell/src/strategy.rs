@@ -9,7 +9,9 @@
 //!   certain for the task aligned, a part whose reflection is certain stood with its decided face
 //!   up ("align on reflection"), else a part stood on its likelier end ("place", with the half
 //!   turn a wrong end costs in its expected grasps), counting a certain part the move unblocks —
-//!   and flips only when no part can be re-placed.
+//!   and flips only when no part can be re-placed. With a recheck level
+//!   ([`Strategy::with_recheck_below`], off by default) a certain part below it is first set
+//!   down on the open floor, turned about the vertical, and inserted from a later view.
 //!
 //! Both re-place as a top-down gripper can: a release tilt of at most 90° (a half turn is two
 //! placements, each a grasp: the first lays the part on its side and the strategy follows it up
@@ -46,6 +48,10 @@ const SPOT_MARGIN_MM: f32 = 2.0;
 const FAILED_RADIUS_MM: f32 = 5.0;
 /// … until a grasp or a release within this many footprints of it has changed the bin there.
 const CHANGED_FOOTPRINTS: f32 = 2.0;
+/// A part set down to be looked at again is turned about the vertical by the wrist's whole
+/// range as it goes down, degrees: the next view sees its cue facing another way, so that a
+/// misreading tied to how the part faced the camera is not simply repeated.
+pub const RECHECK_TWIST_DEG: f32 = 90.0;
 /// A half turn's second placement takes the detection within this of where the first left the
 /// part (mm, horizontally; a part laid on its side may roll) …
 const FOLLOW_UP_MM: f32 = 15.0;
@@ -72,6 +78,9 @@ pub enum ActionKind {
     Place,
     /// A random re-placement.
     Flip,
+    /// A part certain and insertable, but below the strategy's recheck level, set down on the
+    /// open floor to be looked at again before it is inserted.
+    Recheck,
 }
 
 impl ActionKind {
@@ -82,6 +91,7 @@ impl ActionKind {
             ActionKind::AlignReflection => "align on reflection",
             ActionKind::Place => "place",
             ActionKind::Flip => "flip",
+            ActionKind::Recheck => "recheck",
         }
     }
 }
@@ -126,6 +136,12 @@ pub struct Strategy {
     /// Where parts believed insertable but not certain were set down as they were (grasp
     /// points, world): such a part is not moved twice.
     set_down: Vec<Point3<f32>>,
+    /// The distribution strategy inserts a certain part whose confidence is below this only
+    /// after a look at it on the open floor (see [`Self::with_recheck_below`]).
+    recheck_below: f32,
+    /// Where the strategy set parts down on the open floor (grasp points at release, world):
+    /// the parts it has looked at there.
+    placed: Vec<Point3<f32>>,
     /// The strategy's own randomness: a flip's new orientation.
     rng: ChaCha8Rng,
 }
@@ -152,8 +168,21 @@ impl Strategy {
             failed: Vec::new(),
             pending: None,
             set_down: Vec::new(),
+            recheck_below: 0.0,
+            placed: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
+    }
+
+    /// The distribution strategy's recheck level: a part certain for the task and insertable
+    /// whose confidence (the rule's mass) is below `level` is not inserted from where it lies
+    /// but set down on the open floor ([`ActionKind::Recheck`]); a part the strategy set down
+    /// there (any placement but a flip) is inserted on the rule's certified threshold alone.
+    /// 0 (the default): every certain part is inserted where it lies. The paper's strategy
+    /// ignores it.
+    pub fn with_recheck_below(mut self, level: f32) -> Self {
+        self.recheck_below = level;
+        self
     }
 
     /// Tells the strategy how its last grasp went: a failed grasp point is avoided until a
@@ -174,6 +203,11 @@ impl Strategy {
         if !succeeded {
             self.failed.push(at);
             return;
+        }
+        if action.kind != ActionKind::Flip
+            && let Some(r) = &action.release
+        {
+            self.placed.push(part.grasp_point(r));
         }
         let near = CHANGED_FOOTPRINTS * part.footprint(&self.gripper);
         let released = action.release.map(|r| part.grasp_point(&r));
@@ -224,7 +258,13 @@ impl Strategy {
         };
         let insertable = |c: &Candidate| self.insertability.allows(&c.world_from_obj, &part.frame);
         let certain = |c: &Candidate| beliefs[c.i].is_certain() && c.free;
-        if let Some(c) = best(&|c| certain(c) && insertable(c)) {
+        let looked_at = |c: &Candidate| self.placed_near(part.grasp_point(&c.world_from_obj));
+        let sure = |c: &Candidate| {
+            self.kind == StrategyKind::Paper
+                || beliefs[c.i].confidence >= self.recheck_below
+                || looked_at(c)
+        };
+        if let Some(c) = best(&|c| certain(c) && insertable(c) && sure(c)) {
             return Some(Action {
                 kind: ActionKind::Insert,
                 detection: c.i,
@@ -238,7 +278,13 @@ impl Strategy {
         // Re-placed parts go to the lowest free spot, nearest first (the map is made once).
         let map = std::cell::OnceCell::new();
         let place = |kind, c: &Candidate, at: Pose, confidence| {
-            let (turn, then) = self.turn(&at, part);
+            let (mut turn, then) = self.turn(&at, part);
+            if kind == ActionKind::Recheck {
+                turn = UnitQuaternion::from_axis_angle(
+                    &Vector3::z_axis(),
+                    RECHECK_TWIST_DEG.to_radians(),
+                ) * turn;
+            }
             let reach = part.footprint(&self.gripper) + SPOT_MARGIN_MM;
             let to = map
                 .get_or_init(|| HeightMap::of(&view, bin_inner_mm))
@@ -339,7 +385,12 @@ impl Strategy {
         for c in candidates.iter().filter(|c| c.free) {
             let b = &beliefs[c.i];
             let (kind, at, p) = if b.is_certain() {
-                (ActionKind::Align, c.world_from_obj, 1.0)
+                // Certain and insertable, yet not inserted: below the recheck level.
+                if insertable(&c.world_from_obj) {
+                    (ActionKind::Recheck, c.world_from_obj, b.confidence)
+                } else {
+                    (ActionKind::Align, c.world_from_obj, 1.0)
+                }
             } else {
                 let r = b
                     .reflection_certain
@@ -361,7 +412,11 @@ impl Strategy {
                 .set_down
                 .iter()
                 .any(|p| (p.xy() - g).norm() <= FAILED_RADIUS_MM);
-            if as_is && frees == 0.0 && (moved_before || b.reflection_certain.is_none()) {
+            if kind != ActionKind::Recheck
+                && as_is
+                && frees == 0.0
+                && (moved_before || b.reflection_certain.is_none())
+            {
                 continue;
             }
             let placements = if as_is { 1 } else { self.placements(&at, part) };
@@ -455,6 +510,14 @@ impl Strategy {
             None => usize::from(axis_of(&by(0)).dot(&f.axis) < 0.0),
         };
         Some((c, by(r)))
+    }
+
+    /// Whether the strategy set a part down on the open floor at `grasp_point` (within the
+    /// radius a failed grasp point is known by; the placement error is σ 1 mm).
+    fn placed_near(&self, grasp_point: Point3<f32>) -> bool {
+        self.placed
+            .iter()
+            .any(|p| (p.xy() - grasp_point.xy()).norm() <= FAILED_RADIUS_MM)
     }
 
     /// Placements it takes to make a part at `world_from_obj` insertable.

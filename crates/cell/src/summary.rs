@@ -54,6 +54,8 @@ pub struct Summary {
     /// Placements of parts stood on their likelier end.
     pub places: Spread,
     pub flips: Spread,
+    /// Certain parts below the recheck level set down on the open floor to be looked at again.
+    pub rechecks: Spread,
     pub caught: Spread,
     /// Incorrect insertions over all insertions, with the two-sided 95 % Clopper–Pearson
     /// interval (`None` without insertions).
@@ -79,6 +81,7 @@ impl Summary {
             align_reflections: Spread::of(eps.clone().map(|e| e.align_reflections)),
             places: Spread::of(eps.clone().map(|e| e.places)),
             flips: Spread::of(eps.clone().map(|e| e.flips)),
+            rechecks: Spread::of(eps.clone().map(|e| e.rechecks)),
             caught: Spread::of(eps.map(|e| e.caught)),
             incorrect_rate: (n > 0).then(|| {
                 let k = incorrect.total;
@@ -93,7 +96,7 @@ impl Summary {
 
     /// The Markdown header of [`Summary::markdown_row`].
     pub fn markdown_header() -> String {
-        "| strategy | episodes reaching K | grasps | incorrect insertions | failures | inserts | aligns | aligns on reflection | places | flips | caught in hand | incorrect / insertions (95 % CI) |\n|---|---|---|---|---|---|---|---|---|---|---|---|".into()
+        "| strategy | episodes reaching K | grasps | incorrect insertions | failures | inserts | aligns | aligns on reflection | places | rechecks | flips | caught in hand | incorrect / insertions (95 % CI) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|".into()
     }
 
     /// One row: per-episode mean (range) of each count, and the pooled rate.
@@ -111,7 +114,7 @@ impl Summary {
                 )
             });
         format!(
-            "| {} | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} of {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             self.strategy,
             self.done,
             self.episodes,
@@ -122,6 +125,7 @@ impl Summary {
             self.aligns.cell(),
             self.align_reflections.cell(),
             self.places.cell(),
+            self.rechecks.cell(),
             self.flips.cell(),
             self.caught.cell(),
             rate

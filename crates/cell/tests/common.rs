@@ -16,6 +16,7 @@ pub fn tiny(parts: usize, insertability: Insertability) -> CellConfig {
         gripper: Gripper::default(),
         insertability,
         in_hand_check: None,
+        recheck_below: 0.0,
         camera: CameraConfig::small(),
         noise: NoiseConfig::default(),
         bin: BinConfig {

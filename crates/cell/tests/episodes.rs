@@ -409,3 +409,91 @@ fn regression_a_certain_part_standing_by_the_wall_was_never_grasped() {
     assert_eq!(action.detection, by_wall);
     assert_eq!(cell.grasp_fails(&action), None, "the judge agrees");
 }
+
+/// Issue 32: a part certain for the task and insertable, but below the distribution strategy's
+/// recheck level, is set down on the open floor first and inserted on the next view (where the
+/// certified threshold alone decides); without the level, or under the paper's strategy, it is
+/// inserted where it lies.
+#[test]
+fn a_certain_part_below_the_recheck_level_is_looked_at_again_before_it_is_inserted() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let mut config = tiny(3, Insertability::Upright { max_deg: 20.0 });
+    config.estimator = perfect();
+    let frame = object.spec.frame();
+    let mut cell = Cell::new(&object, config, CandidateGrid::default(), 4).expect("drops");
+    let geometry = cell.geometry();
+    let poses = [
+        standing(&geometry, -35.0, -20.0),
+        standing(&geometry, 35.0, -20.0),
+        standing(&geometry, 0.0, 20.0),
+    ];
+    cell.set_truth(&poses);
+    let scorer = baseline(Some(15.0)).scorer;
+    // Every part certain (the estimator is right), at 95 %.
+    let believe = |obs: &opde_cell::Observation| -> Vec<opde_cell::Belief> {
+        obs.detections
+            .iter()
+            .map(|d| {
+                let mut b = scorer
+                    .believe(&obs.cloud, &d.cam_from_obj_init, &frame, 0)
+                    .expect("believes");
+                b.confidence = 0.95;
+                b
+            })
+            .collect()
+    };
+    let obs = cell.observe().expect("observes");
+    let beliefs = believe(&obs);
+    assert_eq!(beliefs.len(), 3, "every part is seen");
+    let strategy = |kind, level| {
+        Strategy::new(kind, config.insertability, config.gripper, 4).with_recheck_below(level)
+    };
+    let first = |s: &mut Strategy| {
+        s.choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
+            .expect("an action")
+    };
+    assert_eq!(
+        first(&mut strategy(StrategyKind::Distribution, 0.0)).kind,
+        ActionKind::Insert
+    );
+    assert_eq!(
+        first(&mut strategy(StrategyKind::Paper, 0.99)).kind,
+        ActionKind::Insert
+    );
+    let mut s = strategy(StrategyKind::Distribution, 0.99);
+    let recheck = first(&mut s);
+    assert_eq!(recheck.kind, ActionKind::Recheck);
+    // Set down turned about the vertical by the wrist's range, so the next view differs.
+    let release = recheck.release.expect("a release");
+    let turned = release.rotation * recheck.world_from_obj_believed.rotation.inverse();
+    assert!(
+        (turned.angle().to_degrees() - opde_cell::RECHECK_TWIST_DEG).abs() < 1.0
+            && turned.axis().is_some_and(|a| a.z.abs() > 0.99),
+        "turned {:?}",
+        turned.axis_angle()
+    );
+    let done = cell
+        .execute(&recheck, &obs, &beliefs[recheck.detection])
+        .expect("executes");
+    assert_eq!(
+        done.result,
+        StepResult::Aligned {
+            insertable_now: true
+        }
+    );
+    s.grasp_done(&recheck, &cell.geometry(), true);
+    let set_down = cell.geometry().grasp_point(&release);
+    // The next view: the part set down is inserted, the others (still at 95 %) are not.
+    let obs = cell.observe().expect("observes");
+    let beliefs = believe(&obs);
+    let geometry = cell.geometry();
+    let next = s
+        .choose(&obs, &beliefs, &geometry, config.bin.inner_mm)
+        .expect("an action");
+    assert_eq!(next.kind, ActionKind::Insert);
+    let at = geometry.grasp_point(&next.world_from_obj_believed);
+    assert!(
+        (at.xy() - set_down.xy()).norm() < 5.0,
+        "inserted the part at {at:?}, set down at {set_down:?}"
+    );
+}

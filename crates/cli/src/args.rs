@@ -134,6 +134,14 @@ pub struct CellArgs {
     /// the rate of `baseline+check`.
     #[arg(long, num_args = 0..=1, default_missing_value = "1")]
     pub in_hand_check: Option<f32>,
+    /// The distribution strategy's recheck level: a part certain for the task and insertable
+    /// whose mass is below this is not inserted where it lies but set down on the open floor,
+    /// turned 90° about the vertical, and looked at again (one grasp more); a part the strategy
+    /// set down is inserted at the certified threshold. 0: every certain part is inserted where
+    /// it lies (the default). A level at or below τ does nothing. 0.97 kept object-2's tuning
+    /// bins within 19 grasps per bin; what it costs and catches: docs/cell.md, "The recheck".
+    #[arg(long, default_value_t = opde_api::cell::DEFAULT_RECHECK_BELOW)]
+    pub recheck_below: f32,
     /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,

@@ -17,6 +17,7 @@ fn plan(a: &CellArgs) -> Result<CellPlan> {
         task: a.task.clone(),
         strategy: a.strategy.clone(),
         in_hand_check: a.in_hand_check,
+        recheck_below: a.recheck_below,
         seeds: a.seeds,
         first_seed: a.first_seed,
         parts: a.parts,
@@ -63,6 +64,9 @@ pub fn run(a: CellArgs) -> Result<()> {
         outln!("  ends known by {}", rules.reflection.describe());
     }
     outln!("  {}", opde_api::report::scoring_line(meta));
+    if s.strategies.contains(&Entry::Distribution) {
+        outln!("  {}", recheck_line(c.recheck_below, rule.tau()));
+    }
     outln!(
         "  estimator: ends swapped {:.1} %, revolution locked {:.1} % (σ {}°) else uniform, noise {} mm / {}° / {}°",
         100.0 * c.estimator.wrong_reflection,
@@ -159,4 +163,16 @@ pub fn run(a: CellArgs) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// What the distribution strategy's recheck level does in this run, for the header.
+fn recheck_line(level: f32, tau: Option<f32>) -> String {
+    match tau {
+        Some(t) if level > t => format!(
+            "recheck: a certain part below {:.0} % is set down on the open floor, turned {}° about the vertical, and inserted only once a later view is certain (τ {t:.4}); --recheck-below 0 inserts it where it lies",
+            100.0 * level,
+            opde_cell::RECHECK_TWIST_DEG
+        ),
+        _ => "recheck: none (every certain part is inserted where it lies; --recheck-below sets a level above τ)".into(),
+    }
 }

@@ -1282,6 +1282,13 @@ fn catalogue() -> Vec<Case> {
             &["wrong-reflection rate must be within 0–1"],
         ),
         case(
+            "cell_recheck_level_not_a_probability",
+            vec![],
+            &["cell", "--recheck-below", "NaN", "--out", "{dir}/cell"],
+            Refused,
+            &["the recheck level must be within 0–1"],
+        ),
+        case(
             "cell_part_spec_missing",
             vec![],
             &[

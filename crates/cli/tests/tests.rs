@@ -1154,6 +1154,8 @@ fn cell_runs_both_strategies_and_prints_the_table() {
         "task reflection: reflection: τ",
         "certified",
         "estimator: ends swapped 50.0 %",
+        // object-1's τ 0.9999 lies above the default recheck level: nothing is rechecked.
+        "recheck: none",
         "| distribution | ",
         "| baseline | ",
         "incorrect / insertions (95 % CI)",
