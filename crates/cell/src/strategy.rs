@@ -133,17 +133,23 @@ pub struct Strategy {
     failed: Vec<Point3<f32>>,
     /// The second placement the last grasp left to do.
     pending: Option<FollowUp>,
-    /// Where parts believed insertable but not certain were set down as they were (grasp
-    /// points, world): such a part is not moved twice.
-    set_down: Vec<Point3<f32>>,
+    /// Where the strategy set parts down on the open floor (every placement but a flip): the
+    /// parts it has looked at there.
+    set_down: Vec<SetDown>,
     /// The distribution strategy inserts a certain part whose confidence is below this only
     /// after a look at it on the open floor (see [`Self::with_recheck_below`]).
     recheck_below: f32,
-    /// Where the strategy set parts down on the open floor (grasp points at release, world):
-    /// the parts it has looked at there.
-    placed: Vec<Point3<f32>>,
     /// The strategy's own randomness: a flip's new orientation.
     rng: ChaCha8Rng,
+}
+
+/// A part the strategy set down on the open floor.
+struct SetDown {
+    /// Its grasp point at release (world).
+    at: Point3<f32>,
+    /// Whether it was believed insertable before (moved as it was): such a part, when not
+    /// certain, is not moved twice.
+    as_is: bool,
 }
 
 /// A detection the strategy may grasp.
@@ -169,7 +175,6 @@ impl Strategy {
             pending: None,
             set_down: Vec::new(),
             recheck_below: 0.0,
-            placed: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -191,26 +196,20 @@ impl Strategy {
     pub fn grasp_done(&mut self, action: &Action, part: &GraspGeometry, succeeded: bool) {
         let at = part.grasp_point(&action.world_from_obj_believed);
         self.pending = action.then.filter(|_| succeeded);
-        if succeeded
-            && action.kind != ActionKind::Flip
-            && let Some(r) = &action.release
-            && self
-                .insertability
-                .allows(&action.world_from_obj_believed, &part.frame)
-        {
-            self.set_down.push(part.grasp_point(r));
-        }
         if !succeeded {
             self.failed.push(at);
             return;
         }
+        let released = action.release.map(|r| part.grasp_point(&r));
         if action.kind != ActionKind::Flip
-            && let Some(r) = &action.release
+            && let Some(at) = released
         {
-            self.placed.push(part.grasp_point(r));
+            let as_is = self
+                .insertability
+                .allows(&action.world_from_obj_believed, &part.frame);
+            self.set_down.push(SetDown { at, as_is });
         }
         let near = CHANGED_FOOTPRINTS * part.footprint(&self.gripper);
-        let released = action.release.map(|r| part.grasp_point(&r));
         self.failed.retain(|f| {
             let far = |p: &Point3<f32>| (f.xy() - p.xy()).norm() > near;
             far(&at) && released.as_ref().is_none_or(far)
@@ -258,7 +257,8 @@ impl Strategy {
         };
         let insertable = |c: &Candidate| self.insertability.allows(&c.world_from_obj, &part.frame);
         let certain = |c: &Candidate| beliefs[c.i].is_certain() && c.free;
-        let looked_at = |c: &Candidate| self.placed_near(part.grasp_point(&c.world_from_obj));
+        let looked_at =
+            |c: &Candidate| self.set_down_near(part.grasp_point(&c.world_from_obj), |_| true);
         let sure = |c: &Candidate| {
             self.kind == StrategyKind::Paper
                 || beliefs[c.i].confidence >= self.recheck_below
@@ -403,15 +403,12 @@ impl Strategy {
                 let at = world_from_cam * b.cam_from_obj_by_reflection[r as usize];
                 (kind, at, b.reflection_mass[r as usize])
             };
-            let g = part.grasp_point(&c.world_from_obj).xy();
+            let g = part.grasp_point(&c.world_from_obj);
             let frees = frees.get(&c.i).copied().unwrap_or(0.0);
             // A part believed insertable that is not certain is moved only to free another, or
             // — once — to the open floor, where nothing hides its cue.
             let as_is = insertable(&at);
-            let moved_before = self
-                .set_down
-                .iter()
-                .any(|p| (p.xy() - g).norm() <= FAILED_RADIUS_MM);
+            let moved_before = self.set_down_near(g, |s| s.as_is);
             if kind != ActionKind::Recheck
                 && as_is
                 && frees == 0.0
@@ -512,12 +509,12 @@ impl Strategy {
         Some((c, by(r)))
     }
 
-    /// Whether the strategy set a part down on the open floor at `grasp_point` (within the
-    /// radius a failed grasp point is known by; the placement error is σ 1 mm).
-    fn placed_near(&self, grasp_point: Point3<f32>) -> bool {
-        self.placed
+    /// Whether the strategy set a part down (one that `which` takes) at `grasp_point`, within
+    /// the radius a failed grasp point is known by (the placement error is σ 1 mm).
+    fn set_down_near(&self, grasp_point: Point3<f32>, which: impl Fn(&SetDown) -> bool) -> bool {
+        self.set_down
             .iter()
-            .any(|p| (p.xy() - grasp_point.xy()).norm() <= FAILED_RADIUS_MM)
+            .any(|s| which(s) && (s.at.xy() - grasp_point.xy()).norm() <= FAILED_RADIUS_MM)
     }
 
     /// Placements it takes to make a part at `world_from_obj` insertable.
