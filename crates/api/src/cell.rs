@@ -24,6 +24,13 @@ use crate::object::shipped_model;
 /// recheck").
 pub const DEFAULT_RECHECK_BELOW: f32 = 0.0;
 
+/// The distribution strategy's least seen share by default: a certain part the camera sees
+/// less of (a neighbour over part of it) is looked at again on the open floor before it is
+/// inserted. Both wrong insertions of issue 32's bins were of one part, seen 64 %; on object-2's
+/// tuning bins no certain part was seen less than 90.5 %, and 0.9 cost no grasp there
+/// (docs/cell.md, "The seen share").
+pub const DEFAULT_MIN_SEEN: f32 = 0.9;
+
 /// What a caller asks of the cell (`opde cell`'s options).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellRequest {
@@ -39,6 +46,8 @@ pub struct CellRequest {
     pub in_hand_check: Option<f32>,
     /// The distribution strategy's recheck level ([`DEFAULT_RECHECK_BELOW`]; 0: none).
     pub recheck_below: f32,
+    /// The distribution strategy's least seen share ([`DEFAULT_MIN_SEEN`]; 0: none).
+    pub min_seen: f32,
     pub seeds: u64,
     pub first_seed: u64,
     pub parts: usize,
@@ -131,6 +140,7 @@ impl CellPlan {
             insertability,
             in_hand_check: a.in_hand_check,
             recheck_below: a.recheck_below,
+            min_seen: a.min_seen,
             camera: CameraConfig::zivid(),
             noise: NoiseConfig::default(),
             bin: BinConfig::default(),

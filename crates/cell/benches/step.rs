@@ -39,6 +39,7 @@ fn step(c: &mut Criterion) {
         insertability: Insertability::Lying { max_deg: 30.0 },
         in_hand_check: None,
         recheck_below: 0.0,
+        min_seen: 0.0,
         camera: CameraConfig::zivid(),
         noise: NoiseConfig::default(),
         bin: BinConfig::default(),
@@ -64,17 +65,21 @@ fn step(c: &mut Criterion) {
         .map(|d| scorer.believe(&obs.cloud, &d.cam_from_obj_init, &frame, 7))
         .collect::<Result<_, _>>()
         .expect("believes");
-    g.bench_function("choose", |b| {
-        b.iter(|| {
-            Strategy::new(
-                StrategyKind::Distribution,
-                config.insertability,
-                config.gripper,
-                3,
-            )
-            .choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
-        })
-    });
+    // Without and with the least seen share (the CLI's default 0.9): its silhouettes' cost.
+    for (name, share) in [("choose", 0.0), ("choose_min_seen_0.9", 0.9)] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                Strategy::new(
+                    StrategyKind::Distribution,
+                    config.insertability,
+                    config.gripper,
+                    3,
+                )
+                .with_min_seen(share)
+                .choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
+            })
+        });
+    }
     g.finish();
 }
 

@@ -60,6 +60,10 @@ pub struct CellConfig {
     /// insertable part whose rule's mass is below it is set down on the open floor and looked
     /// at again before it is inserted. 0: none is.
     pub recheck_below: f32,
+    /// The distribution strategy's least seen share ([`Strategy::with_min_seen`]): a certain,
+    /// insertable part the camera sees less of is set down on the open floor and looked at
+    /// again before it is inserted. 0: none is.
+    pub min_seen: f32,
     pub camera: CameraConfig,
     pub noise: NoiseConfig,
     pub bin: BinConfig,
@@ -96,6 +100,13 @@ impl CellConfig {
             "the recheck level",
             "0–1",
         )?;
+        check_range(
+            self.min_seen.into(),
+            0.0,
+            1.0,
+            "the least seen share",
+            "0–1",
+        )?;
         self.estimator.validate()?;
         self.gripper.validate()?;
         self.bin.validate()?;
@@ -110,6 +121,9 @@ pub struct StepRecord {
     /// Index of the grasped detection in this step's observation.
     pub detection: usize,
     pub confidence: f32,
+    /// The share of the grasped part the camera saw ([`Observation::seen_share`]).
+    #[serde(default)]
+    pub seen: f32,
     pub certain: bool,
     pub detections: usize,
     pub certain_detections: usize,
@@ -215,7 +229,6 @@ pub struct Cell<'a> {
     config: CellConfig,
     frame: SymmetryFrame,
     grid: CandidateGrid,
-    vertices: Vec<Point3<f32>>,
     pile: Pile,
     cam_from_world: Pose,
     /// The world's randomness: the drop, the camera, sensor noise, the estimator, drops.
@@ -251,7 +264,6 @@ impl<'a> Cell<'a> {
             object,
             frame: object.spec.frame(),
             grid,
-            vertices: object.mesh.vertices.clone(),
             pile,
             cam_from_world: config.camera.sample_pose(&mut rng),
             config,
@@ -267,7 +279,7 @@ impl<'a> Cell<'a> {
 
     pub fn geometry(&self) -> GraspGeometry<'_> {
         GraspGeometry {
-            vertices: &self.vertices,
+            mesh: &self.object.mesh,
             frame: self.frame,
             radius_mm: self.object.spec.axis_radius_mm,
         }
@@ -533,7 +545,8 @@ impl<'a> Cell<'a> {
             cam.height,
         );
         let crop = crate::picture::bin_crop(&self.config.bin, cam, &self.cam_from_world);
-        let (colour, what) = crate::picture::describe(action, result);
+        let seen = obs.seen_share(action.detection, &self.object.mesh, &cam_from_obj);
+        let (colour, what) = crate::picture::describe(action, result, seen);
         // The two fingers where they close, at the part's top.
         let g = self.geometry();
         let believed = &action.world_from_obj_believed;
@@ -620,7 +633,8 @@ pub fn run_episode(
         config.gripper,
         seed ^ STRATEGY_STREAM,
     )
-    .with_recheck_below(config.recheck_below);
+    .with_recheck_below(config.recheck_below)
+    .with_min_seen(config.min_seen);
     let mut ep = Episode {
         seed,
         strategy: contender.name.clone(),
@@ -659,6 +673,7 @@ pub fn run_episode(
             break;
         };
         let belief = &beliefs[action.detection];
+        let seen = obs.seen_share(action.detection, &object.mesh, &belief.cam_from_obj);
         let Executed {
             result,
             physics_steps,
@@ -671,6 +686,7 @@ pub fn run_episode(
             action: action.kind,
             detection: action.detection,
             confidence: action.confidence,
+            seen,
             certain: belief.is_certain(),
             detections: obs.detections.len(),
             certain_detections: beliefs.iter().filter(|b| b.is_certain()).count(),

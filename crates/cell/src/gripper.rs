@@ -8,7 +8,7 @@
 
 use nalgebra::{Point2, Point3, UnitQuaternion, Vector3};
 use opde_data::intrinsics::Intrinsics;
-use opde_geom::{Pose, SymmetryFrame};
+use opde_geom::{Pose, SymmetryFrame, TriMesh};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{CellError, check_range};
@@ -249,9 +249,9 @@ impl DepthView<'_> {
     }
 }
 
-/// A part as the gripper sees it: its mesh vertices (object frame), its frame and radius.
+/// A part as the gripper sees it: its mesh (object frame), its frame and radius.
 pub struct GraspGeometry<'a> {
-    pub vertices: &'a [Point3<f32>],
+    pub mesh: &'a TriMesh,
     pub frame: SymmetryFrame,
     /// The part's radius about its axis, mm.
     pub radius_mm: f32,
@@ -265,7 +265,8 @@ impl GraspGeometry<'_> {
 
     /// Highest and lowest world z of the part's surface.
     pub fn z_range(&self, world_from_obj: &Pose) -> (f32, f32) {
-        self.vertices
+        self.mesh
+            .vertices
             .iter()
             .fold((f32::MIN, f32::MAX), |(hi, lo), v| {
                 let z = (world_from_obj * v).z;
@@ -281,7 +282,8 @@ impl GraspGeometry<'_> {
     /// The radius of the part's bounding sphere about its grasp point, mm.
     pub fn reach_mm(&self) -> f32 {
         let c = self.frame.centre_in(&Pose::identity());
-        self.vertices
+        self.mesh
+            .vertices
             .iter()
             .map(|v| (v - c).norm())
             .fold(0.0, f32::max)

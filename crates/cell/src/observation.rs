@@ -3,7 +3,8 @@
 //! and the pictures depend on it, not on the cell that uses them.
 
 use opde_data::intrinsics::Intrinsics;
-use opde_geom::{Pose, SceneCloud};
+use opde_geom::{Pose, SceneCloud, TriMesh};
+use opde_synth::render::coverage;
 use serde::{Deserialize, Serialize};
 
 use crate::gripper::DepthView;
@@ -41,6 +42,25 @@ impl Observation {
             depth_mm: &self.depth_mm,
             ignore: None,
         }
+    }
+
+    /// The share of a detected part the camera sees: the detection's pixels against the
+    /// silhouette `mesh` would have, unoccluded, in the pose it is believed in (`cam_from_obj`).
+    /// 1 for a part in the open; a neighbour over part of it lowers it. Capped at 1 (a
+    /// believed pose a little off may cover a pixel fewer than the detection).
+    pub fn seen_share(&self, detection: usize, mesh: &TriMesh, cam_from_obj: &Pose) -> f32 {
+        let full = coverage(
+            mesh,
+            cam_from_obj,
+            &self.intrinsics,
+            self.width,
+            self.height,
+        )
+        .count();
+        if full == 0 {
+            return 0.0;
+        }
+        (self.detections[detection].visible_px as f32 / full as f32).min(1.0)
     }
 }
 

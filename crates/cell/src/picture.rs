@@ -68,12 +68,17 @@ pub fn bin_crop(
     }
 }
 
-/// The colour and words for what a step did.
-pub fn describe(action: &Action, result: &StepResult) -> ([u8; 3], String) {
-    let certain = if action.kind == ActionKind::Flip {
-        String::new()
-    } else {
-        format!(" ({:.0} %)", 100.0 * action.confidence)
+/// The colour and words for what a step did; a recheck names the share of the part the camera
+/// saw (`seen`), which may be why.
+pub fn describe(action: &Action, result: &StepResult, seen: f32) -> ([u8; 3], String) {
+    let certain = match action.kind {
+        ActionKind::Flip => String::new(),
+        ActionKind::Recheck => format!(
+            " ({:.0} %, {:.0} % seen)",
+            100.0 * action.confidence,
+            100.0 * seen
+        ),
+        _ => format!(" ({:.0} %)", 100.0 * action.confidence),
     };
     match result {
         StepResult::Inserted { correct: true } => (INSERT_RIGHT, format!("insert{certain}: right")),

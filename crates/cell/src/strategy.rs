@@ -9,9 +9,10 @@
 //!   certain for the task aligned, a part whose reflection is certain stood with its decided face
 //!   up ("align on reflection"), else a part stood on its likelier end ("place", with the half
 //!   turn a wrong end costs in its expected grasps), counting a certain part the move unblocks —
-//!   and flips only when no part can be re-placed. With a recheck level
-//!   ([`Strategy::with_recheck_below`], off by default) a certain part below it is first set
-//!   down on the open floor, turned about the vertical, and inserted from a later view.
+//!   and flips only when no part can be re-placed. A certain part the camera sees too little
+//!   of ([`Strategy::with_min_seen`]: a neighbour over part of it), or below a recheck level
+//!   ([`Strategy::with_recheck_below`], off by default), is first set down on the open floor,
+//!   turned about the vertical, and inserted from a later view.
 //!
 //! Both re-place as a top-down gripper can: a release tilt of at most 90° (a half turn is two
 //! placements, each a grasp: the first lays the part on its side and the strategy follows it up
@@ -139,6 +140,9 @@ pub struct Strategy {
     /// The distribution strategy inserts a certain part whose confidence is below this only
     /// after a look at it on the open floor (see [`Self::with_recheck_below`]).
     recheck_below: f32,
+    /// … and a certain part seen less than this share of itself likewise (see
+    /// [`Self::with_min_seen`]).
+    min_seen: f32,
     /// The strategy's own randomness: a flip's new orientation.
     rng: ChaCha8Rng,
 }
@@ -175,6 +179,7 @@ impl Strategy {
             pending: None,
             set_down: Vec::new(),
             recheck_below: 0.0,
+            min_seen: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -187,6 +192,18 @@ impl Strategy {
     /// ignores it.
     pub fn with_recheck_below(mut self, level: f32) -> Self {
         self.recheck_below = level;
+        self
+    }
+
+    /// The distribution strategy's least seen share: a part certain for the task and
+    /// insertable of which the camera sees less than `share` ([`Observation::seen_share`]: a
+    /// neighbour over part of it) is not inserted from where it lies but set down on the open
+    /// floor ([`ActionKind::Recheck`]) and inserted from a later view that sees enough of it;
+    /// a part the strategy set down and still sees too little of is not set down again.
+    /// 0: every certain part is inserted however little is seen of it. The paper's
+    /// strategy ignores it.
+    pub fn with_min_seen(mut self, share: f32) -> Self {
+        self.min_seen = share;
         self
     }
 
@@ -249,22 +266,22 @@ impl Strategy {
             .collect();
         let visible = |c: &Candidate| (obs.detections[c.i].visible_px, std::cmp::Reverse(c.i));
         // Most certain first; among equals (the baseline believes everything) the most visible.
-        let best = |pick: &dyn Fn(&Candidate) -> bool| {
-            candidates.iter().filter(|c| pick(c)).max_by(|a, b| {
-                let (ca, cb) = (beliefs[a.i].confidence, beliefs[b.i].confidence);
-                ca.total_cmp(&cb).then(visible(a).cmp(&visible(b)))
-            })
+        let order = |a: &&Candidate, b: &&Candidate| {
+            let (ca, cb) = (beliefs[a.i].confidence, beliefs[b.i].confidence);
+            ca.total_cmp(&cb).then(visible(a).cmp(&visible(b)))
         };
+        let best =
+            |pick: &dyn Fn(&Candidate) -> bool| candidates.iter().filter(|c| pick(c)).max_by(order);
         let insertable = |c: &Candidate| self.insertability.allows(&c.world_from_obj, &part.frame);
         let certain = |c: &Candidate| beliefs[c.i].is_certain() && c.free;
-        let looked_at =
-            |c: &Candidate| self.set_down_near(part.grasp_point(&c.world_from_obj), |_| true);
-        let sure = |c: &Candidate| {
-            self.kind == StrategyKind::Paper
-                || beliefs[c.i].confidence >= self.recheck_below
-                || looked_at(c)
-        };
-        if let Some(c) = best(&|c| certain(c) && insertable(c) && sure(c)) {
+        // The most certain part the strategy is sure of; whether it is sure (a silhouette drawn
+        // for the share seen) is asked of the most certain first, so mostly once.
+        let mut ready: Vec<&Candidate> = candidates
+            .iter()
+            .filter(|c| certain(c) && insertable(c))
+            .collect();
+        ready.sort_by(|a, b| order(b, a));
+        if let Some(c) = ready.into_iter().find(|c| self.sure(c, beliefs, part, obs)) {
             return Some(Action {
                 kind: ActionKind::Insert,
                 detection: c.i,
@@ -385,8 +402,13 @@ impl Strategy {
         for c in candidates.iter().filter(|c| c.free) {
             let b = &beliefs[c.i];
             let (kind, at, p) = if b.is_certain() {
-                // Certain and insertable, yet not inserted: below the recheck level.
+                // Certain, insertable and free, yet not inserted: below the recheck level or
+                // seen too little. One the strategy set down and still sees too little of is
+                // not set down again (a neighbour moved away lets it be inserted).
                 if insertable(&c.world_from_obj) {
+                    if self.looked_at(c, part) {
+                        continue;
+                    }
                     (ActionKind::Recheck, c.world_from_obj, b.confidence)
                 } else {
                     (ActionKind::Align, c.world_from_obj, 1.0)
@@ -507,6 +529,29 @@ impl Strategy {
             None => usize::from(axis_of(&by(0)).dot(&f.axis) < 0.0),
         };
         Some((c, by(r)))
+    }
+
+    /// Whether the distribution strategy inserts a certain, insertable part where it lies: it
+    /// is seen at least the strategy's share ([`Self::with_min_seen`]), and its mass reaches
+    /// the recheck level or the strategy set it down there itself. The paper's strategy
+    /// inserts every certain part.
+    fn sure(
+        &self,
+        c: &Candidate,
+        beliefs: &[Belief],
+        part: &GraspGeometry,
+        obs: &Observation,
+    ) -> bool {
+        let b = &beliefs[c.i];
+        self.kind == StrategyKind::Paper
+            || ((self.min_seen <= 0.0
+                || obs.seen_share(c.i, part.mesh, &b.cam_from_obj) >= self.min_seen)
+                && (b.confidence >= self.recheck_below || self.looked_at(c, part)))
+    }
+
+    /// Whether the strategy set this part down where it lies (any placement but a flip).
+    fn looked_at(&self, c: &Candidate, part: &GraspGeometry) -> bool {
+        self.set_down_near(part.grasp_point(&c.world_from_obj), |_| true)
     }
 
     /// Whether the strategy set a part down (one that `which` takes) at `grasp_point`, within

@@ -17,6 +17,7 @@ pub fn tiny(parts: usize, insertability: Insertability) -> CellConfig {
         insertability,
         in_hand_check: None,
         recheck_below: 0.0,
+        min_seen: 0.0,
         camera: CameraConfig::small(),
         noise: NoiseConfig::default(),
         bin: BinConfig {

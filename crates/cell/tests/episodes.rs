@@ -336,6 +336,97 @@ fn the_distribution_strategy_runs_the_same_episode_for_the_same_seed() {
     assert_eq!(a.grasps, a.steps.len());
 }
 
+/// The first action of the strategies `make` builds with a recheck setting of 0 and `on`: both
+/// opde strategies insert with 0 and the paper's with `on`, the distribution strategy with `on`
+/// rechecks. Returns that strategy and its recheck.
+fn rechecked_first(
+    obs: &opde_cell::Observation,
+    beliefs: &[opde_cell::Belief],
+    cell: &Cell,
+    bin: [f32; 3],
+    on: f32,
+    make: impl Fn(StrategyKind, f32) -> Strategy,
+) -> (Strategy, opde_cell::Action) {
+    let first = |s: &mut Strategy| {
+        s.choose(obs, beliefs, &cell.geometry(), bin)
+            .expect("an action")
+    };
+    assert_eq!(
+        first(&mut make(StrategyKind::Distribution, 0.0)).kind,
+        ActionKind::Insert
+    );
+    assert_eq!(
+        first(&mut make(StrategyKind::Paper, on)).kind,
+        ActionKind::Insert
+    );
+    let mut s = make(StrategyKind::Distribution, on);
+    let recheck = first(&mut s);
+    assert_eq!(recheck.kind, ActionKind::Recheck);
+    (s, recheck)
+}
+
+/// Carries out `recheck` (the part stands insertable where it was set down), tells the strategy,
+/// and returns where the part was let go (its grasp point, world).
+fn carry_out(
+    cell: &mut Cell,
+    s: &mut Strategy,
+    recheck: &opde_cell::Action,
+    obs: &opde_cell::Observation,
+    beliefs: &[opde_cell::Belief],
+) -> nalgebra::Point3<f32> {
+    let done = cell
+        .execute(recheck, obs, &beliefs[recheck.detection])
+        .expect("executes");
+    assert_eq!(
+        done.result,
+        StepResult::Aligned {
+            insertable_now: true
+        }
+    );
+    s.grasp_done(recheck, &cell.geometry(), true);
+    cell.geometry()
+        .grasp_point(&recheck.release.expect("a release"))
+}
+
+/// The baseline scorer's beliefs (every part certain for the pose task: the estimator is right)
+/// in every detection of `obs`, at `confidence` when given.
+fn believe_all(
+    obs: &opde_cell::Observation,
+    object: &SynthObject,
+    confidence: Option<f32>,
+) -> Vec<opde_cell::Belief> {
+    let scorer = baseline(Some(15.0)).scorer;
+    let frame = object.spec.frame();
+    obs.detections
+        .iter()
+        .map(|d| {
+            let mut b = scorer
+                .believe(&obs.cloud, &d.cam_from_obj_init, &frame, 0)
+                .expect("believes");
+            if let Some(c) = confidence {
+                b.confidence = c;
+            }
+            b
+        })
+        .collect()
+}
+
+/// Three object-2 pucks standing apart on the floor of a small cell whose estimator is right, and
+/// that cell's config: the recheck tests' bin.
+fn three_standing(object: &SynthObject) -> (opde_cell::CellConfig, Cell<'_>) {
+    let mut config = tiny(3, Insertability::Upright { max_deg: 20.0 });
+    config.estimator = perfect();
+    let mut cell = Cell::new(object, config, CandidateGrid::default(), 4).expect("drops");
+    let geometry = cell.geometry();
+    let poses = [
+        standing(&geometry, -35.0, -20.0),
+        standing(&geometry, 35.0, -20.0),
+        standing(&geometry, 0.0, 20.0),
+    ];
+    cell.set_truth(&poses);
+    (config, cell)
+}
+
 /// An upright pose of `geometry`'s part resting on the floor with its grasp point over (x, y).
 fn standing(geometry: &opde_cell::GraspGeometry, x: f32, y: f32) -> opde_geom::Pose {
     let turn = nalgebra::UnitQuaternion::rotation_between(
@@ -417,52 +508,22 @@ fn regression_a_certain_part_standing_by_the_wall_was_never_grasped() {
 #[test]
 fn a_certain_part_below_the_recheck_level_is_looked_at_again_before_it_is_inserted() {
     let object = SynthObject::load("builtin:object-2", 1).expect("built in");
-    let mut config = tiny(3, Insertability::Upright { max_deg: 20.0 });
-    config.estimator = perfect();
-    let frame = object.spec.frame();
-    let mut cell = Cell::new(&object, config, CandidateGrid::default(), 4).expect("drops");
-    let geometry = cell.geometry();
-    let poses = [
-        standing(&geometry, -35.0, -20.0),
-        standing(&geometry, 35.0, -20.0),
-        standing(&geometry, 0.0, 20.0),
-    ];
-    cell.set_truth(&poses);
-    let scorer = baseline(Some(15.0)).scorer;
+    let (config, mut cell) = three_standing(&object);
     // Every part certain (the estimator is right), at 95 %.
-    let believe = |obs: &opde_cell::Observation| -> Vec<opde_cell::Belief> {
-        obs.detections
-            .iter()
-            .map(|d| {
-                let mut b = scorer
-                    .believe(&obs.cloud, &d.cam_from_obj_init, &frame, 0)
-                    .expect("believes");
-                b.confidence = 0.95;
-                b
-            })
-            .collect()
-    };
+    let believe = |obs: &opde_cell::Observation| believe_all(obs, &object, Some(0.95));
     let obs = cell.observe().expect("observes");
     let beliefs = believe(&obs);
     assert_eq!(beliefs.len(), 3, "every part is seen");
-    let strategy = |kind, level| {
-        Strategy::new(kind, config.insertability, config.gripper, 4).with_recheck_below(level)
-    };
-    let first = |s: &mut Strategy| {
-        s.choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
-            .expect("an action")
-    };
-    assert_eq!(
-        first(&mut strategy(StrategyKind::Distribution, 0.0)).kind,
-        ActionKind::Insert
+    let (mut s, recheck) = rechecked_first(
+        &obs,
+        &beliefs,
+        &cell,
+        config.bin.inner_mm,
+        0.99,
+        |kind, level| {
+            Strategy::new(kind, config.insertability, config.gripper, 4).with_recheck_below(level)
+        },
     );
-    assert_eq!(
-        first(&mut strategy(StrategyKind::Paper, 0.99)).kind,
-        ActionKind::Insert
-    );
-    let mut s = strategy(StrategyKind::Distribution, 0.99);
-    let recheck = first(&mut s);
-    assert_eq!(recheck.kind, ActionKind::Recheck);
     // Set down turned about the vertical by the wrist's range, so the next view differs.
     let release = recheck.release.expect("a release");
     let turned = release.rotation * recheck.world_from_obj_believed.rotation.inverse();
@@ -472,17 +533,7 @@ fn a_certain_part_below_the_recheck_level_is_looked_at_again_before_it_is_insert
         "turned {:?}",
         turned.axis_angle()
     );
-    let done = cell
-        .execute(&recheck, &obs, &beliefs[recheck.detection])
-        .expect("executes");
-    assert_eq!(
-        done.result,
-        StepResult::Aligned {
-            insertable_now: true
-        }
-    );
-    s.grasp_done(&recheck, &cell.geometry(), true);
-    let set_down = cell.geometry().grasp_point(&release);
+    let set_down = carry_out(&mut cell, &mut s, &recheck, &obs, &beliefs);
     // The next view: the part set down is inserted, the others (still at 95 %) are not.
     let obs = cell.observe().expect("observes");
     let beliefs = believe(&obs);
@@ -495,5 +546,77 @@ fn a_certain_part_below_the_recheck_level_is_looked_at_again_before_it_is_insert
     assert!(
         (at.xy() - set_down.xy()).norm() < 5.0,
         "inserted the part at {at:?}, set down at {set_down:?}"
+    );
+}
+
+/// Bin 3216 of issue 32's bins: a part certain for the pose task but a third hidden by a
+/// neighbour (the camera saw 64 % of it) was inserted where it lay, its revolution 11° off.
+/// Under a least seen share the distribution strategy sets such a part down on the open floor
+/// first and inserts it from the next view, which sees all of it; a part it set down and still
+/// sees too little of is not set down again. Without the share, or under the paper's strategy,
+/// it is inserted where it lies.
+#[test]
+fn regression_a_certain_part_a_neighbour_hid_a_third_of_was_inserted_where_it_lay() {
+    let object = SynthObject::load("builtin:object-2", 1).expect("built in");
+    let (config, mut cell) = three_standing(&object);
+    let believe = |obs: &opde_cell::Observation| believe_all(obs, &object, None);
+    // What a neighbour over a third of each part would leave of its detection.
+    let hide = |obs: &mut opde_cell::Observation| {
+        for d in &mut obs.detections {
+            d.visible_px = d.visible_px * 64 / 100;
+        }
+    };
+    let mut obs = cell.observe().expect("observes");
+    let beliefs = believe(&obs);
+    assert_eq!(beliefs.len(), 3, "every part is seen");
+    for (i, b) in beliefs.iter().enumerate() {
+        let seen = obs.seen_share(i, &object.mesh, &b.cam_from_obj);
+        assert!(seen > 0.97, "part {i} in the open is seen {seen}");
+    }
+    hide(&mut obs);
+    let seen = obs.seen_share(0, &object.mesh, &beliefs[0].cam_from_obj);
+    assert!((seen - 0.64).abs() < 0.03, "seen {seen}");
+    let (mut s, recheck) = rechecked_first(
+        &obs,
+        &beliefs,
+        &cell,
+        config.bin.inner_mm,
+        0.8,
+        |kind, share| {
+            Strategy::new(kind, config.insertability, config.gripper, 4).with_min_seen(share)
+        },
+    );
+    let set_down = carry_out(&mut cell, &mut s, &recheck, &obs, &beliefs);
+    // The next view sees all of it: it is the one inserted (the others are still hidden).
+    let mut obs = cell.observe().expect("observes");
+    let beliefs = believe(&obs);
+    let near_set_down = |a: &opde_cell::Action| {
+        (cell.geometry().grasp_point(&a.world_from_obj_believed).xy() - set_down.xy()).norm() < 5.0
+    };
+    let open: Vec<usize> = obs.detections.iter().map(|d| d.visible_px).collect();
+    hide(&mut obs);
+    let set_down_at = beliefs
+        .iter()
+        .position(|b| {
+            let at = cell
+                .geometry()
+                .grasp_point(&(obs.cam_from_world.inverse() * b.cam_from_obj));
+            (at.xy() - set_down.xy()).norm() < 5.0
+        })
+        .expect("the part set down is detected");
+    obs.detections[set_down_at].visible_px = open[set_down_at];
+    let next = s
+        .choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
+        .expect("an action");
+    assert_eq!(next.kind, ActionKind::Insert);
+    assert!(near_set_down(&next), "inserted another part: {next:?}");
+    // Were it still hidden there, it would not be set down again.
+    obs.detections[set_down_at].visible_px = open[set_down_at] * 64 / 100;
+    let next = s
+        .choose(&obs, &beliefs, &cell.geometry(), config.bin.inner_mm)
+        .expect("an action");
+    assert!(
+        !near_set_down(&next),
+        "the part set down was grasped again: {next:?}"
     );
 }

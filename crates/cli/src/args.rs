@@ -142,6 +142,14 @@ pub struct CellArgs {
     /// bins within 19 grasps per bin; what it costs and catches: docs/cell.md, "The recheck".
     #[arg(long, default_value_t = opde_api::cell::DEFAULT_RECHECK_BELOW)]
     pub recheck_below: f32,
+    /// The distribution strategy's least seen share: a part certain for the task and
+    /// insertable of which the camera sees less than this (its detection's pixels against the
+    /// silhouette of the pose it is believed in: a neighbour lies over part of it) is not
+    /// inserted where it lies but set down on the open floor, turned 90° about the vertical,
+    /// and inserted from a later view that sees enough of it. 0: none is. The default cost
+    /// object-2's tuning bins no grasp; why and what it caught: docs/cell.md, "The seen share".
+    #[arg(long, default_value_t = opde_api::cell::DEFAULT_MIN_SEEN)]
+    pub min_seen: f32,
     /// Bins (episodes) per strategy; bin i uses seed --first-seed + i, the same for both.
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,

@@ -18,6 +18,7 @@ fn plan(a: &CellArgs) -> Result<CellPlan> {
         strategy: a.strategy.clone(),
         in_hand_check: a.in_hand_check,
         recheck_below: a.recheck_below,
+        min_seen: a.min_seen,
         seeds: a.seeds,
         first_seed: a.first_seed,
         parts: a.parts,
@@ -65,7 +66,10 @@ pub fn run(a: CellArgs) -> Result<()> {
     }
     outln!("  {}", opde_api::report::scoring_line(meta));
     if s.strategies.contains(&Entry::Distribution) {
-        outln!("  {}", recheck_line(c.recheck_below, rule.tau()));
+        outln!(
+            "  {}",
+            recheck_line(c.recheck_below, c.min_seen, rule.tau())
+        );
     }
     outln!(
         "  estimator: ends swapped {:.1} %, revolution locked {:.1} % (σ {}°) else uniform, noise {} mm / {}° / {}°",
@@ -166,13 +170,22 @@ pub fn run(a: CellArgs) -> Result<()> {
 }
 
 /// What the distribution strategy's recheck level does in this run, for the header.
-fn recheck_line(level: f32, tau: Option<f32>) -> String {
-    match tau {
-        Some(t) if level > t => format!(
-            "recheck: a certain part below {:.0} % is set down on the open floor, turned {}° about the vertical, and inserted only once a later view is certain (τ {t:.4}); --recheck-below 0 inserts it where it lies",
-            100.0 * level,
-            opde_cell::RECHECK_TWIST_DEG
-        ),
-        _ => "recheck: none (every certain part is inserted where it lies; --recheck-below sets a level above τ)".into(),
-    }
+fn recheck_line(level: f32, min_seen: f32, tau: Option<f32>) -> String {
+    let below = tau
+        .filter(|t| level > *t)
+        .map(|_| format!("below {:.0} %", 100.0 * level));
+    let hidden = (min_seen > 0.0).then(|| format!("seen less than {:.0} %", 100.0 * min_seen));
+    let why = match (below, hidden) {
+        (None, None) => {
+            return "recheck: none (every certain part is inserted where it lies; --recheck-below and --min-seen set when it is looked at again first)".into();
+        }
+        (Some(b), None) => b,
+        (None, Some(h)) => h,
+        (Some(b), Some(h)) => format!("{b} or {h}"),
+    };
+    format!(
+        "recheck: a certain part {why} is set down on the open floor, turned {}° about the vertical, and inserted only from a later view that is certain{} and sees enough of it",
+        opde_cell::RECHECK_TWIST_DEG,
+        tau.map(|t| format!(" (τ {t:.4})")).unwrap_or_default()
+    )
 }

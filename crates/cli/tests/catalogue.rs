@@ -1289,6 +1289,13 @@ fn catalogue() -> Vec<Case> {
             &["the recheck level must be within 0–1"],
         ),
         case(
+            "cell_least_seen_share_not_a_share",
+            vec![],
+            &["cell", "--min-seen", "1.5", "--out", "{dir}/cell"],
+            Refused,
+            &["the least seen share must be within 0–1, got 1.5"],
+        ),
+        case(
             "cell_part_spec_missing",
             vec![],
             &[

@@ -1154,8 +1154,9 @@ fn cell_runs_both_strategies_and_prints_the_table() {
         "task reflection: reflection: τ",
         "certified",
         "estimator: ends swapped 50.0 %",
-        // object-1's τ 0.9999 lies above the default recheck level: nothing is rechecked.
-        "recheck: none",
+        // object-1's τ 0.9999 lies above the default recheck level: only a part seen too
+        // little is rechecked.
+        "recheck: a certain part seen less than 90 % is set down",
         "| distribution | ",
         "| baseline | ",
         "incorrect / insertions (95 % CI)",
@@ -1173,6 +1174,10 @@ fn cell_runs_both_strategies_and_prints_the_table() {
         let n = e["steps"].as_array().expect("steps").len();
         assert_eq!(n as u64, e["grasps"].as_u64().expect("grasps"));
         assert!(n >= 2, "{e}");
+        for s in e["steps"].as_array().expect("steps") {
+            let seen = s["seen"].as_f64().expect("each step names the share seen");
+            assert!((0.0..=1.0).contains(&seen), "{s}");
+        }
     }
     let _ = std::fs::remove_dir_all(&out);
 }
