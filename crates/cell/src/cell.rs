@@ -186,7 +186,8 @@ pub struct Episode {
     #[serde(default)]
     pub places: usize,
     pub flips: usize,
-    /// Certain parts set down on the open floor to be looked at again (below the recheck level).
+    /// Certain parts set down on the open floor to be looked at again (below the recheck level
+    /// or seen too little).
     #[serde(default)]
     pub rechecks: usize,
     pub caught: usize,
@@ -527,14 +528,8 @@ impl<'a> Cell<'a> {
     }
 
     /// The step's picture: the observed depth with the chosen part's believed outline, coloured
-    /// by what happened.
-    pub fn panel(
-        &self,
-        obs: &Observation,
-        action: &Action,
-        result: &StepResult,
-        step: usize,
-    ) -> Panel {
+    /// by what happened (`record`: the step's result, number and the share seen).
+    pub fn panel(&self, obs: &Observation, action: &Action, record: &StepRecord) -> Panel {
         let cam = &self.config.camera;
         let cam_from_obj = self.cam_from_world * action.world_from_obj_believed;
         let outline = coverage(
@@ -545,8 +540,7 @@ impl<'a> Cell<'a> {
             cam.height,
         );
         let crop = crate::picture::bin_crop(&self.config.bin, cam, &self.cam_from_world);
-        let seen = obs.seen_share(action.detection, &self.object.mesh, &cam_from_obj);
-        let (colour, what) = crate::picture::describe(action, result, seen);
+        let (colour, what) = crate::picture::describe(action, &record.result, record.seen);
         // The two fingers where they close, at the part's top.
         let g = self.geometry();
         let believed = &action.world_from_obj_believed;
@@ -564,7 +558,7 @@ impl<'a> Cell<'a> {
             &outline,
             &fingers,
             colour,
-            &format!("{step}: {what}"),
+            &format!("{}: {what}", record.step),
         )
     }
 }
@@ -697,7 +691,7 @@ pub fn run_episode(
             settled,
             seconds: t.elapsed().as_secs_f64(),
         };
-        let picture = pictures.then(|| cell.panel(&obs, &action, &record.result, record.step));
+        let picture = pictures.then(|| cell.panel(&obs, &action, &record));
         ep.count(record);
         on_step(&ep, picture);
         if cell.parts_left() == 0 {

@@ -79,8 +79,8 @@ pub enum ActionKind {
     Place,
     /// A random re-placement.
     Flip,
-    /// A part certain and insertable, but below the strategy's recheck level, set down on the
-    /// open floor to be looked at again before it is inserted.
+    /// A part certain and insertable, but below the strategy's recheck level or seen too
+    /// little, set down on the open floor to be looked at again before it is inserted.
     Recheck,
 }
 

@@ -54,7 +54,8 @@ pub struct Summary {
     /// Placements of parts stood on their likelier end.
     pub places: Spread,
     pub flips: Spread,
-    /// Certain parts below the recheck level set down on the open floor to be looked at again.
+    /// Certain parts below the recheck level or seen too little, set down on the open floor to be
+    /// looked at again.
     pub rechecks: Spread,
     pub caught: Spread,
     /// Incorrect insertions over all insertions, with the two-sided 95 % Clopper–Pearson

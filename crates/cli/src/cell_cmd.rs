@@ -169,7 +169,8 @@ pub fn run(a: CellArgs) -> Result<()> {
     Ok(())
 }
 
-/// What the distribution strategy's recheck level does in this run, for the header.
+/// What the distribution strategy's recheck level and least seen share do in this run, for the
+/// header.
 fn recheck_line(level: f32, min_seen: f32, tau: Option<f32>) -> String {
     let below = tau
         .filter(|t| level > *t)
